@@ -1,0 +1,194 @@
+"""Fourier-series trajectories (thesis eq. 3.3-3.4).
+
+Public (thesis) form, order G, with ``fy = 1``::
+
+    x = ax_0 + sum_g ax_g sin(2 pi g fx rho + phx_g)
+    y = ay_0 + sum_g ay_g sin(2 pi g    rho + phy_g)
+
+Amplitude-and-phase is singular at zero amplitude (the phase has no effect there), so the
+internal coordinates are the sine/cosine form ``ax_g sin(t + ph) = xs_g sin t + xc_g cos t``
+with ``xs_g = ax_g cos ph``, ``xc_g = ax_g sin ph``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from .base import Array, TrajectoryFamily, _check_known, _require_int
+
+TWO_PI = 2.0 * np.pi
+
+
+class FourierFamily(TrajectoryFamily):
+    """Fourier series of order ``G`` per axis; parameters ``ax_0, ay_0, ax_g, ay_g, phx_g,
+    phy_g, fx`` (public) or ``ax_0, ay_0, xs_g, xc_g, ys_g, yc_g, fx`` (internal)."""
+
+    kind = "fourier"
+    period = None  # fx is a free parameter: the curve is periodic only for rational fx
+
+    def __init__(self, order: int = 1, fx_bounds: tuple[float, float] = (0.2, 4.0)):
+        if order < 1:
+            raise ValueError(f"order must be an integer >= 1 (got {order!r})")
+        self.order = G = int(order)
+        self.fx_bounds = (float(fx_bounds[0]), float(fx_bounds[1]))
+        g = range(1, G + 1)
+        self.names = (
+            ("ax_0", "ay_0")
+            + tuple(f"xs_{i}" for i in g)
+            + tuple(f"xc_{i}" for i in g)
+            + tuple(f"ys_{i}" for i in g)
+            + tuple(f"yc_{i}" for i in g)
+            + ("fx",)
+        )
+        self.public_names = (
+            ("ax_0", "ay_0")
+            + tuple(f"ax_{i}" for i in g)
+            + tuple(f"ay_{i}" for i in g)
+            + tuple(f"phx_{i}" for i in g)
+            + tuple(f"phy_{i}" for i in g)
+            + ("fx",)
+        )
+        # ||c'|| carries frequencies up to about 2 G max(fx, 1) per unit of rho; 16 panels
+        # per highest harmonic keeps the 8-point panel rule accurate to ~1e-12.
+        self.panels_per_unit = int(16 * G * max(1.0, self.fx_bounds[1]))
+        self._g = np.arange(1, G + 1, dtype=float)
+
+    @classmethod
+    def option_names(cls) -> tuple[str, ...]:
+        return ("order",)
+
+    @classmethod
+    def from_options(cls, options: Mapping[str, Any]) -> FourierFamily:
+        _check_known(options, cls.option_names(), cls.kind)
+        return cls(order=_require_int(options, "order", 1, 1))
+
+    # -- internal layout ----------------------------------------------------------------
+    def _split(self, z: Array):
+        G = self.order
+        z = np.asarray(z, dtype=float)
+        return (z[0], z[1], z[2 : 2 + G], z[2 + G : 2 + 2 * G], z[2 + 2 * G : 2 + 3 * G],
+                z[2 + 3 * G : 2 + 4 * G], z[2 + 4 * G])
+
+    def curve(self, z: Array, rho: Array, d: int = 0) -> Array:
+        x0, y0, xs, xc, ys, yc, fx = self._split(z)
+        rho = np.asarray(rho, dtype=float)
+        wx = TWO_PI * self._g * fx  # (G,)
+        wy = TWO_PI * self._g
+        tx = np.multiply.outer(rho, wx)  # (R, G)
+        ty = np.multiply.outer(rho, wy)
+        sx, cx, sy, cy = np.sin(tx), np.cos(tx), np.sin(ty), np.cos(ty)
+        out = np.empty(rho.shape + (2,))
+        if d == 0:
+            out[..., 0] = x0 + sx @ xs + cx @ xc
+            out[..., 1] = y0 + sy @ ys + cy @ yc
+        elif d == 1:
+            out[..., 0] = cx @ (wx * xs) - sx @ (wx * xc)
+            out[..., 1] = cy @ (wy * ys) - sy @ (wy * yc)
+        elif d == 2:
+            out[..., 0] = -(sx @ (wx**2 * xs) + cx @ (wx**2 * xc))
+            out[..., 1] = -(sy @ (wy**2 * ys) + cy @ (wy**2 * yc))
+        else:
+            raise ValueError("d must be 0, 1 or 2")
+        return out
+
+    def jacobian(self, z: Array, rho: Array, d: int = 0) -> Array:
+        G = self.order
+        x0, y0, xs, xc, ys, yc, fx = self._split(z)
+        rho = np.asarray(rho, dtype=float)
+        wx = TWO_PI * self._g * fx
+        wy = TWO_PI * self._g
+        tx = np.multiply.outer(rho, wx)
+        ty = np.multiply.outer(rho, wy)
+        sx, cx, sy, cy = np.sin(tx), np.cos(tx), np.sin(ty), np.cos(ty)
+        dtx = np.multiply.outer(rho, TWO_PI * self._g)  # d(tx)/d(fx)
+        jac = np.zeros(rho.shape + (2, self.size))
+        ixs, ixc = slice(2, 2 + G), slice(2 + G, 2 + 2 * G)
+        iys, iyc = slice(2 + 2 * G, 2 + 3 * G), slice(2 + 3 * G, 2 + 4 * G)
+        if d == 0:
+            jac[..., 0, 0] = 1.0
+            jac[..., 1, 1] = 1.0
+            jac[..., 0, ixs] = sx
+            jac[..., 0, ixc] = cx
+            jac[..., 1, iys] = sy
+            jac[..., 1, iyc] = cy
+            jac[..., 0, -1] = (cx * dtx) @ xs - (sx * dtx) @ xc
+        elif d == 1:
+            jac[..., 0, ixs] = cx * wx
+            jac[..., 0, ixc] = -sx * wx
+            jac[..., 1, iys] = cy * wy
+            jac[..., 1, iyc] = -sy * wy
+            # x' = sum w (xs cos t - xc sin t); w = 2 pi g fx and t = w rho both move with fx
+            dw = TWO_PI * self._g
+            jac[..., 0, -1] = (cx @ (dw * xs) - sx @ (dw * xc)
+                               - (sx * dtx) @ (wx * xs) - (cx * dtx) @ (wx * xc))
+        else:
+            raise ValueError("d must be 0 or 1")
+        return jac
+
+    def bounds(self, width: float, height: float) -> tuple[Array, Array]:
+        G = self.order
+        lo = np.concatenate([[0.0, 0.0], np.full(2 * G, -width / 2), np.full(2 * G, -height / 2),
+                             [self.fx_bounds[0]]])
+        hi = np.concatenate([[width, height], np.full(2 * G, width / 2), np.full(2 * G, height / 2),
+                             [self.fx_bounds[1]]])
+        return lo, hi
+
+    def default(self, width: float, height: float, rng: np.random.Generator) -> Array:
+        """A random ellipse-like start (first harmonic, quarter-phase apart) inside the mission,
+        small higher harmonics, ``fx = 1``."""
+        G = self.order
+        cx = rng.uniform(0.35, 0.65) * width
+        cy = rng.uniform(0.35, 0.65) * height
+        room_x = min(cx, width - cx)
+        room_y = min(cy, height - cy)
+        ax = np.zeros(G)
+        ay = np.zeros(G)
+        ax[0] = rng.uniform(0.4, 0.7) * room_x
+        ay[0] = rng.uniform(0.4, 0.7) * room_y
+        if G > 1:
+            # keep the total amplitude within the room left
+            ax[1:] = rng.uniform(0.0, 0.25, G - 1) * (room_x - ax[0]) / (G - 1)
+            ay[1:] = rng.uniform(0.0, 0.25, G - 1) * (room_y - ay[0]) / (G - 1)
+        phase0 = rng.uniform(0, 2 * np.pi)
+        phx = rng.uniform(0, 2 * np.pi, G)
+        phy = rng.uniform(0, 2 * np.pi, G)
+        phx[0] = phase0 + np.pi / 2
+        phy[0] = phase0
+        x = np.concatenate([[cx, cy], ax, ay, phx, phy, [1.0]])
+        return self.to_internal(x)
+
+    # -- public (amplitude, phase) <-> internal (sine, cosine) ---------------------------
+    def to_internal(self, x: Array) -> Array:
+        G = self.order
+        x = np.asarray(x, dtype=float)
+        ax, ay = x[2 : 2 + G], x[2 + G : 2 + 2 * G]
+        phx, phy = x[2 + 2 * G : 2 + 3 * G], x[2 + 3 * G : 2 + 4 * G]
+        return np.concatenate([x[:2], ax * np.cos(phx), ax * np.sin(phx),
+                               ay * np.cos(phy), ay * np.sin(phy), x[-1:]])
+
+    def to_public(self, z: Array) -> Array:
+        x0, y0, xs, xc, ys, yc, fx = self._split(z)
+        return np.concatenate([[x0, y0], np.hypot(xs, xc), np.hypot(ys, yc),
+                               np.arctan2(xc, xs), np.arctan2(yc, ys), [fx]])
+
+    def internal_jacobian(self, x: Array) -> Array:
+        G = self.order
+        x = np.asarray(x, dtype=float)
+        jac = np.zeros((self.size, self.size))
+        jac[0, 0] = jac[1, 1] = jac[-1, -1] = 1.0
+        for axis in range(2):  # 0: x, 1: y
+            amp = x[2 + axis * G : 2 + (axis + 1) * G]
+            ph = x[2 + (2 + axis) * G : 2 + (3 + axis) * G]
+            for g in range(G):
+                ia = 2 + axis * G + g          # public amplitude index
+                ip = 2 + (2 + axis) * G + g    # public phase index
+                js = 2 + 2 * axis * G + g      # internal sine index
+                jc = 2 + (2 * axis + 1) * G + g  # internal cosine index
+                jac[js, ia] = np.cos(ph[g])
+                jac[js, ip] = -amp[g] * np.sin(ph[g])
+                jac[jc, ia] = np.sin(ph[g])
+                jac[jc, ip] = amp[g] * np.cos(ph[g])
+        return jac
