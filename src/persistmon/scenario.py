@@ -6,14 +6,20 @@ file and the field, e.g. ``mission.toml: agents[1].sensing_radius must be > 0 (g
 
 from __future__ import annotations
 
+import math
+import numbers
+import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from importlib.resources import files
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any, NoReturn
 
 import numpy as np
 
-from .errors import ScenarioError  # noqa: F401  (re-exported for callers)
+from .errors import ScenarioError
+from .trajectories import FAMILIES
 
 
 @dataclass(frozen=True)
@@ -93,11 +99,304 @@ class Scenario:
         return np.array([t.initial for t in self.targets], dtype=float)
 
 
+# -- loading ---------------------------------------------------------------------------------
+
+#: the known keys of each table, in the order they are listed in messages
+TOP_KEYS = ("name", "description", "mission", "uncertainty", "targets", "target_grid", "agents",
+            "obstacles")
+MISSION_KEYS = ("width", "height", "horizon", "time_step")
+UNCERTAINTY_KEYS = ("growth_rate", "reduction_rate", "initial")
+TARGET_KEYS = ("x", "y", "growth_rate", "initial")
+GRID_KEYS = ("x", "y", "shape")
+AGENT_KEYS = ("sensing_radius", "speed", "trajectory", "initial")
+OBSTACLE_KEYS = ("x", "y", "radius")
+
+DEFAULT_SCENARIO = "thesis-multi-agent.toml"
+
+_REQUIRED = object()
+_NO_VALUE = object()
+
+
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario TOML file (schema version 1)."""
-    raise NotImplementedError  # filled in below by the loader
+    """Read and validate a scenario TOML file (schema version 1).
+
+    Messages name the file by ``path`` as given; ``Scenario.name`` defaults to the file's stem
+    and ``Scenario.source`` is ``str(path)``.
+
+    Raises:
+        ScenarioError: the file cannot be read, is not TOML, or a field is wrong.
+    """
+    source = str(path)
+    try:
+        raw = Path(path).read_bytes()
+    except OSError as exc:
+        _raise(f"{source}: cannot read scenario file ({exc.strerror or exc})")
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        _raise(f"{source}: invalid TOML: not UTF-8 text ({exc})")
+    except tomllib.TOMLDecodeError as exc:
+        _raise(f"{source}: invalid TOML: {exc}")
+    return _parse(data, source, source=source, default_name=Path(path).stem)
 
 
-def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>") -> Scenario:
-    """Validate an already-parsed TOML mapping; ``source`` names it in error messages."""
-    raise NotImplementedError
+def parse_scenario(data: Mapping[str, Any], source: str | None = None) -> Scenario:
+    """Validate an already-parsed TOML mapping (schema version 1).
+
+    Args:
+        data: the mapping, as ``tomllib`` gives it.
+        source: names the data in error messages (``"<scenario>"`` if ``None``) and is kept as
+            ``Scenario.source``. ``Scenario.name`` defaults to ``"scenario"``.
+    """
+    where = "<scenario>" if source is None else source
+    return _parse(data, where, source=source, default_name="scenario")
+
+
+def default_scenario_path() -> Path:
+    """The packaged thesis scenario (two agents, 25 targets; thesis section 5.3)."""
+    resource = files("persistmon") / "scenarios" / DEFAULT_SCENARIO
+    return resource if isinstance(resource, Path) else Path(str(resource))
+
+
+def load_default_scenario() -> Scenario:
+    """Load :func:`default_scenario_path`."""
+    return load_scenario(default_scenario_path())
+
+
+# -- validation helpers --------------------------------------------------------------------------
+
+def _raise(message: str) -> NoReturn:
+    """Raise a :class:`ScenarioError` whose message is one line."""
+    raise ScenarioError(" ".join(message.splitlines())) from None
+
+
+def _show(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+class _Checker:
+    """Builds one-line messages ``<where>: <field path> <problem> (got <value>)``."""
+
+    def __init__(self, where: str):
+        self.where = where
+
+    def fail(self, path: str, problem: str, value: Any = _NO_VALUE) -> NoReturn:
+        got = "" if value is _NO_VALUE else f" (got {_show(value)})"
+        _raise(f"{self.where}: {path} {problem}{got}")
+
+    def table(self, value: Any, path: str) -> Mapping[str, Any]:
+        if not isinstance(value, Mapping):
+            self.fail(path, "must be a table", value)
+        return value
+
+    def tables(self, value: Any, path: str) -> list[Mapping[str, Any]]:
+        if not isinstance(value, list | tuple):
+            self.fail(path, f"must be an array of tables ([[{path}]])", value)
+        return [self.table(item, f"{path}[{i}]") for i, item in enumerate(value)]
+
+    def known(self, table: Mapping[str, Any], path: str, known: tuple[str, ...]) -> None:
+        for key in table:
+            if key not in known:
+                self.fail(_join(path, str(key)),
+                          f"is not a known field (known: {', '.join(known)})")
+
+    def number(self, table: Mapping[str, Any], path: str, key: str,
+               default: Any = _REQUIRED) -> float:
+        full = _join(path, key)
+        if key not in table:
+            if default is _REQUIRED:
+                self.fail(full, "is required")
+            return float(default)
+        return self.as_number(table[key], full)
+
+    def as_number(self, value: Any, path: str) -> float:
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            self.fail(path, "must be a number", value)
+        if not math.isfinite(value):
+            self.fail(path, "must be finite", value)
+        return float(value)
+
+    def positive(self, value: float, path: str) -> float:
+        if not value > 0:
+            self.fail(path, "must be > 0", value)
+        return value
+
+    def non_negative(self, value: float, path: str) -> float:
+        if not value >= 0:
+            self.fail(path, "must be >= 0", value)
+        return value
+
+    def inside(self, value: float, path: str, upper: float) -> float:
+        if not 0.0 <= value <= upper:
+            self.fail(path, f"must be in [0, {upper!r}] (inside the mission)", value)
+        return value
+
+    def string(self, table: Mapping[str, Any], key: str, default: str) -> str:
+        value = table.get(key, default)
+        if not isinstance(value, str):
+            self.fail(key, "must be a string", value)
+        return value
+
+
+def _join(path: str, key: str) -> str:
+    return f"{path}.{key}" if path else key
+
+
+def _frozen(value: Any) -> Any:
+    """TOML arrays as tuples, so a frozen scenario holds no mutable lists."""
+    if isinstance(value, list | tuple):
+        return tuple(_frozen(v) for v in value)
+    return value
+
+
+# -- the schema ----------------------------------------------------------------------------------
+
+def _parse(data: Mapping[str, Any], where: str, *, source: str | None,
+           default_name: str) -> Scenario:
+    check = _Checker(where)
+    data = check.table(data, "scenario")
+    check.known(data, "", TOP_KEYS)
+    name = check.string(data, "name", default_name)
+    description = check.string(data, "description", "")
+
+    mission = _mission(check, data)
+    growth, reduction, initial = _uncertainty(check, data)
+    targets = _targets(check, data, mission, growth, initial)
+    for i, (target, overridden) in enumerate(targets):
+        if not reduction > target.growth_rate:
+            at = f"targets[{i}].growth_rate" if overridden else "uncertainty.growth_rate"
+            check.fail("uncertainty.reduction_rate", "must be > every growth rate",
+                       _Raw(f"{reduction!r} <= {target.growth_rate!r} at {at}"))
+    agents = tuple(_agent(check, table, f"agents[{i}]")
+                   for i, table in enumerate(check.tables(data.get("agents", []), "agents")))
+    if not agents:
+        check.fail("agents", "must have at least one agent ([[agents]])")
+    obstacles = tuple(_obstacle(check, table, f"obstacles[{i}]", mission) for i, table
+                      in enumerate(check.tables(data.get("obstacles", []), "obstacles")))
+    return Scenario(mission=mission, targets=tuple(t for t, _ in targets), agents=agents,
+                    reduction_rate=reduction, obstacles=obstacles, name=name,
+                    description=description, source=source)
+
+
+class _Raw(str):
+    """A value shown in a message as is, not as its ``repr``."""
+
+    def __repr__(self) -> str:
+        return str(self)
+
+
+def _mission(check: _Checker, data: Mapping[str, Any]) -> Mission:
+    if "mission" not in data:
+        check.fail("mission", "is required (a [mission] table with width, height, horizon)")
+    table = check.table(data["mission"], "mission")
+    check.known(table, "mission", MISSION_KEYS)
+    width = check.positive(check.number(table, "mission", "width"), "mission.width")
+    height = check.positive(check.number(table, "mission", "height"), "mission.height")
+    horizon = check.positive(check.number(table, "mission", "horizon"), "mission.horizon")
+    dt = check.positive(check.number(table, "mission", "time_step", 0.01), "mission.time_step")
+    if dt > horizon:
+        check.fail("mission.time_step", "must be <= mission.horizon",
+                   _Raw(f"{dt!r} > {horizon!r}"))
+    return Mission(width=width, height=height, horizon=horizon, time_step=dt)  # K >= 1
+
+
+def _uncertainty(check: _Checker, data: Mapping[str, Any]) -> tuple[float, float, float]:
+    if "uncertainty" not in data:
+        check.fail("uncertainty",
+                   "is required (an [uncertainty] table with growth_rate, reduction_rate)")
+    table = check.table(data["uncertainty"], "uncertainty")
+    check.known(table, "uncertainty", UNCERTAINTY_KEYS)
+    path = "uncertainty"
+    growth = check.positive(check.number(table, path, "growth_rate"), f"{path}.growth_rate")
+    reduction = check.positive(check.number(table, path, "reduction_rate"),
+                               f"{path}.reduction_rate")
+    initial = check.non_negative(check.number(table, path, "initial", 1.0), f"{path}.initial")
+    return growth, reduction, initial
+
+
+def _targets(check: _Checker, data: Mapping[str, Any], mission: Mission, growth: float,
+             initial: float) -> list[tuple[Target, bool]]:
+    """Explicit ``[[targets]]`` in file order, then the ``[target_grid]`` row by row.
+
+    Each target comes with whether it sets its own growth rate (for messages).
+    """
+    out: list[tuple[Target, bool]] = []
+    for i, table in enumerate(check.tables(data.get("targets", []), "targets")):
+        path = f"targets[{i}]"
+        check.known(table, path, TARGET_KEYS)
+        x = check.inside(check.number(table, path, "x"), f"{path}.x", mission.width)
+        y = check.inside(check.number(table, path, "y"), f"{path}.y", mission.height)
+        a = check.positive(check.number(table, path, "growth_rate", growth),
+                           f"{path}.growth_rate")
+        q0 = check.non_negative(check.number(table, path, "initial", initial), f"{path}.initial")
+        out.append((Target(x=x, y=y, growth_rate=a, initial=q0), "growth_rate" in table))
+    if "target_grid" in data:
+        for x, y in _grid(check, check.table(data["target_grid"], "target_grid"), mission):
+            out.append((Target(x=x, y=y, growth_rate=growth, initial=initial), False))
+    if not out:
+        check.fail("targets", "must have at least one target ([[targets]] or [target_grid])")
+    return out
+
+
+def _grid(check: _Checker, table: Mapping[str, Any],
+          mission: Mission) -> list[tuple[float, float]]:
+    """Points of a uniform grid, y outer and x inner."""
+    check.known(table, "target_grid", GRID_KEYS)
+    if "shape" not in table:
+        check.fail("target_grid.shape", "is required")
+    shape = table["shape"]
+    if (not isinstance(shape, list | tuple) or len(shape) != 2
+            or any(isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1
+                   for n in shape)):
+        check.fail("target_grid.shape", "must be two integers >= 1 [columns, rows]", shape)
+    axes = []
+    for key, count, upper in (("x", shape[0], mission.width), ("y", shape[1], mission.height)):
+        path = f"target_grid.{key}"
+        if key not in table:
+            check.fail(path, "is required")
+        ends = table[key]
+        if not isinstance(ends, list | tuple) or len(ends) != 2:
+            check.fail(path, "must be two numbers [first, last]", ends)
+        first, last = (check.inside(check.as_number(v, path), path, upper) for v in ends)
+        if count == 1 and first != last:
+            check.fail(path, "must have first == last when its count in shape is 1", ends)
+        axes.append(np.linspace(first, last, int(count)))
+    xs, ys = axes
+    return [(float(x), float(y)) for y in ys for x in xs]
+
+
+def _agent(check: _Checker, table: Mapping[str, Any], path: str) -> Agent:
+    kind = table.get("trajectory", "fourier")
+    if not isinstance(kind, str) or kind not in FAMILIES:
+        check.fail(f"{path}.trajectory", f"must be one of: {', '.join(FAMILIES)}", kind)
+    cls = FAMILIES[kind]
+    check.known(table, path, AGENT_KEYS + cls.option_names())
+    radius = check.positive(check.number(table, path, "sensing_radius"), f"{path}.sensing_radius")
+    speed = check.positive(check.number(table, path, "speed", 1.0), f"{path}.speed")
+    options = {key: _frozen(value) for key, value in table.items() if key not in AGENT_KEYS}
+    try:
+        family = cls.from_options(options)
+    except ValueError as exc:
+        _raise(f"{check.where}: {path}.{exc}")
+    initial: dict[str, float] = {}
+    if "initial" in table:
+        given = check.table(table["initial"], f"{path}.initial")
+        names = family.get_public_names()
+        for key, value in given.items():
+            full = f"{path}.initial.{key}"
+            if key not in names:
+                check.fail(full, f"is not a parameter of the {kind!r} trajectory "
+                                 f"(parameters: {', '.join(names)})")
+            initial[key] = check.as_number(value, full)
+    return Agent(sensing_radius=radius, speed=speed, trajectory=kind,
+                 options=MappingProxyType(options), initial=MappingProxyType(initial))
+
+
+def _obstacle(check: _Checker, table: Mapping[str, Any], path: str,
+              mission: Mission) -> Obstacle:
+    check.known(table, path, OBSTACLE_KEYS)
+    x = check.inside(check.number(table, path, "x"), f"{path}.x", mission.width)
+    y = check.inside(check.number(table, path, "y"), f"{path}.y", mission.height)
+    radius = check.positive(check.number(table, path, "radius"), f"{path}.radius")
+    return Obstacle(x=x, y=y, radius=radius)

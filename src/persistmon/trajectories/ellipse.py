@@ -18,7 +18,7 @@ class EllipseFamily(TrajectoryFamily):
 
     kind = "ellipse"
     names = ("cx", "cy", "a", "b", "rot", "phase")
-    panels_per_unit = 32
+    panels_per_unit = 128
     period = 1.0
 
     def _parts(self, z: Array, rho: Array):

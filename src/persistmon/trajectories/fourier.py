@@ -29,7 +29,7 @@ class FourierFamily(TrajectoryFamily):
     kind = "fourier"
     period = None  # fx is a free parameter: the curve is periodic only for rational fx
 
-    def __init__(self, order: int = 1, fx_bounds: tuple[float, float] = (0.2, 4.0)):
+    def __init__(self, order: int = 1, fx_bounds: tuple[float, float] = (0.25, 3.0)):
         if order < 1:
             raise ValueError(f"order must be an integer >= 1 (got {order!r})")
         self.order = G = int(order)
@@ -51,9 +51,10 @@ class FourierFamily(TrajectoryFamily):
             + tuple(f"phy_{i}" for i in g)
             + ("fx",)
         )
-        # ||c'|| carries frequencies up to about 2 G max(fx, 1) per unit of rho; 16 panels
-        # per highest harmonic keeps the 8-point panel rule accurate to ~1e-12.
-        self.panels_per_unit = int(16 * G * max(1.0, self.fx_bounds[1]))
+        # ||c'|| carries frequencies up to about 2 G max(fx, 1) per unit of rho, and sharp
+        # turns (||c'|| dipping near 0) need more: 64 panels per highest harmonic keeps the
+        # 8-point panel rule's arc length accurate to ~1e-7 even at a 10:1 speed dip.
+        self.panels_per_unit = int(64 * G * max(1.0, self.fx_bounds[1]))
         self._g = np.arange(1, G + 1, dtype=float)
 
     @classmethod

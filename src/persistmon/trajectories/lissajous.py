@@ -27,7 +27,7 @@ class LissajousFamily(TrajectoryFamily):
     def __init__(self, frequencies: tuple[int, int] = (1, 2)):
         p, q = (int(f) for f in frequencies)
         self.frequencies = (p, q)
-        self.panels_per_unit = 16 * max(p, q, 2)
+        self.panels_per_unit = 64 * max(p, q, 2)
 
     @classmethod
     def option_names(cls) -> tuple[str, ...]:

@@ -28,7 +28,7 @@ class SplineFamily(TrajectoryFamily):
             raise ValueError(f"control_points must be an integer >= 3 (got {control_points!r})")
         self.K = K = int(control_points)
         self.names = tuple(f"{axis}_{i}" for i in range(K) for axis in "xy")
-        self.panels_per_unit = 4 * K  # four panels per knot interval, aligned with the knots
+        self.panels_per_unit = 16 * K  # 16 panels per knot interval, aligned with the knots
         h = 1.0 / K
         # second derivatives at the knots, M = C @ P: M_{i-1} + 4 M_i + M_{i+1} = 6/h^2 (D2 P)_i
         col_a = np.zeros(K)

@@ -1,0 +1,47 @@
+"""persistmon: optimal periodic patrol trajectories for persistent monitoring.
+
+Quick start::
+
+    import persistmon as pm
+    scn = pm.load_scenario("examples/thesis-multi-agent.toml")
+    x = pm.initial_parameters(scn, seed=0)
+    J, g = pm.cost_and_gradient(scn, x)
+"""
+
+from __future__ import annotations
+
+from .api import (
+    cost,
+    cost_and_gradient,
+    initial_parameters,
+    parameter_names,
+    positions,
+    uncertainty,
+)
+from .errors import DegenerateTrajectoryError, ScenarioError
+from .problem import Problem
+from .scenario import Agent, Mission, Obstacle, Scenario, Target, load_scenario
+from .trajectories import FAMILIES, TrajectoryFamily
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "FAMILIES",
+    "Agent",
+    "DegenerateTrajectoryError",
+    "Mission",
+    "Obstacle",
+    "Problem",
+    "Scenario",
+    "ScenarioError",
+    "Target",
+    "TrajectoryFamily",
+    "__version__",
+    "cost",
+    "cost_and_gradient",
+    "initial_parameters",
+    "load_scenario",
+    "parameter_names",
+    "positions",
+    "uncertainty",
+]

@@ -1,0 +1,190 @@
+"""Motion at full speed along a curve, and its exact parameter sensitivities.
+
+An agent flies its curve ``c(rho; z)`` at speed ``v`` (thesis eq. 3.18 with MODEL.md's
+errata), so at ``t_k = k dt`` it is where the arc length ``L(rho) = int_0^rho ||c'||`` equals
+``v t_k``. Rather than stepping ``d rho/dt = v / ||c'||`` (which explodes at cusps and is
+not smooth in ``z``), we invert the arc length:
+
+* ``rho`` is cut into fixed panels of width ``h = 1 / family.panels_per_unit``; on each panel
+  ``||c'||`` is sampled at the 8 Gauss-Legendre nodes, and ``L`` inside the panel is the
+  integral of the degree-7 interpolant through those samples (a degree-8 polynomial, exact
+  for the Gauss rule at the panel's end, so ``L`` is continuous and smooth in ``z``);
+* ``rho_k`` solves ``L(rho_k) = v t_k`` to machine precision (safeguarded Newton);
+* the position sensitivity is ``ds/dz = dc/dz - c'(rho) / L'(rho) * dL/dz`` (MODEL.md), with
+  ``L'`` and ``dL/dz`` the exact derivatives of the ``L`` computed here, so the gradient is the
+  exact derivative of the positions the code returns.
+
+The panel grid does not depend on ``z``, so ``J`` has no kinks beyond the true events but
+for jumps in ``dL/drho`` at panel ends of the size of the quadrature error (~1e-12).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import DegenerateTrajectoryError
+from .trajectories.base import Array, TrajectoryFamily
+
+N_NODES = 8
+_gx, _gw = np.polynomial.legendre.leggauss(N_NODES)
+#: Gauss-Legendre nodes and weights on [0, 1] (weights sum to 1)
+NODES = (_gx + 1.0) / 2.0
+WEIGHTS = _gw / 2.0
+# Lagrange basis on the nodes, in powers of v = 2u - 1:  ell_i(v) = sum_p _LAG[p, i] v^p
+_LAG = np.linalg.inv(np.vander(_gx, N_NODES, increasing=True))
+# antiderivatives Lambda_i(u) = int_0^u ell_i, in powers of v (degree N_NODES)
+_LAM = np.zeros((N_NODES + 1, N_NODES))
+for _p in range(N_NODES):
+    _LAM[_p + 1] = _LAG[_p] / (2.0 * (_p + 1))
+    _LAM[0] -= _LAG[_p] * (-1.0) ** (_p + 1) / (2.0 * (_p + 1))
+
+#: the largest number of panels an aperiodic curve may need before it counts as degenerate
+MAX_PANELS = 400_000
+
+
+def _powers(v: Array, n: int) -> Array:
+    """``v**0 .. v**(n-1)``, shape ``(len(v), n)``."""
+    out = np.empty((len(v), n))
+    out[:, 0] = 1.0
+    for p in range(1, n):
+        out[:, p] = out[:, p - 1] * v
+    return out
+
+
+@dataclass
+class Motion:
+    """One agent's flight over the horizon, with what the sensitivities need."""
+
+    family: TrajectoryFamily
+    z: Array
+    rho: Array  # (K+1,) curve parameter at t_k
+    position: Array  # (K+1, 2)
+    velocity: Array  # (K+1, 2) c'(rho_k)  (not the time derivative)
+    arc_rate: Array  # (K+1,) dL/drho at rho_k as computed (= ||c'|| to ~1e-12)
+    panel: Array  # (K+1,) panel index within the panel table
+    local: Array  # (K+1,) v in [-1, 1] inside the panel
+    lap: Array  # (K+1,) completed periods (periodic families), else 0
+    h: float  # panel width in rho
+    node_rho: Array  # (P, 8) nodes
+    node_velocity: Array  # (P, 8, 2) c' at the nodes
+    node_speed: Array  # (P, 8) ||c'|| at the nodes
+
+    def sensitivity_pullback(self, G: Array) -> Array:
+        """``sum_k G_k . ds_k/dz`` for ``G`` of shape ``(K+1, 2)``: the gradient of a cost
+        whose derivative in the positions is ``G``."""
+        fam, z = self.family, self.z
+        act = np.flatnonzero(np.any(G != 0.0, axis=1))
+        grad = np.zeros(fam.size)
+        if act.size == 0:
+            return grad
+        Ga = G[act]
+        grad += np.einsum("ka,kap->p", Ga, fam.jacobian(z, self.rho[act], 0))
+        # - beta_k dL(rho_k)/dz, beta_k = G_k . c'(rho_k) / L'(rho_k)
+        beta = np.einsum("ka,ka->k", Ga, self.velocity[act]) / self.arc_rate[act]
+        n_panels = self.node_speed.shape[0]
+        ja = self.panel[act]
+        per_panel = np.bincount(ja, weights=beta, minlength=n_panels)
+        after = per_panel[::-1].cumsum()[::-1] - per_panel  # sum over panels after j
+        after += np.dot(beta, self.lap[act])  # whole periods flown before
+        W = self.h * WEIGHTS[None, :] * after[:, None]
+        lam = _powers(self.local[act], N_NODES + 1) @ _LAM  # (A, 8) Lambda_i(u_k)
+        np.add.at(W, ja, self.h * beta[:, None] * lam)
+        used = np.flatnonzero(np.any(W != 0.0, axis=1))
+        if used.size:
+            last = used[-1] + 1
+            nodes = self.node_rho[:last].ravel()
+            tang = (self.node_velocity[:last] / np.where(self.node_speed[:last] > 0,
+                                                         self.node_speed[:last], np.inf)[..., None])
+            tang = tang.reshape(-1, 2)
+            w_flat = W[:last].ravel()
+            chunk = 32768
+            for start in range(0, nodes.size, chunk):
+                sl = slice(start, start + chunk)
+                jac1 = fam.jacobian(z, nodes[sl], 1)  # (n, 2, P)
+                dfdz = np.einsum("na,nap->np", tang[sl], jac1)
+                grad -= w_flat[sl] @ dfdz
+        return grad
+
+
+def _panel_table(family: TrajectoryFamily, z: Array, first: int, count: int, h: float):
+    rho = (np.arange(first, first + count)[:, None] + NODES[None, :]) * h
+    vel = family.curve(z, rho.ravel(), 1).reshape(count, N_NODES, 2)
+    speed = np.hypot(vel[..., 0], vel[..., 1])
+    return rho, vel, speed
+
+
+def fly(family: TrajectoryFamily, z: Array, speed: float, time_step: float, steps: int) -> Motion:
+    """Fly ``family`` with parameters ``z`` at ``speed`` for ``steps`` steps of ``time_step``."""
+    z = np.asarray(z, dtype=float)
+    h = 1.0 / family.panels_per_unit
+    s = speed * time_step * np.arange(steps + 1)
+    s_end = s[-1]
+    if family.period is not None:
+        n_panels = int(round(family.period / h))
+        node_rho, node_vel, node_speed = _panel_table(family, z, 0, n_panels, h)
+        lengths = h * node_speed @ WEIGHTS
+        cum = np.concatenate([[0.0], np.cumsum(lengths)])
+        period_length = cum[-1]
+        if not period_length > 1e-9 * max(1.0, s_end):
+            raise DegenerateTrajectoryError(
+                f"the {family.kind} curve has zero length (got {period_length:.3g})")
+        lap = np.floor(s / period_length)
+        rem = s - lap * period_length
+        offset = lap * family.period
+    else:
+        node_rho, node_vel, node_speed = _panel_table(family, z, 0, family.panels_per_unit, h)
+        lengths = h * node_speed @ WEIGHTS
+        # extend panel by panel-block until the flown arc length is covered
+        while lengths.sum() < s_end:
+            per_unit = lengths[-family.panels_per_unit:].sum()
+            missing = s_end - lengths.sum()
+            units = int(np.ceil(1.1 * missing / per_unit)) + 1 if per_unit > 0 else np.inf
+            more = units * family.panels_per_unit
+            if not np.isfinite(more) or len(lengths) + more > MAX_PANELS:
+                raise DegenerateTrajectoryError(
+                    f"the {family.kind} curve is too short to fly {s_end:g} length units "
+                    f"(about {lengths.sum():.3g} per unit of rho)")
+            r2, v2, sp2 = _panel_table(family, z, len(lengths), int(more), h)
+            node_rho = np.concatenate([node_rho, r2])
+            node_vel = np.concatenate([node_vel, v2])
+            node_speed = np.concatenate([node_speed, sp2])
+            lengths = h * node_speed @ WEIGHTS
+        cum = np.concatenate([[0.0], np.cumsum(lengths)])
+        lap = np.zeros_like(s)
+        rem = s
+        offset = np.zeros_like(s)
+        n_panels = len(lengths)
+
+    j = np.clip(np.searchsorted(cum, rem, side="right") - 1, 0, n_panels - 1)
+    target = rem - cum[j]
+    coef = h * node_speed[j] @ _LAM.T  # (K+1, 9): int over [a_j, rho] in powers of v
+    dcoef = coef[:, 1:] * np.arange(1, N_NODES + 1)  # d/dv
+    v = np.clip(2.0 * target / np.where(lengths[j] > 0, lengths[j], 1.0) - 1.0, -1.0, 1.0)
+    lo = np.full_like(v, -1.0)
+    hi = np.full_like(v, 1.0)
+    for _ in range(60):
+        F = _powers(v, N_NODES + 1)
+        val = np.einsum("kp,kp->k", F, coef) - target
+        der = np.einsum("kp,kp->k", F[:, :N_NODES], dcoef)
+        pos = val > 0
+        hi = np.where(pos, v, hi)
+        lo = np.where(pos, lo, v)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            nv = v - val / der
+        bad = ~((nv > lo) & (nv < hi)) | ~(der > 0)
+        nv = np.where(bad, 0.5 * (lo + hi), nv)
+        step = np.abs(nv - v)
+        v = nv
+        if step.max() <= 4e-16:
+            break
+    rho = offset + (j + (v + 1.0) / 2.0) * h
+    ell = _powers(v, N_NODES) @ _LAG  # Lagrange basis values (K+1, 8)
+    arc_rate = np.einsum("ki,ki->k", ell, node_speed[j])
+    return Motion(
+        family=family, z=z, rho=rho,
+        position=family.curve(z, rho, 0), velocity=family.curve(z, rho, 1),
+        arc_rate=arc_rate, panel=j, local=v, lap=lap, h=h,
+        node_rho=node_rho, node_velocity=node_vel, node_speed=node_speed,
+    )

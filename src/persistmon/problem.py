@@ -1,0 +1,155 @@
+"""The monitoring problem as a function of one flat parameter vector.
+
+:class:`Problem` ties a :class:`~persistmon.scenario.Scenario` to one trajectory family per
+agent and lays their parameters end to end: agent 0's, then agent 1's, ... It works in the
+families' *internal* coordinates ``z`` (what optimizers see); :meth:`to_public` and
+:meth:`to_internal` convert to the *public* ones ``x`` of the Python API and the results.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ScenarioError
+from .motion import Motion, fly
+from .scenario import Scenario
+from .trajectories import TrajectoryFamily, make_family
+from .trajectories.base import Array
+from .uncertainty import cost_and_position_gradient, cost_from_positions, uncertainty_history
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Everything one evaluation of the cost computed."""
+
+    cost: float
+    gradient: Array | None  # internal coordinates
+    motions: tuple[Motion, ...]
+
+    @property
+    def positions(self) -> Array:
+        return np.stack([m.position for m in self.motions])
+
+
+class Problem:
+    """The cost ``J(z)`` of a scenario and its exact gradient, ``z`` the stacked parameters."""
+
+    def __init__(self, scenario: Scenario):
+        self.scenario = scenario
+        src = scenario.source or scenario.name
+        families: list[TrajectoryFamily] = []
+        for i, agent in enumerate(scenario.agents):
+            try:
+                families.append(make_family(agent.trajectory, dict(agent.options)))
+            except ValueError as exc:
+                raise ScenarioError(f"{src}: agents[{i}].{exc}") from None
+        self.families = tuple(families)
+        sizes = [f.size for f in self.families]
+        edges = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        self.slices = tuple(slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]))
+        self.size = int(edges[-1])
+        m = scenario.mission
+        self.width, self.height = float(m.width), float(m.height)
+        self.time_step = float(m.time_step)
+        self.steps = m.steps
+        self.times = np.arange(self.steps + 1) * self.time_step
+        self.targets = scenario.target_positions
+        self.growth = scenario.growth_rates
+        self.initial_q = scenario.initial_uncertainty
+        self.reduction = float(scenario.reduction_rate)
+        self.radius = np.array([a.sensing_radius for a in scenario.agents], dtype=float)
+        self.speed = np.array([a.speed for a in scenario.agents], dtype=float)
+
+    # -- names, bounds, coordinates -----------------------------------------------------
+    @property
+    def names(self) -> list[str]:
+        """Internal parameter names, ``agent{n}.{name}``."""
+        return [f"agent{n}.{p}" for n, f in enumerate(self.families) for p in f.names]
+
+    @property
+    def public_names(self) -> list[str]:
+        """Public parameter names, ``agent{n}.{name}``."""
+        return [f"agent{n}.{p}" for n, f in enumerate(self.families) for p in f.get_public_names()]
+
+    def bounds(self) -> tuple[Array, Array]:
+        lo, hi = zip(*(f.bounds(self.width, self.height) for f in self.families))
+        return np.concatenate(lo), np.concatenate(hi)
+
+    def split(self, z: Array) -> list[Array]:
+        z = np.asarray(z, dtype=float)
+        if z.shape != (self.size,):
+            raise ValueError(f"expected {self.size} parameters, got shape {z.shape}")
+        return [z[s] for s in self.slices]
+
+    def to_public(self, z: Array) -> Array:
+        return np.concatenate([f.to_public(p) for f, p in zip(self.families, self.split(z))])
+
+    def to_internal(self, x: Array) -> Array:
+        return np.concatenate([f.to_internal(p) for f, p in zip(self.families, self.split(x))])
+
+    def gradient_to_public(self, x: Array, grad_z: Array) -> Array:
+        """Chain rule ``dJ/dx = (dz/dx)^T dJ/dz``."""
+        parts = [f.internal_jacobian(p).T @ g
+                 for f, p, g in zip(self.families, self.split(x), self.split(grad_z))]
+        return np.concatenate(parts)
+
+    # -- starts -------------------------------------------------------------------------
+    def initial(self, seed: int | np.random.Generator | None = 0) -> Array:
+        """A seeded start (internal ``z``): each family's random default, with the scenario's
+        ``initial`` values (public names) put over it; every curve inside the mission."""
+        rng = np.random.default_rng(seed)
+        parts = []
+        for n, (fam, agent) in enumerate(zip(self.families, self.scenario.agents)):
+            for _ in range(100):
+                z = fam.default(self.width, self.height, rng)
+                if agent.initial:
+                    x = fam.to_public(z)
+                    names = fam.get_public_names()
+                    for key, value in agent.initial.items():
+                        x[names.index(key)] = float(value)
+                    z = fam.to_internal(x)
+                if agent.initial or self._inside(fam, z):
+                    break
+            parts.append(z)
+        return np.concatenate(parts)
+
+    def _inside(self, fam: TrajectoryFamily, z: Array, samples: int = 2048) -> bool:
+        extent = 1.0 if fam.period is not None else 4.0
+        c = fam.curve(z, np.linspace(0.0, extent, samples), 0)
+        return bool(np.all((c >= 0) & (c <= [self.width, self.height])))
+
+    # -- evaluation ---------------------------------------------------------------------
+    def fly(self, z: Array) -> tuple[Motion, ...]:
+        return tuple(
+            fly(f, p, float(v), self.time_step, self.steps)
+            for f, p, v in zip(self.families, self.split(z), self.speed)
+        )
+
+    def positions(self, z: Array) -> Array:
+        """Agent positions at ``t_k = k dt``, shape ``(N, K+1, 2)``."""
+        return np.stack([m.position for m in self.fly(z)])
+
+    def evaluate(self, z: Array, gradient: bool = True) -> Evaluation:
+        motions = self.fly(z)
+        pos = np.stack([m.position for m in motions])
+        args = (self.targets, self.growth, self.reduction, self.initial_q, self.radius,
+                self.time_step)
+        if not gradient:
+            return Evaluation(cost_from_positions(pos, *args), None, motions)
+        J, G = cost_and_position_gradient(pos, *args)
+        grad = np.concatenate([m.sensitivity_pullback(G[n]) for n, m in enumerate(motions)])
+        return Evaluation(J, grad, motions)
+
+    def cost(self, z: Array) -> float:
+        return self.evaluate(z, gradient=False).cost
+
+    def cost_and_gradient(self, z: Array) -> tuple[float, Array]:
+        ev = self.evaluate(z, gradient=True)
+        return ev.cost, ev.gradient
+
+    def uncertainty(self, z: Array) -> Array:
+        """Q of every target at every step, shape ``(K+1, M)``."""
+        return uncertainty_history(self.positions(z), self.targets, self.growth, self.reduction,
+                                   self.initial_q, self.radius, self.time_step)

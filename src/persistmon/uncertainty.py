@@ -1,0 +1,202 @@
+"""Uncertainty dynamics, the cost J and its exact gradient in the agents' positions.
+
+Discrete time (MODEL.md), with ``P_{m,k}`` the joint detection at ``t_k``:
+
+* Lindley recursion with the trapezoid rule in P,
+  ``Q_{m,k+1} = max(0, Q_{m,k} + dt (A_m - B (P_{m,k} + P_{m,k+1}) / 2))`` (eq. 3.9: Q never
+  goes negative and stays at 0 while ``A_m <= B P_m``); second order in dt, and the scheme of
+  REFERENCE.md's independent values;
+* trapezoid rule ``J = dt sum_m (Q_{m,0}/2 + Q_{m,1} + ... + Q_{m,K-1} + Q_{m,K}/2)`` (eq. 3.10).
+
+The gradient is the IPA of MODEL.md computed in reverse: ``grad Q`` resets to 0 where the
+max clips (eq. 3.40-3.41), so ``dJ/dQ_{m,k} = lam_{m,k}`` obeys
+``lam_{m,k} = dt w_k + lam_{m,k+1} [not clipped at k+1]``, and ``P_{m,k}`` enters the steps
+into ``k`` and ``k+1``: ``dJ/dP_{m,k} = -B dt/2 (mu_{m,k} + mu_{m,k+1})`` with
+``mu_{m,j} = lam_{m,j} [not clipped at j]`` (0 outside ``1..K``). The loop only needs the
+(target, agent) pairs within sensing range, which the forward pass records. The result is
+``dJ/ds`` for every agent and step, which :mod:`persistmon.motion` pulls back to the
+trajectory parameters: ``grad J = sum_k dJ/ds_k . ds_k/dz`` (eq. 3.44 in discrete form).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _detect_row(pos, k, targets, radius, r2, out):
+    """Joint detection ``P_m`` of every target at step ``k`` into ``out``."""
+    n_agents = pos.shape[0]
+    for m in range(targets.shape[0]):
+        tx = targets[m, 0]
+        ty = targets[m, 1]
+        miss = 1.0
+        for n in range(n_agents):
+            dx = pos[n, k, 0] - tx
+            dy = pos[n, k, 1] - ty
+            d2 = dx * dx + dy * dy
+            if d2 < r2[n]:
+                miss *= np.sqrt(d2) / radius[n]
+        out[m] = 1.0 - miss
+
+
+@njit(cache=True)
+def _simulate(pos, targets, growth, reduction, q0, radius, dt, history):
+    """J, and Q at every step if ``history`` (else an empty array)."""
+    n_points = pos.shape[1]
+    K = n_points - 1
+    M = targets.shape[0]
+    r2 = radius * radius
+    q = q0.copy()
+    Q = np.empty((n_points if history else 0, M))
+    if history:
+        Q[0] = q
+    p_now = np.empty(M)
+    p_next = np.empty(M)
+    _detect_row(pos, 0, targets, radius, r2, p_now)
+    total = 0.5 * q.sum()
+    for k in range(K):
+        _detect_row(pos, k + 1, targets, radius, r2, p_next)
+        for m in range(M):
+            nq = q[m] + dt * (growth[m] - 0.5 * reduction * (p_now[m] + p_next[m]))
+            q[m] = nq if nq > 0.0 else 0.0
+        if history:
+            Q[k + 1] = q
+        w = 0.5 if k + 1 == K else 1.0
+        total += w * q.sum()
+        p_now, p_next = p_next, p_now
+    return dt * total, Q
+
+
+@njit(cache=True)
+def _simulate_with_gradient(pos, targets, growth, reduction, q0, radius, dt):
+    """J and dJ/ds, shape ``(N, K+1, 2)``."""
+    n_agents, n_points, _ = pos.shape
+    K = n_points - 1
+    M = targets.shape[0]
+    r2 = radius * radius
+    clipped = np.zeros((n_points, M), dtype=np.uint8)
+    cap = 1024
+    pm = np.empty(cap, dtype=np.int32)
+    pn = np.empty(cap, dtype=np.int32)
+    pg = np.empty((cap, 2))
+    start = np.zeros(n_points + 1, dtype=np.int64)
+    count = 0
+    ratio = np.empty(n_agents)
+    inside = np.zeros(n_agents, dtype=np.bool_)
+    dist = np.empty(n_agents)
+    prob = np.empty((2, M))
+    q = q0.copy()
+    total = 0.5 * q.sum()
+    # forward: detection at every step k = 0..K, recording the pairs in range and dP/ds
+    for k in range(n_points):
+        start[k] = count
+        row = prob[k % 2]
+        for m in range(M):
+            tx = targets[m, 0]
+            ty = targets[m, 1]
+            miss = 1.0
+            hits = 0
+            for n in range(n_agents):
+                dx = pos[n, k, 0] - tx
+                dy = pos[n, k, 1] - ty
+                d2 = dx * dx + dy * dy
+                if d2 < r2[n]:
+                    d = np.sqrt(d2)
+                    dist[n] = d
+                    ratio[n] = d / radius[n]
+                    miss *= ratio[n]
+                    inside[n] = True
+                    hits += 1
+                else:
+                    inside[n] = False
+            row[m] = 1.0 - miss
+            if hits > 0:
+                if count + hits > cap:
+                    cap = 2 * (count + hits)
+                    pm2 = np.empty(cap, dtype=np.int32)
+                    pn2 = np.empty(cap, dtype=np.int32)
+                    pg2 = np.empty((cap, 2))
+                    pm2[:count] = pm[:count]
+                    pn2[:count] = pn[:count]
+                    pg2[:count] = pg[:count]
+                    pm, pn, pg = pm2, pn2, pg2
+                for n in range(n_agents):
+                    if not inside[n]:
+                        continue
+                    # P = 1 - prod_i D_i/r_i  =>  dP/ds_n = -prod_{i!=n} (D_i/r_i) (s_n - w)/(r_n D_n)
+                    others = 1.0
+                    for i in range(n_agents):
+                        if i != n and inside[i]:
+                            others *= ratio[i]
+                    d = dist[n]
+                    c = -others / (radius[n] * d) if d > 0.0 else 0.0
+                    pm[count] = m
+                    pn[count] = n
+                    pg[count, 0] = c * (pos[n, k, 0] - tx)
+                    pg[count, 1] = c * (pos[n, k, 1] - ty)
+                    count += 1
+        if k == 0:
+            continue
+        prev = prob[(k - 1) % 2]
+        for m in range(M):
+            nq = q[m] + dt * (growth[m] - 0.5 * reduction * (prev[m] + row[m]))
+            if nq > 0.0:
+                q[m] = nq
+            else:
+                q[m] = 0.0
+                clipped[k, m] = 1
+        w = 0.5 if k == K else 1.0
+        total += w * q.sum()
+    start[n_points] = count
+    # reverse: lam_k = dJ/dQ_k = dt w_k + mu_{k+1};  mu_k = lam_k [not clipped at k] (mu_0 = 0)
+    grad = np.zeros((n_agents, n_points, 2))
+    mu_next = np.zeros(M)
+    mu = np.zeros(M)
+    half = 0.5 * reduction * dt
+    for k in range(K, -1, -1):
+        w = 0.5 if (k == 0 or k == K) else 1.0
+        for m in range(M):
+            lam = w * dt + mu_next[m]
+            mu[m] = 0.0 if (k == 0 or clipped[k, m]) else lam
+        for e in range(start[k], start[k + 1]):
+            m = pm[e]
+            g = -half * (mu[m] + mu_next[m])  # dJ/dP_{m,k}
+            if g != 0.0:
+                n = pn[e]
+                grad[n, k, 0] += g * pg[e, 0]
+                grad[n, k, 1] += g * pg[e, 1]
+        mu, mu_next = mu_next, mu
+    return dt * total, grad
+
+
+def _prepare(positions, targets, growth, q0, radius):
+    return (np.ascontiguousarray(positions, dtype=np.float64),
+            np.ascontiguousarray(targets, dtype=np.float64),
+            np.ascontiguousarray(growth, dtype=np.float64),
+            np.ascontiguousarray(q0, dtype=np.float64),
+            np.ascontiguousarray(radius, dtype=np.float64))
+
+
+def cost_from_positions(positions, targets, growth_rate, reduction_rate, initial, radius, time_step):
+    """J for agent ``positions`` ``(N, K+1, 2)`` at ``t_k = k dt``."""
+    args = _prepare(positions, targets, growth_rate, initial, radius)
+    J, _ = _simulate(*args[:3], float(reduction_rate), args[3], args[4], float(time_step), False)
+    return float(J)
+
+
+def uncertainty_history(positions, targets, growth_rate, reduction_rate, initial, radius, time_step):
+    """Q of every target at every step, shape ``(K+1, M)``."""
+    args = _prepare(positions, targets, growth_rate, initial, radius)
+    _, Q = _simulate(*args[:3], float(reduction_rate), args[3], args[4], float(time_step), True)
+    return Q
+
+
+def cost_and_position_gradient(positions, targets, growth_rate, reduction_rate, initial, radius,
+                               time_step):
+    """J and ``dJ/ds`` of shape ``(N, K+1, 2)``."""
+    args = _prepare(positions, targets, growth_rate, initial, radius)
+    J, G = _simulate_with_gradient(*args[:3], float(reduction_rate), args[3], args[4],
+                                   float(time_step))
+    return float(J), G
