@@ -16,7 +16,7 @@ from .api import (
     initial_parameters,
     parameter_names,
     positions,
-    uncertainty,
+    simulate_uncertainty,
 )
 from .errors import DegenerateTrajectoryError, ScenarioError
 from .problem import Problem
@@ -43,5 +43,5 @@ __all__ = [
     "load_scenario",
     "parameter_names",
     "positions",
-    "uncertainty",
+    "simulate_uncertainty",
 ]

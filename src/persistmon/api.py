@@ -50,7 +50,7 @@ def positions(scenario: Scenario, x: ArrayLike) -> NDArray[np.float64]:
     return prob.positions(prob.to_internal(np.asarray(x, dtype=float)))
 
 
-def uncertainty(scenario: Scenario, x: ArrayLike) -> NDArray[np.float64]:
+def simulate_uncertainty(scenario: Scenario, x: ArrayLike) -> NDArray[np.float64]:
     """Every target's uncertainty ``Q_m(t_k)``, shape ``(K+1, M)``."""
     prob = _problem(scenario)
     return prob.uncertainty(prob.to_internal(np.asarray(x, dtype=float)))

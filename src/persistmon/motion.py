@@ -23,6 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .errors import DegenerateTrajectoryError
 from .trajectories.base import Array, TrajectoryFamily
@@ -44,13 +45,97 @@ for _p in range(N_NODES):
 MAX_PANELS = 400_000
 
 
-def _powers(v: Array, n: int) -> Array:
-    """``v**0 .. v**(n-1)``, shape ``(len(v), n)``."""
-    out = np.empty((len(v), n))
-    out[:, 0] = 1.0
-    for p in range(1, n):
-        out[:, p] = out[:, p - 1] * v
-    return out
+@njit(cache=True)
+def _invert(cum, coef, rem, h):
+    """For each arc length ``rem[k]`` find the panel ``j`` and ``v`` in [-1, 1] with
+    ``cum[j] + F_j(v) = rem[k]``, ``F_j(v) = sum_q coef[j, q] v^q`` increasing (safeguarded
+    Newton from the previous step's root; bisection where Newton leaves the bracket).
+    Also returns ``dL/drho = (2/h) F_j'(v)`` there."""
+    n_panels = coef.shape[0]
+    deg = coef.shape[1]
+    n = rem.shape[0]
+    panel = np.empty(n, dtype=np.int64)
+    local = np.empty(n)
+    rate = np.empty(n)
+    j = 0
+    v = -1.0
+    for k in range(n):
+        r = rem[k]
+        if r < cum[j]:  # a new lap: search again from the start
+            j = 0
+            v = -1.0
+        jn = j
+        while jn < n_panels - 1 and cum[jn + 1] <= r:
+            jn += 1
+        if jn != j:
+            j = jn
+            v = -1.0
+        target = r - cum[j]
+        length = cum[j + 1] - cum[j]
+        if v == -1.0 and length > 0.0:
+            v = min(1.0, max(-1.0, 2.0 * target / length - 1.0))
+        lo = -1.0
+        hi = 1.0
+        done = False
+        for _ in range(100):
+            val = coef[j, deg - 1]
+            der = 0.0
+            for q in range(deg - 2, -1, -1):
+                der = der * v + val
+                val = val * v + coef[j, q]
+            val -= target
+            if val > 0.0:
+                hi = v
+            else:
+                lo = v
+            nv = v - val / der if der > 0.0 else 0.5 * (lo + hi)
+            if not (lo <= nv <= hi):  # also catches nan
+                nv = 0.5 * (lo + hi)
+            step = abs(nv - v)
+            v = nv
+            if step <= 1e-9:
+                if step <= 1e-15 or done:
+                    break
+                done = True  # one more Newton step: quadratic convergence to round-off
+            if hi - lo <= 4e-16:
+                break
+        der = 0.0
+        val = coef[j, deg - 1]
+        for q in range(deg - 2, -1, -1):
+            der = der * v + val
+            val = val * v + coef[j, q]
+        panel[k] = j
+        local[k] = v
+        rate[k] = 2.0 * der / h
+    return panel, local, rate
+
+
+@njit(cache=True)
+def _panel_weights(n_panels, panel, local, beta, lap, h, weights, lam_coef):
+    """W[j, i] with ``sum_k beta_k dL(rho_k)/dz = sum_{j,i} W[j, i] d||c'(node_ji)||/dz``:
+    whole panels (and periods) flown before step k, and the partial panel it is in."""
+    n_nodes = weights.shape[0]
+    deg = lam_coef.shape[0]
+    per_panel = np.zeros(n_panels)
+    laps = 0.0
+    W = np.zeros((n_panels, n_nodes))
+    for a in range(panel.shape[0]):
+        j = panel[a]
+        b = beta[a]
+        per_panel[j] += b
+        laps += b * lap[a]
+        v = local[a]
+        for i in range(n_nodes):  # Lambda_i(v) = int_0^u ell_i
+            acc = lam_coef[deg - 1, i]
+            for q in range(deg - 2, -1, -1):
+                acc = acc * v + lam_coef[q, i]
+            W[j, i] += h * b * acc
+    after = laps
+    for j in range(n_panels - 1, -1, -1):
+        for i in range(n_nodes):
+            W[j, i] += h * weights[i] * after
+        after += per_panel[j]
+    return W
 
 
 @dataclass
@@ -80,17 +165,11 @@ class Motion:
         if act.size == 0:
             return grad
         Ga = G[act]
-        grad += np.einsum("ka,kap->p", Ga, fam.jacobian(z, self.rho[act], 0))
+        grad += fam.vjp(z, self.rho[act], Ga, 0)
         # - beta_k dL(rho_k)/dz, beta_k = G_k . c'(rho_k) / L'(rho_k)
         beta = np.einsum("ka,ka->k", Ga, self.velocity[act]) / self.arc_rate[act]
-        n_panels = self.node_speed.shape[0]
-        ja = self.panel[act]
-        per_panel = np.bincount(ja, weights=beta, minlength=n_panels)
-        after = per_panel[::-1].cumsum()[::-1] - per_panel  # sum over panels after j
-        after += np.dot(beta, self.lap[act])  # whole periods flown before
-        W = self.h * WEIGHTS[None, :] * after[:, None]
-        lam = _powers(self.local[act], N_NODES + 1) @ _LAM  # (A, 8) Lambda_i(u_k)
-        np.add.at(W, ja, self.h * beta[:, None] * lam)
+        W = _panel_weights(self.node_speed.shape[0], self.panel[act], self.local[act], beta,
+                           self.lap[act], self.h, WEIGHTS, _LAM)
         used = np.flatnonzero(np.any(W != 0.0, axis=1))
         if used.size:
             last = used[-1] + 1
@@ -99,12 +178,8 @@ class Motion:
                                                          self.node_speed[:last], np.inf)[..., None])
             tang = tang.reshape(-1, 2)
             w_flat = W[:last].ravel()
-            chunk = 32768
-            for start in range(0, nodes.size, chunk):
-                sl = slice(start, start + chunk)
-                jac1 = fam.jacobian(z, nodes[sl], 1)  # (n, 2, P)
-                dfdz = np.einsum("na,nap->np", tang[sl], jac1)
-                grad -= w_flat[sl] @ dfdz
+            # d||c'||/dz = T_hat . dc'/dz at the nodes, weighted by W
+            grad -= fam.vjp(z, nodes, tang * w_flat[:, None], 1)
         return grad
 
 
@@ -157,31 +232,9 @@ def fly(family: TrajectoryFamily, z: Array, speed: float, time_step: float, step
         offset = np.zeros_like(s)
         n_panels = len(lengths)
 
-    j = np.clip(np.searchsorted(cum, rem, side="right") - 1, 0, n_panels - 1)
-    target = rem - cum[j]
-    coef = h * node_speed[j] @ _LAM.T  # (K+1, 9): int over [a_j, rho] in powers of v
-    dcoef = coef[:, 1:] * np.arange(1, N_NODES + 1)  # d/dv
-    v = np.clip(2.0 * target / np.where(lengths[j] > 0, lengths[j], 1.0) - 1.0, -1.0, 1.0)
-    lo = np.full_like(v, -1.0)
-    hi = np.full_like(v, 1.0)
-    for _ in range(60):
-        F = _powers(v, N_NODES + 1)
-        val = np.einsum("kp,kp->k", F, coef) - target
-        der = np.einsum("kp,kp->k", F[:, :N_NODES], dcoef)
-        pos = val > 0
-        hi = np.where(pos, v, hi)
-        lo = np.where(pos, lo, v)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            nv = v - val / der
-        bad = ~((nv > lo) & (nv < hi)) | ~(der > 0)
-        nv = np.where(bad, 0.5 * (lo + hi), nv)
-        step = np.abs(nv - v)
-        v = nv
-        if step.max() <= 4e-16:
-            break
+    coef = h * node_speed @ _LAM.T  # (panels, 9): int over [a_j, rho] in powers of v
+    j, v, arc_rate = _invert(cum, coef, rem, h)
     rho = offset + (j + (v + 1.0) / 2.0) * h
-    ell = _powers(v, N_NODES) @ _LAG  # Lagrange basis values (K+1, 8)
-    arc_rate = np.einsum("ki,ki->k", ell, node_speed[j])
     return Motion(
         family=family, z=z, rho=rho,
         position=family.curve(z, rho, 0), velocity=family.curve(z, rho, 1),

@@ -69,88 +69,93 @@ def _simulate(pos, targets, growth, reduction, q0, radius, dt, history):
     return dt * total, Q
 
 
+@njit(cache=True, inline="always")
+def _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count):
+    """Record ``dP_m/ds_n`` at step ``k`` for every agent ``n`` in range of target ``m``.
+
+    ``P = 1 - prod_i D_i / r_i`` over the agents in range, so
+    ``dP/ds_n = -prod_{i != n} (D_i / r_i) (s_n - w_m) / (r_n D_n)``. Kept out of the main
+    loop so that loop stays as tight as the plain cost loop. Past the buffers' capacity it
+    only counts, and the caller retries with room for all. Inlined: a call per pair costs
+    more than the work.
+    """
+    n_agents = pos.shape[0]
+    cap = pm.shape[0]
+    for n in range(n_agents):
+        dx = pos[n, k, 0] - tx
+        dy = pos[n, k, 1] - ty
+        d2 = dx * dx + dy * dy
+        if d2 >= r2[n]:
+            continue
+        if count < cap:
+            others = 1.0
+            for i in range(n_agents):
+                if i != n:
+                    ex = pos[i, k, 0] - tx
+                    ey = pos[i, k, 1] - ty
+                    e2 = ex * ex + ey * ey
+                    if e2 < r2[i]:
+                        others *= np.sqrt(e2) / radius[i]
+            d = np.sqrt(d2)
+            c = -others / (radius[n] * d) if d > 0.0 else 0.0
+            pm[count] = m
+            pn[count] = n
+            pg[count, 0] = c * dx
+            pg[count, 1] = c * dy
+        count += 1
+    return count
+
+
 @njit(cache=True)
-def _simulate_with_gradient(pos, targets, growth, reduction, q0, radius, dt):
-    """J and dJ/ds, shape ``(N, K+1, 2)``."""
+def _forward(pos, targets, growth, reduction, q0, radius, dt, pm, pn, pg):
+    """J, the clip flags, and the in-range pairs (offsets ``start`` by step)."""
     n_agents, n_points, _ = pos.shape
     K = n_points - 1
     M = targets.shape[0]
     r2 = radius * radius
     clipped = np.zeros((n_points, M), dtype=np.uint8)
-    cap = 1024
-    pm = np.empty(cap, dtype=np.int32)
-    pn = np.empty(cap, dtype=np.int32)
-    pg = np.empty((cap, 2))
     start = np.zeros(n_points + 1, dtype=np.int64)
     count = 0
-    ratio = np.empty(n_agents)
-    inside = np.zeros(n_agents, dtype=np.bool_)
-    dist = np.empty(n_agents)
-    prob = np.empty((2, M))
+    prev = np.empty(M)
     q = q0.copy()
     total = 0.5 * q.sum()
-    # forward: detection at every step k = 0..K, recording the pairs in range and dP/ds
     for k in range(n_points):
         start[k] = count
-        row = prob[k % 2]
         for m in range(M):
             tx = targets[m, 0]
             ty = targets[m, 1]
             miss = 1.0
-            hits = 0
+            hit = False
             for n in range(n_agents):
                 dx = pos[n, k, 0] - tx
                 dy = pos[n, k, 1] - ty
                 d2 = dx * dx + dy * dy
                 if d2 < r2[n]:
-                    d = np.sqrt(d2)
-                    dist[n] = d
-                    ratio[n] = d / radius[n]
-                    miss *= ratio[n]
-                    inside[n] = True
-                    hits += 1
+                    miss *= np.sqrt(d2) / radius[n]
+                    hit = True
+            if hit:
+                count = _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count)
+            p = 1.0 - miss
+            if k > 0:
+                nq = q[m] + dt * (growth[m] - 0.5 * reduction * (prev[m] + p))
+                if nq > 0.0:
+                    q[m] = nq
                 else:
-                    inside[n] = False
-            row[m] = 1.0 - miss
-            if hits > 0:
-                if count + hits > cap:
-                    cap = 2 * (count + hits)
-                    pm2 = np.empty(cap, dtype=np.int32)
-                    pn2 = np.empty(cap, dtype=np.int32)
-                    pg2 = np.empty((cap, 2))
-                    pm2[:count] = pm[:count]
-                    pn2[:count] = pn[:count]
-                    pg2[:count] = pg[:count]
-                    pm, pn, pg = pm2, pn2, pg2
-                for n in range(n_agents):
-                    if not inside[n]:
-                        continue
-                    # P = 1 - prod_i D_i/r_i  =>  dP/ds_n = -prod_{i!=n} (D_i/r_i) (s_n - w)/(r_n D_n)
-                    others = 1.0
-                    for i in range(n_agents):
-                        if i != n and inside[i]:
-                            others *= ratio[i]
-                    d = dist[n]
-                    c = -others / (radius[n] * d) if d > 0.0 else 0.0
-                    pm[count] = m
-                    pn[count] = n
-                    pg[count, 0] = c * (pos[n, k, 0] - tx)
-                    pg[count, 1] = c * (pos[n, k, 1] - ty)
-                    count += 1
-        if k == 0:
-            continue
-        prev = prob[(k - 1) % 2]
-        for m in range(M):
-            nq = q[m] + dt * (growth[m] - 0.5 * reduction * (prev[m] + row[m]))
-            if nq > 0.0:
-                q[m] = nq
-            else:
-                q[m] = 0.0
-                clipped[k, m] = 1
-        w = 0.5 if k == K else 1.0
-        total += w * q.sum()
+                    q[m] = 0.0
+                    clipped[k, m] = 1
+            prev[m] = p
+        if k > 0:
+            total += (0.5 if k == K else 1.0) * q.sum()
     start[n_points] = count
-    # reverse: lam_k = dJ/dQ_k = dt w_k + mu_{k+1};  mu_k = lam_k [not clipped at k] (mu_0 = 0)
+    return dt * total, count, clipped, start
+
+
+@njit(cache=True)
+def _reverse(n_agents, n_points, reduction, dt, clipped, start, pm, pn, pg):
+    """dJ/ds from the forward pass' records: lam_k = dJ/dQ_k = dt w_k + mu_{k+1},
+    mu_k = lam_k [not clipped at k] (mu_0 = 0), dJ/dP_{m,k} = -B dt/2 (mu_k + mu_{k+1})."""
+    K = n_points - 1
+    M = clipped.shape[1]
     grad = np.zeros((n_agents, n_points, 2))
     mu_next = np.zeros(M)
     mu = np.zeros(M)
@@ -162,13 +167,17 @@ def _simulate_with_gradient(pos, targets, growth, reduction, q0, radius, dt):
             mu[m] = 0.0 if (k == 0 or clipped[k, m]) else lam
         for e in range(start[k], start[k + 1]):
             m = pm[e]
-            g = -half * (mu[m] + mu_next[m])  # dJ/dP_{m,k}
+            g = -half * (mu[m] + mu_next[m])
             if g != 0.0:
                 n = pn[e]
                 grad[n, k, 0] += g * pg[e, 0]
                 grad[n, k, 1] += g * pg[e, 1]
         mu, mu_next = mu_next, mu
-    return dt * total, grad
+    return grad
+
+
+#: pair-buffer sizes seen before, by (agents, steps, targets): spares a retry next call
+_capacity_hint: dict[tuple[int, int, int], int] = {}
 
 
 def _prepare(positions, targets, growth, q0, radius):
@@ -196,7 +205,20 @@ def uncertainty_history(positions, targets, growth_rate, reduction_rate, initial
 def cost_and_position_gradient(positions, targets, growth_rate, reduction_rate, initial, radius,
                                time_step):
     """J and ``dJ/ds`` of shape ``(N, K+1, 2)``."""
-    args = _prepare(positions, targets, growth_rate, initial, radius)
-    J, G = _simulate_with_gradient(*args[:3], float(reduction_rate), args[3], args[4],
-                                   float(time_step))
+    pos, tgt, growth, q0, rad = _prepare(positions, targets, growth_rate, initial, radius)
+    n_agents, n_points, _ = pos.shape
+    key = (n_agents, n_points, tgt.shape[0])
+    cap = max(2 * n_agents * n_points, _capacity_hint.get(key, 0))
+    while True:
+        pm = np.empty(cap, dtype=np.int32)
+        pn = np.empty(cap, dtype=np.int32)
+        pg = np.empty((cap, 2))
+        J, count, clipped, start = _forward(pos, tgt, growth, float(reduction_rate), q0, rad,
+                                            float(time_step), pm, pn, pg)
+        if count <= cap:
+            break
+        cap = int(count * 1.25)
+    _capacity_hint[key] = max(_capacity_hint.get(key, 0), int(count * 1.25))
+    G = _reverse(n_agents, n_points, float(reduction_rate), float(time_step), clipped, start,
+                 pm, pn, pg)
     return float(J), G

@@ -77,6 +77,19 @@ class TrajectoryFamily(ABC):
     def jacobian(self, z: Array, rho: Array, d: int = 0) -> Array:
         """``d/dz`` of the ``d``-th ``rho``-derivative (``d`` in 0, 1), shape ``(len(rho), 2, P)``."""
 
+    def vjp(self, z: Array, rho: Array, cotangent: Array, d: int = 0) -> Array:
+        """``sum_k cotangent[k] . d c^(d)(rho_k) / dz``, shape ``(P,)``.
+
+        The default contracts :meth:`jacobian` in chunks; families override it where a
+        direct formula is cheaper (it is the inner product of the gradient).
+        """
+        rho = np.asarray(rho, dtype=float).ravel()
+        cot = np.asarray(cotangent, dtype=float).reshape(-1, 2)
+        out = np.zeros(self.size)
+        for s in range(0, rho.size, 16384):
+            out += np.einsum("na,nap->p", cot[s : s + 16384], self.jacobian(z, rho[s : s + 16384], d))
+        return out
+
     # -- bounds and starts --------------------------------------------------------------
     @abstractmethod
     def bounds(self, width: float, height: float) -> tuple[Array, Array]:

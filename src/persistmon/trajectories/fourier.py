@@ -16,10 +16,82 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from .base import Array, TrajectoryFamily, _check_known, _require_int
 
 TWO_PI = 2.0 * np.pi
+
+
+@njit(cache=True)
+def _eval(x0, y0, xs, xc, ys, yc, fx, rho, d):
+    """The d-th rho-derivative at every rho; harmonics by the angle-addition recurrence."""
+    G = xs.shape[0]
+    out = np.empty((rho.shape[0], 2))
+    for k in range(rho.shape[0]):
+        ax = 2.0 * np.pi * fx * rho[k]
+        ay = 2.0 * np.pi * rho[k]
+        s1x, c1x, s1y, c1y = np.sin(ax), np.cos(ax), np.sin(ay), np.cos(ay)
+        sx, cx, sy, cy = s1x, c1x, s1y, c1y
+        vx = x0 if d == 0 else 0.0
+        vy = y0 if d == 0 else 0.0
+        for g in range(G):
+            wx = 2.0 * np.pi * (g + 1) * fx
+            wy = 2.0 * np.pi * (g + 1)
+            if d == 0:
+                vx += xs[g] * sx + xc[g] * cx
+                vy += ys[g] * sy + yc[g] * cy
+            elif d == 1:
+                vx += wx * (xs[g] * cx - xc[g] * sx)
+                vy += wy * (ys[g] * cy - yc[g] * sy)
+            else:
+                vx -= wx * wx * (xs[g] * sx + xc[g] * cx)
+                vy -= wy * wy * (ys[g] * sy + yc[g] * cy)
+            sx, cx = sx * c1x + cx * s1x, cx * c1x - sx * s1x
+            sy, cy = sy * c1y + cy * s1y, cy * c1y - sy * s1y
+        out[k, 0] = vx
+        out[k, 1] = vy
+    return out
+
+
+@njit(cache=True)
+def _vjp(xs, xc, ys, yc, fx, rho, cot, d):
+    """sum_k cot_k . d c^(d)(rho_k)/dz in the internal layout."""
+    G = xs.shape[0]
+    out = np.zeros(2 + 4 * G + 1)
+    for k in range(rho.shape[0]):
+        gx = cot[k, 0]
+        gy = cot[k, 1]
+        if gx == 0.0 and gy == 0.0:
+            continue
+        ax = 2.0 * np.pi * fx * rho[k]
+        ay = 2.0 * np.pi * rho[k]
+        s1x, c1x, s1y, c1y = np.sin(ax), np.cos(ax), np.sin(ay), np.cos(ay)
+        sx, cx, sy, cy = s1x, c1x, s1y, c1y
+        dfx = 0.0
+        if d == 0:
+            out[0] += gx
+            out[1] += gy
+        for g in range(G):
+            tg = 2.0 * np.pi * (g + 1)  # d(w_g)/d(fx); w_g = tg fx
+            wx = tg * fx
+            if d == 0:
+                out[2 + g] += gx * sx
+                out[2 + G + g] += gx * cx
+                out[2 + 2 * G + g] += gy * sy
+                out[2 + 3 * G + g] += gy * cy
+                dfx += tg * rho[k] * (xs[g] * cx - xc[g] * sx)
+            else:
+                out[2 + g] += gx * wx * cx
+                out[2 + G + g] -= gx * wx * sx
+                out[2 + 2 * G + g] += gy * tg * cy
+                out[2 + 3 * G + g] -= gy * tg * sy
+                dfx += (tg * (xs[g] * cx - xc[g] * sx)
+                        - wx * tg * rho[k] * (xs[g] * sx + xc[g] * cx))
+            sx, cx = sx * c1x + cx * s1x, cx * c1x - sx * s1x
+            sy, cy = sy * c1y + cy * s1y, cy * c1y - sy * s1y
+        out[-1] += gx * dfx
+    return out
 
 
 class FourierFamily(TrajectoryFamily):
@@ -51,10 +123,9 @@ class FourierFamily(TrajectoryFamily):
             + tuple(f"phy_{i}" for i in g)
             + ("fx",)
         )
-        # ||c'|| carries frequencies up to about 2 G max(fx, 1) per unit of rho, and sharp
-        # turns (||c'|| dipping near 0) need more: 64 panels per highest harmonic keeps the
-        # 8-point panel rule's arc length accurate to ~1e-7 even at a 10:1 speed dip.
-        self.panels_per_unit = int(64 * G * max(1.0, self.fx_bounds[1]))
+        # ||c'|| carries frequencies up to about 2 G max(fx, 1) per unit of rho: 16 panels
+        # (128 nodes) per highest harmonic resolve it, and sharp turns where ||c'|| dips.
+        self.panels_per_unit = int(16 * G * max(1.0, self.fx_bounds[1]))
         self._g = np.arange(1, G + 1, dtype=float)
 
     @classmethod
@@ -74,26 +145,14 @@ class FourierFamily(TrajectoryFamily):
                 z[2 + 3 * G : 2 + 4 * G], z[2 + 4 * G])
 
     def curve(self, z: Array, rho: Array, d: int = 0) -> Array:
+        if d not in (0, 1, 2):
+            raise ValueError("d must be 0, 1 or 2")
         x0, y0, xs, xc, ys, yc, fx = self._split(z)
         rho = np.asarray(rho, dtype=float)
-        wx = TWO_PI * self._g * fx  # (G,)
-        wy = TWO_PI * self._g
-        tx = np.multiply.outer(rho, wx)  # (R, G)
-        ty = np.multiply.outer(rho, wy)
-        sx, cx, sy, cy = np.sin(tx), np.cos(tx), np.sin(ty), np.cos(ty)
-        out = np.empty(rho.shape + (2,))
-        if d == 0:
-            out[..., 0] = x0 + sx @ xs + cx @ xc
-            out[..., 1] = y0 + sy @ ys + cy @ yc
-        elif d == 1:
-            out[..., 0] = cx @ (wx * xs) - sx @ (wx * xc)
-            out[..., 1] = cy @ (wy * ys) - sy @ (wy * yc)
-        elif d == 2:
-            out[..., 0] = -(sx @ (wx**2 * xs) + cx @ (wx**2 * xc))
-            out[..., 1] = -(sy @ (wy**2 * ys) + cy @ (wy**2 * yc))
-        else:
-            raise ValueError("d must be 0, 1 or 2")
-        return out
+        out = _eval(float(x0), float(y0), np.ascontiguousarray(xs), np.ascontiguousarray(xc),
+                    np.ascontiguousarray(ys), np.ascontiguousarray(yc), float(fx),
+                    np.ascontiguousarray(rho.ravel()), d)
+        return out.reshape(rho.shape + (2,))
 
     def jacobian(self, z: Array, rho: Array, d: int = 0) -> Array:
         G = self.order
@@ -128,6 +187,15 @@ class FourierFamily(TrajectoryFamily):
         else:
             raise ValueError("d must be 0 or 1")
         return jac
+
+    def vjp(self, z: Array, rho: Array, cotangent: Array, d: int = 0) -> Array:
+        if d not in (0, 1):
+            raise ValueError("d must be 0 or 1")
+        _, _, xs, xc, ys, yc, fx = self._split(z)
+        rho = np.ascontiguousarray(np.asarray(rho, dtype=float).ravel())
+        cot = np.ascontiguousarray(np.asarray(cotangent, dtype=float).reshape(-1, 2))
+        return _vjp(np.ascontiguousarray(xs), np.ascontiguousarray(xc), np.ascontiguousarray(ys),
+                    np.ascontiguousarray(yc), float(fx), rho, cot, d)
 
     def bounds(self, width: float, height: float) -> tuple[Array, Array]:
         G = self.order

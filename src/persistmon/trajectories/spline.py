@@ -90,6 +90,16 @@ class SplineFamily(TrajectoryFamily):
         jac[:, 1, 1::2] = w
         return jac.reshape(np.shape(rho) + (2, 2 * self.K))
 
+    def vjp(self, z: Array, rho: Array, cotangent: Array, d: int = 0) -> Array:
+        if d not in (0, 1):
+            raise ValueError("d must be 0 or 1")
+        rho = np.asarray(rho, dtype=float).ravel()
+        cot = np.asarray(cotangent, dtype=float).reshape(-1, 2)
+        out = np.zeros((self.K, 2))
+        for s in range(0, rho.size, 16384):
+            out += self.weights(rho[s : s + 16384], d).T @ cot[s : s + 16384]
+        return out.ravel()
+
     def bounds(self, width: float, height: float) -> tuple[Array, Array]:
         lo = np.zeros(2 * self.K)
         hi = np.tile([width, height], self.K)
