@@ -1,0 +1,228 @@
+"""Trajectory families: derivatives in rho and z against finite differences, coordinates,
+defaults inside the mission, bounds, periodicity and option checking."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from persistmon.trajectories import (
+    FAMILIES,
+    EllipseFamily,
+    FourierFamily,
+    LissajousFamily,
+    SplineFamily,
+    make_family,
+)
+
+WIDTH, HEIGHT = 6.0, 6.0
+
+CASES = {
+    "fourier-1": lambda: FourierFamily(order=1),
+    "fourier-3": lambda: FourierFamily(order=3),
+    "lissajous-1-2": lambda: LissajousFamily(frequencies=(1, 2)),
+    "lissajous-3-2": lambda: LissajousFamily(frequencies=(3, 2)),
+    "ellipse": lambda: EllipseFamily(),
+    "spline-5": lambda: SplineFamily(control_points=5),
+    "spline-12": lambda: SplineFamily(control_points=12),
+}
+
+
+def test_cases_cover_every_family():
+    assert {make().kind for make in CASES.values()} == set(FAMILIES)
+
+
+@pytest.fixture(scope="module", params=list(CASES), ids=list(CASES))
+def family(request):
+    return CASES[request.param]()
+
+
+def params(fam, seed=0):
+    """A generic internal z: the seeded default, nudged off any special values (fx = 1, ...)."""
+    rng = np.random.default_rng(seed)
+    z = fam.default(WIDTH, HEIGHT, rng)
+    z = z + 0.05 * rng.normal(size=z.size)
+    if isinstance(fam, FourierFamily):
+        z[-1] = 1.37  # an irrational-looking fx, so its derivative is exercised
+    return z
+
+
+def extent(fam):
+    return 1.0 if fam.period is not None else 4.0
+
+
+def rhos(fam, n=57, seed=1):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(0.0, extent(fam), n)
+
+
+def scale(a):
+    return max(1.0, float(np.max(np.abs(a))))
+
+
+# -- derivatives --------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("d", [0, 1])
+def test_jacobian_matches_central_differences(family, d):
+    z = params(family)
+    rho = rhos(family)
+    jac = family.jacobian(z, rho, d)
+    assert jac.shape == (rho.size, 2, family.size)
+    h = 1e-6
+    fd = np.empty_like(jac)
+    for p in range(family.size):
+        e = np.zeros(family.size)
+        e[p] = h
+        fd[..., p] = (family.curve(z + e, rho, d) - family.curve(z - e, rho, d)) / (2 * h)
+    np.testing.assert_allclose(jac, fd, rtol=0, atol=1e-7 * scale(jac))
+
+
+@pytest.mark.parametrize("d", [1, 2])
+def test_rho_derivatives_match_central_differences(family, d):
+    z = params(family)
+    rho = rhos(family)
+    h = 1e-6
+    fd = (family.curve(z, rho + h, d - 1) - family.curve(z, rho - h, d - 1)) / (2 * h)
+    exact = family.curve(z, rho, d)
+    assert exact.shape == (rho.size, 2)
+    np.testing.assert_allclose(exact, fd, rtol=0, atol=1e-6 * scale(exact))
+
+
+@pytest.mark.parametrize("d", [0, 1])
+def test_vjp_is_the_jacobian_contracted(family, d):
+    z = params(family)
+    rho = rhos(family, 200)
+    cot = np.random.default_rng(2).normal(size=(rho.size, 2))
+    cot[::7] = 0.0  # zero rows are skipped by some implementations
+    expected = np.einsum("na,nap->p", cot, family.jacobian(z, rho, d))
+    got = family.vjp(z, rho, cot, d)
+    assert got.shape == (family.size,)
+    np.testing.assert_allclose(got, expected, rtol=1e-10, atol=1e-10 * scale(expected))
+
+
+# -- coordinates -------------------------------------------------------------------------------
+
+def test_public_internal_round_trip(family):
+    z = params(family)
+    x = family.to_public(z)
+    assert x.shape == z.shape
+    assert len(family.get_public_names()) == x.size == family.size
+    np.testing.assert_allclose(family.to_internal(x), z, rtol=1e-12, atol=1e-12)
+    # and from the public side, with phases in (-pi, pi) and positive amplitudes
+    np.testing.assert_allclose(family.to_public(family.to_internal(x)), x, rtol=1e-12,
+                               atol=1e-12)
+
+
+def test_public_and_internal_give_the_same_curve(family):
+    """The public parameters describe the same curve (checked on the thesis form for Fourier)."""
+    z = params(family)
+    x = family.to_public(z)
+    rho = rhos(family)
+    if isinstance(family, FourierFamily):
+        G = family.order
+        g = np.arange(1, G + 1)
+        ax, ay = x[2:2 + G], x[2 + G:2 + 2 * G]
+        phx, phy = x[2 + 2 * G:2 + 3 * G], x[2 + 3 * G:2 + 4 * G]
+        fx = x[-1]
+        cx = x[0] + np.sin(2 * np.pi * np.outer(rho, g) * fx + phx) @ ax
+        cy = x[1] + np.sin(2 * np.pi * np.outer(rho, g) + phy) @ ay
+        np.testing.assert_allclose(family.curve(z, rho), np.column_stack([cx, cy]), atol=1e-12)
+    else:
+        np.testing.assert_array_equal(x, z)
+
+
+def test_internal_jacobian_matches_central_differences(family):
+    x = family.to_public(params(family))
+    jac = family.internal_jacobian(x)
+    assert jac.shape == (family.size, family.size)
+    h = 1e-6
+    fd = np.empty_like(jac)
+    for p in range(family.size):
+        e = np.zeros(family.size)
+        e[p] = h
+        fd[:, p] = (family.to_internal(x + e) - family.to_internal(x - e)) / (2 * h)
+    np.testing.assert_allclose(jac, fd, rtol=0, atol=1e-8 * scale(jac))
+
+
+# -- defaults, bounds, periodicity --------------------------------------------------------------
+
+SEEDS = range(20)
+
+
+def test_default_is_inside_the_mission(family):
+    rho = np.linspace(0.0, extent(family), 4001)
+    for seed in SEEDS:
+        z = family.default(WIDTH, HEIGHT, np.random.default_rng(seed))
+        assert z.shape == (family.size,)
+        c = family.curve(z, rho)
+        assert np.all(c >= 0.0), (seed, c.min(axis=0))
+        assert np.all(c <= [WIDTH, HEIGHT]), (seed, c.max(axis=0))
+
+
+def test_default_in_another_mission_shape(family):
+    width, height = 10.0, 3.0
+    rho = np.linspace(0.0, extent(family), 4001)
+    for seed in range(5):
+        c = family.curve(family.default(width, height, np.random.default_rng(seed)), rho)
+        assert np.all(c >= 0.0) and np.all(c <= [width, height]), seed
+
+
+def test_default_is_seeded(family):
+    a = family.default(WIDTH, HEIGHT, np.random.default_rng(7))
+    b = family.default(WIDTH, HEIGHT, np.random.default_rng(7))
+    c = family.default(WIDTH, HEIGHT, np.random.default_rng(8))
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_bounds_contain_the_default(family):
+    lo, hi = family.bounds(WIDTH, HEIGHT)
+    assert lo.shape == hi.shape == (family.size,)
+    assert np.all(lo < hi)
+    for seed in SEEDS:
+        z = family.default(WIDTH, HEIGHT, np.random.default_rng(seed))
+        assert np.all((lo <= z) & (z <= hi)), seed
+
+
+def test_periodic_families_repeat(family):
+    z = params(family)
+    period = family.period
+    if period is None:  # Fourier: periodic with period 1 when fx = 1 (the thesis' start)
+        assert isinstance(family, FourierFamily)
+        z[-1] = 1.0
+        period = 1.0
+    rho = rhos(family)
+    for d in (0, 1, 2):
+        a = family.curve(z, rho, d)
+        b = family.curve(z, rho + period, d)
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-9 * scale(a))
+
+
+def test_names_are_unique_and_sized(family):
+    assert len(family.names) == family.size == len(set(family.names))
+    assert len(set(family.get_public_names())) == family.size
+
+
+# -- options ------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("kind", list(FAMILIES))
+def test_unknown_option_is_a_value_error(kind):
+    with pytest.raises(ValueError, match="^colour is not an option"):
+        FAMILIES[kind].from_options({"colour": "red"})
+    with pytest.raises(ValueError):
+        make_family(kind, {"colour": "red"})
+
+
+def test_known_options():
+    assert make_family("fourier", {"order": 3}).size == 2 + 4 * 3 + 1
+    assert make_family("spline", {"control_points": 5}).size == 10
+    assert make_family("lissajous", {"frequencies": [3, 2]}).frequencies == (3, 2)
+    assert make_family("ellipse").size == 6
+    with pytest.raises(ValueError, match="^order must be an integer >= 1"):
+        FourierFamily.from_options({"order": 0})
+    with pytest.raises(ValueError, match="^control_points must be an integer >= 3"):
+        SplineFamily.from_options({"control_points": 2})
+    with pytest.raises(ValueError, match="^frequencies must be two integers"):
+        LissajousFamily.from_options({"frequencies": [1, 0]})
+    with pytest.raises(ValueError, match="unknown trajectory"):
+        make_family("circle")
