@@ -139,8 +139,11 @@ class Problem:
         if not gradient:
             return Evaluation(cost_from_positions(pos, *args), None, motions)
         J, G = cost_and_position_gradient(pos, *args)
-        grad = np.concatenate([m.sensitivity_pullback(G[n]) for n, m in enumerate(motions)])
-        return Evaluation(J, grad, motions)
+        return Evaluation(J, self.pullback(motions, G), motions)
+
+    def pullback(self, motions: tuple[Motion, ...], G: Array) -> Array:
+        """The gradient in ``z`` of a cost whose gradient in the positions is ``G``."""
+        return np.concatenate([m.sensitivity_pullback(G[n]) for n, m in enumerate(motions)])
 
     def cost(self, z: Array) -> float:
         return self.evaluate(z, gradient=False).cost

@@ -61,6 +61,16 @@ class Agent:
     options: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
     initial: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
 
+    def __reduce__(self):
+        # MappingProxyType does not pickle; worker processes need scenarios
+        return (_make_agent, (self.sensing_radius, self.speed, self.trajectory,
+                              dict(self.options), dict(self.initial)))
+
+
+def _make_agent(sensing_radius, speed, trajectory, options, initial) -> Agent:
+    return Agent(sensing_radius, speed, trajectory, MappingProxyType(options),
+                 MappingProxyType(initial))
+
 
 @dataclass(frozen=True)
 class Obstacle:

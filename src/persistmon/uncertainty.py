@@ -151,9 +151,10 @@ def _forward(pos, targets, growth, reduction, q0, radius, dt, pm, pn, pg):
 
 
 @njit(cache=True)
-def _reverse(n_agents, n_points, reduction, dt, clipped, start, pm, pn, pg):
-    """dJ/ds from the forward pass' records: lam_k = dJ/dQ_k = dt w_k + mu_{k+1},
-    mu_k = lam_k [not clipped at k] (mu_0 = 0), dJ/dP_{m,k} = -B dt/2 (mu_k + mu_{k+1})."""
+def _reverse(n_agents, n_points, reduction, dt, clipped, start, pm, pn, pg, weights):
+    """d(sum_m weights_m J_m)/ds from the forward pass' records: lam_k = dJ/dQ_k =
+    dt w_k weights_m + mu_{k+1}, mu_k = lam_k [not clipped at k] (mu_0 = 0),
+    dJ/dP_{m,k} = -B dt/2 (mu_k + mu_{k+1})."""
     K = n_points - 1
     M = clipped.shape[1]
     grad = np.zeros((n_agents, n_points, 2))
@@ -163,7 +164,7 @@ def _reverse(n_agents, n_points, reduction, dt, clipped, start, pm, pn, pg):
     for k in range(K, -1, -1):
         w = 0.5 if (k == 0 or k == K) else 1.0
         for m in range(M):
-            lam = w * dt + mu_next[m]
+            lam = w * dt * weights[m] + mu_next[m]
             mu[m] = 0.0 if (k == 0 or clipped[k, m]) else lam
         for e in range(start[k], start[k + 1]):
             m = pm[e]
@@ -202,10 +203,7 @@ def uncertainty_history(positions, targets, growth_rate, reduction_rate, initial
     return Q
 
 
-def cost_and_position_gradient(positions, targets, growth_rate, reduction_rate, initial, radius,
-                               time_step):
-    """J and ``dJ/ds`` of shape ``(N, K+1, 2)``."""
-    pos, tgt, growth, q0, rad = _prepare(positions, targets, growth_rate, initial, radius)
+def _forward_records(pos, tgt, growth, reduction, q0, rad, dt):
     n_agents, n_points, _ = pos.shape
     key = (n_agents, n_points, tgt.shape[0])
     cap = max(2 * n_agents * n_points, _capacity_hint.get(key, 0))
@@ -213,12 +211,34 @@ def cost_and_position_gradient(positions, targets, growth_rate, reduction_rate, 
         pm = np.empty(cap, dtype=np.int32)
         pn = np.empty(cap, dtype=np.int32)
         pg = np.empty((cap, 2))
-        J, count, clipped, start = _forward(pos, tgt, growth, float(reduction_rate), q0, rad,
-                                            float(time_step), pm, pn, pg)
+        J, count, clipped, start = _forward(pos, tgt, growth, reduction, q0, rad, dt, pm, pn, pg)
         if count <= cap:
             break
         cap = int(count * 1.25)
     _capacity_hint[key] = max(_capacity_hint.get(key, 0), int(count * 1.25))
-    G = _reverse(n_agents, n_points, float(reduction_rate), float(time_step), clipped, start,
-                 pm, pn, pg)
+    return J, (clipped, start, pm, pn, pg)
+
+
+def cost_and_position_gradient(positions, targets, growth_rate, reduction_rate, initial, radius,
+                               time_step):
+    """J and ``dJ/ds`` of shape ``(N, K+1, 2)``."""
+    pos, tgt, growth, q0, rad = _prepare(positions, targets, growth_rate, initial, radius)
+    J, rec = _forward_records(pos, tgt, growth, float(reduction_rate), q0, rad, float(time_step))
+    G = _reverse(pos.shape[0], pos.shape[1], float(reduction_rate), float(time_step), *rec,
+                 np.ones(tgt.shape[0]))
     return float(J), G
+
+
+def per_target_position_gradients(positions, targets, growth_rate, reduction_rate, initial,
+                                  radius, time_step):
+    """``dJ_m/ds`` for every target m (``J_m = int Q_m dt``): a list of ``(N, K+1, 2)``
+    arrays, one forward pass and one reverse pass per target (thesis eq. 3.57, sec. 5.2)."""
+    pos, tgt, growth, q0, rad = _prepare(positions, targets, growth_rate, initial, radius)
+    _, rec = _forward_records(pos, tgt, growth, float(reduction_rate), q0, rad, float(time_step))
+    out = []
+    for m in range(tgt.shape[0]):
+        onehot = np.zeros(tgt.shape[0])
+        onehot[m] = 1.0
+        out.append(_reverse(pos.shape[0], pos.shape[1], float(reduction_rate), float(time_step),
+                            *rec, onehot))
+    return out

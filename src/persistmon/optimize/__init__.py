@@ -1,0 +1,188 @@
+"""Optimizers, registered by name, and :func:`optimize`, the main entry point.
+
+Every registered method is a local search ``f(context, z0) -> LocalResult``; :func:`optimize`
+runs it from one or several starts (in parallel over any ``concurrent.futures.Executor``) and
+keeps the best. ``"default"`` is the method that needs no tuning: starts from target tours
+and seeded random starts, each descended by L-BFGS-B with a sensing-radius continuation.
+``"stochastic-comparison"`` is the thesis' chapter 4 global search.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from concurrent.futures import Executor, ProcessPoolExecutor
+from typing import Any
+
+import numpy as np
+
+from ..costs import inside_mission
+from ..problem import Problem
+from ..results import Result
+from ..scenario import Scenario
+from . import continuation, descent, lbfgs  # noqa: F401  (register the methods)
+from .base import DESCRIPTIONS, OPTIMIZERS, Context, LocalResult, Progress, register
+from .stochastic import stochastic_comparison
+
+#: methods that :func:`optimize` accepts besides the local ones
+GLOBAL_METHODS = {
+    "default": "multi-start from target tours and random starts, L-BFGS-B with a "
+               "sensing-radius continuation (no step size, no hand-picked start)",
+    "stochastic-comparison": "thesis chapter 4: local descents from two seeded sample sets, "
+                             "incumbent replaced with probability P[J(candidate) < J(incumbent)]",
+}
+
+#: (local method, starts, iterations, tour starts) when the user gives none
+_DEFAULTS = {
+    "default": ("continuation", 8, 150, True),
+    "stochastic-comparison": ("lbfgsb", 8, 60, False),
+}
+
+
+def method_names() -> list[str]:
+    """Every name :func:`optimize` accepts."""
+    return list(GLOBAL_METHODS) + list(OPTIMIZERS)
+
+
+def describe(name: str) -> str:
+    return GLOBAL_METHODS.get(name) or DESCRIPTIONS[name]
+
+
+def _start_seeds(seed: int, count: int) -> list[int]:
+    ss = np.random.SeedSequence(seed)
+    return [int(s.generate_state(1)[0]) for s in ss.spawn(count)]
+
+
+def make_starts(problem: Problem, count: int, seed: int = 0, tours: bool = True
+                ) -> list[tuple[str, np.ndarray]]:
+    """``count`` labelled starting points (internal coordinates): the scenario's own
+    ``initial`` values if it gives them, tours through the targets (``tours``), then seeded
+    random starts. The first start for ``count == 1`` is ``problem.initial(seed)``."""
+    out: list[tuple[str, np.ndarray]] = []
+    if count <= 1 and not tours:
+        return [(f"initial (seed {seed})", problem.initial(seed))]
+    if all(a.initial for a in problem.scenario.agents):
+        out.append(("scenario initial", problem.initial(seed)))
+    if tours:
+        from ..starts import tour_starts
+
+        out.extend(tour_starts(problem, seed=seed))
+    seeds = _start_seeds(seed, max(count, 1))
+    i = 0
+    while len(out) < count:
+        out.append((f"random (seed {seeds[i]})", problem.initial(seeds[i])))
+        i += 1
+    return out[:max(count, 1)]
+
+
+def _run_local(scenario: Scenario, method: str, z0: np.ndarray, iterations: int, seed: int,
+               options: dict[str, Any], index: int, label: str,
+               callback: Callable[[Progress], None] | None = None) -> LocalResult:
+    """One local search; a top-level function so worker processes can run it."""
+    problem = Problem(scenario)
+    ctx = Context(problem, iterations=iterations, seed=seed, callback=callback,
+                  options=options, start=index)
+    res = OPTIMIZERS[method](ctx, np.asarray(z0, dtype=float))
+    res.label = label
+    return res
+
+
+def _map_local(scenario, method, starts, iterations, seeds, options, workers, executor,
+               callback) -> list[LocalResult]:
+    """Run every start; in order, whatever executes them, so the result never depends on
+    the number of workers."""
+    jobs = [(scenario, method, z0, iterations, s, options, i, label)
+            for i, ((label, z0), s) in enumerate(zip(starts, seeds))]
+    if executor is None and workers <= 1:
+        return [_run_local(*job, callback=callback) for job in jobs]
+    own = executor is None
+    pool: Executor = ProcessPoolExecutor(max_workers=workers) if own else executor
+    try:
+        futures = [pool.submit(_run_local, *job) for job in jobs]
+        results = []
+        for i, fut in enumerate(futures):
+            res = fut.result()
+            results.append(res)
+            if callback is not None and res.history:
+                h = res.history[-1]
+                callback(Progress(i, h["iteration"], res.cost, h["gradient_norm"], h["step"],
+                                  "done"))
+        return results
+    finally:
+        if own:
+            pool.shutdown()
+
+
+def optimize(scenario: Scenario, method: str = "default", *, iterations: int | None = None,
+             starts: int | None = None, seed: int = 0, workers: int = 1,
+             executor: Executor | None = None, callback: Callable[[Progress], None] | None = None,
+             options: dict[str, Any] | None = None) -> Result:
+    """Optimize the scenario's trajectories.
+
+    Args:
+        method: a name from :func:`method_names` (``"default"`` needs no tuning).
+        iterations: iterations per local search (method-dependent default).
+        starts: number of starting points (default: 8 for ``default``, else 1).
+        seed: every random choice derives from it; same seed, same result.
+        workers: worker processes for the starts (ignored when ``executor`` is given).
+        executor: any ``concurrent.futures.Executor`` (e.g. ``dask.distributed``'s
+            ``Client.get_executor()``) to run the starts on.
+        callback: called with a :class:`Progress` after every iteration (in-process runs)
+            or every finished start (parallel runs).
+        options: method options (``eta``, ``epsilon``, ``stages``, ``repeats``, ``noise``...).
+    """
+    if method not in method_names():
+        raise ValueError(f"unknown method {method!r}; choose one of: {', '.join(method_names())}")
+    t0 = time.perf_counter()
+    options = dict(options or {})
+    problem = Problem(scenario)
+    local, n_starts, n_iter, tours = _DEFAULTS.get(method, (method, 1, 100, False))
+    n_starts = int(starts) if starts is not None else n_starts
+    n_iter = int(iterations) if iterations is not None else n_iter
+    if n_starts < 1:
+        raise ValueError(f"starts must be >= 1 (got {n_starts})")
+    if n_iter < 0:
+        raise ValueError(f"iterations must be >= 0 (got {n_iter})")
+    log: list[dict[str, Any]] = []
+    if method == "stochastic-comparison":
+        # sample set psi_y gives the incumbent, psi_z the candidates (thesis chapter 4)
+        start_list = make_starts(problem, n_starts + 1, seed, tours=False)
+        seeds = _start_seeds(seed + 1, len(start_list))
+        runs = _map_local(scenario, local, start_list, n_iter, seeds, options, workers, executor,
+                          callback)
+        rng = np.random.default_rng(seed)
+        best, log = stochastic_comparison(problem, runs[0], runs[1:], rng,
+                                          repeats=int(options.get("repeats", 0)),
+                                          noise=float(options.get("noise", 0.0)))
+    else:
+        start_list = make_starts(problem, n_starts, seed, tours=tours)
+        seeds = _start_seeds(seed + 1, len(start_list))
+        runs = _map_local(scenario, local, start_list, n_iter, seeds, options, workers, executor,
+                          callback)
+        feasible = [r for r in runs if r.feasible] or runs
+        best = min(feasible, key=lambda r: r.cost)  # min keeps the first of equals
+    index = runs.index(best)
+    z0 = start_list[index][1]
+    positions = problem.positions(best.z)
+    ok, worst = inside_mission(problem, positions)
+    feasibility = {"inside_mission": ok, "max_outside": worst,
+                   "min_obstacle_clearance": None, "feasible": ok}
+    return Result(
+        scenario=scenario, method=method, seed=seed, cost=problem.cost(best.z),
+        initial_cost=problem.cost(z0),
+        parameters=problem.to_public(best.z), parameter_names=problem.public_names,
+        initial_parameters=problem.to_public(z0), history=best.history, positions=positions,
+        time_step=problem.time_step, feasibility=feasibility,
+        seconds=time.perf_counter() - t0, evaluations=sum(r.evaluations for r in runs),
+        snapshots=[(i, problem.to_public(z)) for i, z in best.snapshots],
+        starts=[{"index": i, "label": r.label, "cost": r.cost, "feasible": r.feasible,
+                 "iterations": len(r.history) - 1, "evaluations": r.evaluations,
+                 "message": r.message} for i, r in enumerate(runs)],
+        message=best.message,
+        extra={"local_method": local, "chosen_start": index,
+               **({"comparisons": log} if log else {})},
+    )
+
+
+__all__ = ["DESCRIPTIONS", "GLOBAL_METHODS", "OPTIMIZERS", "Context", "LocalResult", "Progress",
+           "describe", "make_starts", "method_names", "optimize", "register"]

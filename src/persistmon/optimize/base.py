@@ -1,0 +1,146 @@
+"""What every optimizer shares: the registry, the per-iteration trace, and the standard
+objective (coverage J plus the mission-boundary penalty)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..costs import Coverage, MissionBoundary, Objective, inside_mission
+from ..problem import Problem
+from ..trajectories.base import Array
+
+#: name -> optimizer function ``f(context, z0) -> LocalResult`` (see :func:`register`)
+OPTIMIZERS: dict[str, Callable[..., LocalResult]] = {}
+#: name -> one-line description (for ``--help`` and docs)
+DESCRIPTIONS: dict[str, str] = {}
+
+
+def register(name: str, description: str):
+    """Register an optimizer under ``name`` (Nevergrad-style registry)."""
+
+    def deco(fn):
+        OPTIMIZERS[name] = fn
+        DESCRIPTIONS[name] = description
+        fn.optimizer_name = name
+        return fn
+
+    return deco
+
+
+@dataclass
+class Progress:
+    """One iteration, as the trace reports it to a progress callback."""
+
+    start: int
+    iteration: int
+    cost: float
+    gradient_norm: float
+    step: float
+    stage: str = ""
+
+
+@dataclass
+class LocalResult:
+    """What a run of an optimizer returns (internal coordinates)."""
+
+    z: Array
+    cost: float  # the true coverage J of z
+    history: list[dict[str, Any]]
+    snapshots: list[tuple[int, Array]]
+    evaluations: int
+    message: str = ""
+    feasible: bool = True
+    label: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class Trace:
+    """Records the history of a run, keeps the best *feasible* iterate (inside the mission),
+    and reports progress. ``cost`` in the history is always the true coverage J."""
+
+    def __init__(self, problem: Problem, start: int = 0,
+                 callback: Callable[[Progress], None] | None = None):
+        self.problem = problem
+        self.start = start
+        self.callback = callback
+        self.history: list[dict[str, Any]] = []
+        self.snapshots: list[tuple[int, Array]] = []
+        self.best_z: Array | None = None
+        self.best_cost = np.inf
+        self.t0 = time.perf_counter()
+        self.iteration = 0
+
+    def record(self, z: Array, cost: float, gradient_norm: float, step: float,
+               positions: Array, stage: str = "") -> None:
+        ok, _ = inside_mission(self.problem, positions)
+        self.history.append({
+            "iteration": self.iteration, "cost": float(cost),
+            "gradient_norm": float(gradient_norm), "step": float(step),
+            "seconds": time.perf_counter() - self.t0, "stage": stage, "feasible": ok,
+        })
+        self.snapshots.append((self.iteration, np.array(z, dtype=float)))
+        if ok and cost < self.best_cost:
+            self.best_cost = float(cost)
+            self.best_z = np.array(z, dtype=float)
+        if self.callback is not None:
+            self.callback(Progress(self.start, self.iteration, float(cost), float(gradient_norm),
+                                   float(step), stage))
+        self.iteration += 1
+
+
+class Context:
+    """A run's fixed inputs: the problem, the budget, the randomness and the reporting."""
+
+    def __init__(self, problem: Problem, *, iterations: int = 100, seed: int = 0,
+                 callback: Callable[[Progress], None] | None = None,
+                 options: dict[str, Any] | None = None, start: int = 0):
+        self.problem = problem
+        self.iterations = int(iterations)
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+        self.callback = callback
+        self.options = dict(options or {})
+        self.start = start
+        self.lower, self.upper = problem.bounds()
+
+    def objective(self, radius_scale: float = 1.0, boundary_weight: float | None = None,
+                  z_scale: Array | None = None) -> Objective:
+        """Coverage J (optionally with widened sensing) plus the boundary penalty."""
+        w = self.boundary_weight(z_scale) if boundary_weight is None else boundary_weight
+        margin = 1e-3 * min(self.problem.width, self.problem.height)
+        return Objective(self.problem, [(1.0, Coverage(radius_scale)),
+                                        (w, MissionBoundary(margin))])
+
+    def boundary_weight(self, z: Array | None = None) -> float:
+        """Penalty weight scaled to the problem: a path 1% of the mission size outside over
+        the whole horizon costs about as much as the uncertainty cost of the start."""
+        p = self.problem
+        J0 = p.cost(z) if z is not None else float(np.sum(p.initial_q + p.growth * p.times[-1])
+                                                    * p.times[-1])
+        size = min(p.width, p.height)
+        horizon = p.times[-1]
+        return float(J0 / (len(p.families) * horizon * (0.01 * size) ** 2))
+
+    def trace(self) -> Trace:
+        return Trace(self.problem, self.start, self.callback)
+
+    def project(self, z: Array) -> Array:
+        return np.clip(z, self.lower, self.upper)
+
+
+def finish(ctx: Context, trace: Trace, z_last: Array, evaluations: int, message: str,
+           label: str = "") -> LocalResult:
+    """The run's result: the best feasible iterate (the start is feasible), or the last."""
+    if trace.best_z is not None:
+        z, J, feasible = trace.best_z, trace.best_cost, True
+    else:
+        z = z_last
+        J = ctx.problem.cost(z)
+        feasible = inside_mission(ctx.problem, ctx.problem.positions(z))[0]
+    return LocalResult(z=z, cost=float(J), history=trace.history, snapshots=trace.snapshots,
+                       evaluations=evaluations, message=message, feasible=feasible, label=label)

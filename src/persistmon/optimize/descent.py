@@ -1,0 +1,157 @@
+"""Gradient descent ``sigma <- sigma - eta grad J`` (eq. 3.45) with the thesis' step-size
+rules (section 3.6) and its point-to-point variant (section 5.2), plus an Armijo
+backtracking line search that needs no step size at all.
+
+Every rule descends ``J`` plus the mission-boundary penalty and projects onto the family
+bounds; the result is the best iterate that stays inside the mission.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..costs import Coverage, MissionBoundary
+from ..errors import DegenerateTrajectoryError
+from ..uncertainty import per_target_position_gradients
+from .base import Context, LocalResult, finish, register
+
+
+def _per_target_gradients(ctx: Context, ev) -> np.ndarray:
+    """``grad J_m`` for every target (internal coordinates), shape ``(M, P)``."""
+    p = ctx.problem
+    Gs = per_target_position_gradients(ev.positions, p.targets, p.growth, p.reduction,
+                                       p.initial_q, p.radius, p.time_step)
+    return np.stack([p.pullback(ev.motions, G) for G in Gs])
+
+
+def _boundary_gradient(ctx: Context, ev, weight: float) -> np.ndarray:
+    margin = 1e-3 * min(ctx.problem.width, ctx.problem.height)
+    _, G = MissionBoundary(margin).evaluate(ctx.problem, ev.positions, True)
+    return weight * ctx.problem.pullback(ev.motions, G)
+
+
+def _descend(ctx: Context, z0: np.ndarray, rule: str) -> LocalResult:
+    opts = ctx.options
+    obj = ctx.objective(z_scale=z0)
+    w_boundary = obj.terms[1][0]
+    trace = ctx.trace()
+    z = ctx.project(np.asarray(z0, dtype=float))
+    ev = obj.evaluate(z)
+    g = ev.gradient
+    g0 = float(np.linalg.norm(g))
+    eps = float(opts.get("epsilon", 1e-6 * max(g0, 1e-300)))
+    eta = opts.get("eta")
+    if eta is None:
+        # the normalized rules take eta in parameter units (thesis: 0.1 to 0.2); the raw
+        # rules scale it so the first step moves the parameters by 0.1
+        eta = 0.15 if rule in ("normalized", "per-target", "point-to-point") else 0.1 / max(g0, 1e-300)
+    eta = float(eta)
+    trace.record(z, ev.parts["uncertainty"], g0, 0.0, ev.positions, rule)
+    M = len(ctx.problem.targets)
+    message = f"reached {ctx.iterations} iterations"
+    for it in range(ctx.iterations):
+        gnorm = float(np.linalg.norm(g))
+        if gnorm < eps:
+            message = f"gradient norm {gnorm:.3g} < epsilon {eps:.3g}"
+            break
+        if rule == "fixed":
+            d = eta * g
+        elif rule == "decay":
+            d = eta * 0.1**it * g
+        elif rule == "normalized":
+            d = eta * g / gnorm
+        elif rule in ("per-target", "point-to-point"):
+            gm = _per_target_gradients(ctx, ev)
+            norms = np.linalg.norm(gm, axis=1)
+            gb = _boundary_gradient(ctx, ev, w_boundary)
+            if rule == "per-target":
+                # eq. 3.57, grad J = sum_m eta_m grad J_m, with eta_m = eta / (M |grad J_m|):
+                # every target pulls with the same strength
+                live = norms > 0
+                d = (eta / M) * np.sum(gm[live] / norms[live, None], axis=0)
+            else:
+                # section 5.2: one target's gradient per update, cycling through the targets
+                m = it % M
+                d = eta * gm[m] / norms[m] if norms[m] > 0 else np.zeros_like(g)
+            d = d + eta * gb / max(np.linalg.norm(gb), 1.0)
+        else:  # pragma: no cover - guarded by the registry
+            raise ValueError(rule)
+        z_new = ctx.project(z - d)
+        try:
+            ev = obj.evaluate(z_new)
+        except DegenerateTrajectoryError as exc:
+            message = f"stopped: {exc}"
+            break
+        step = float(np.linalg.norm(z_new - z))
+        z, g = z_new, ev.gradient
+        trace.record(z, ev.parts["uncertainty"], float(np.linalg.norm(g)), step, ev.positions,
+                     rule)
+    return finish(ctx, trace, z, obj.evaluations, message, label=rule)
+
+
+@register("gd-fixed", "thesis: gradient descent with a fixed step eta (eq. 3.45)")
+def gd_fixed(ctx: Context, z0: np.ndarray) -> LocalResult:
+    return _descend(ctx, z0, "fixed")
+
+
+@register("gd-decay", "thesis: eta multiplied by 0.1 after every iteration (section 3.6)")
+def gd_decay(ctx: Context, z0: np.ndarray) -> LocalResult:
+    return _descend(ctx, z0, "decay")
+
+
+@register("gd-normalized", "thesis: normalized gradient, eta in [0.1, 0.2] (section 3.6)")
+def gd_normalized(ctx: Context, z0: np.ndarray) -> LocalResult:
+    return _descend(ctx, z0, "normalized")
+
+
+@register("gd-per-target", "thesis: one eta_m per target, grad J = sum eta_m grad J_m (eq. 3.57)")
+def gd_per_target(ctx: Context, z0: np.ndarray) -> LocalResult:
+    return _descend(ctx, z0, "per-target")
+
+
+@register("point-to-point", "thesis: one target's gradient per update, cycling (section 5.2)")
+def point_to_point(ctx: Context, z0: np.ndarray) -> LocalResult:
+    return _descend(ctx, z0, "point-to-point")
+
+
+@register("armijo", "steepest descent with a backtracking (Armijo) line search, no step size")
+def armijo(ctx: Context, z0: np.ndarray) -> LocalResult:
+    opts = ctx.options
+    radius_scale = float(opts.get("radius_scale", 1.0))
+    obj = ctx.objective(radius_scale=radius_scale, z_scale=z0)
+    trace = ctx.trace()
+    z = ctx.project(np.asarray(z0, dtype=float))
+    ev = obj.evaluate(z)
+    f, g = ev.value, ev.gradient
+    true_J = (lambda e: e.parts["uncertainty"]) if radius_scale == 1.0 else (
+        lambda e: Coverage().evaluate(ctx.problem, e.positions, False)[0])
+    trace.record(z, true_J(ev), np.linalg.norm(g), 0.0, ev.positions, "armijo")
+    s = float(opts.get("initial_step", 0.1))  # step length in parameter units
+    c1 = 1e-4
+    message = f"reached {ctx.iterations} iterations"
+    for _ in range(ctx.iterations):
+        gnorm = float(np.linalg.norm(g))
+        if gnorm == 0.0:
+            message = "zero gradient"
+            break
+        accepted = False
+        for _bt in range(40):
+            z_new = ctx.project(z - s * g / gnorm)
+            dz = z_new - z
+            try:
+                ev_new = obj.evaluate(z_new)
+            except DegenerateTrajectoryError:
+                s *= 0.5
+                continue
+            if ev_new.value <= f + c1 * float(g @ dz):
+                accepted = True
+                break
+            s *= 0.5
+        if not accepted or np.linalg.norm(dz) == 0.0:
+            message = "line search found no decrease (a local minimum or a kink)"
+            break
+        step = float(np.linalg.norm(dz))
+        z, ev, f, g = z_new, ev_new, ev_new.value, ev_new.gradient
+        trace.record(z, true_J(ev), np.linalg.norm(g), step, ev.positions, "armijo")
+        s *= 2.0
+    return finish(ctx, trace, z, obj.evaluations, message, label="armijo")

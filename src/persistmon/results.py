@@ -1,0 +1,125 @@
+"""The result of a run, and its JSON form (``persistmon-result/1``), written atomically."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .scenario import Scenario
+
+FORMAT = "persistmon-result/1"
+
+
+@dataclass
+class Result:
+    """Optimized (or baseline) trajectories, their cost and how they were found.
+
+    ``parameters`` are public (thesis-form) parameters; ``positions`` ``(N, K+1, 2)`` the
+    agents at ``t_k = k * time_step``; ``snapshots`` ``(iteration, public parameters)`` of
+    the chosen run, for plots.
+    """
+
+    scenario: Scenario
+    method: str
+    seed: int
+    cost: float
+    initial_cost: float
+    parameters: np.ndarray
+    parameter_names: list[str]
+    initial_parameters: np.ndarray
+    history: list[dict[str, Any]]
+    positions: np.ndarray
+    time_step: float
+    feasibility: dict[str, Any]
+    seconds: float
+    evaluations: int
+    snapshots: list[tuple[int, np.ndarray]] = field(default_factory=list, repr=False)
+    starts: list[dict[str, Any]] = field(default_factory=list)
+    message: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def mean_uncertainty(self) -> float:
+        """J / T."""
+        return self.cost / self.scenario.mission.horizon
+
+    @property
+    def feasible(self) -> bool:
+        return bool(self.feasibility.get("feasible", True))
+
+    def to_dict(self) -> dict[str, Any]:
+        src = self.scenario.source
+        return {
+            "format": FORMAT,
+            "scenario": {"name": self.scenario.name, "path": src, "sha256": _sha256(src)},
+            "method": self.method,
+            "seed": self.seed,
+            "cost": self.cost,
+            "mean_uncertainty": self.mean_uncertainty,
+            "initial_cost": self.initial_cost,
+            "parameters": [float(v) for v in self.parameters],
+            "parameter_names": list(self.parameter_names),
+            "initial_parameters": [float(v) for v in self.initial_parameters],
+            "history": [_plain(h) for h in self.history],
+            "trajectory": {"time_step": self.time_step,
+                           "positions": np.round(self.positions, 10).tolist()},
+            "feasibility": _plain(self.feasibility),
+            "timing": {"seconds": self.seconds, "evaluations": self.evaluations},
+            "starts": [_plain(s) for s in self.starts],
+            "message": self.message,
+            **({"extra": _plain(self.extra)} if self.extra else {}),
+        }
+
+    def write_json(self, path: str | Path) -> Path:
+        """Write ``result.json`` atomically (a temporary file renamed into place)."""
+        return write_atomic(path, json.dumps(self.to_dict(), indent=1).encode())
+
+
+def _sha256(path: str | None) -> str | None:
+    if not path:
+        return None
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def _plain(obj: Any) -> Any:
+    """JSON-ready copy: numpy scalars and arrays to Python, non-finite floats to None."""
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _plain(obj.tolist())
+    if isinstance(obj, np.bool_ | bool):
+        return bool(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        v = float(obj)
+        return v if np.isfinite(v) else None
+    return obj
+
+
+def write_atomic(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename, so a
+    reader never sees a half-written file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
