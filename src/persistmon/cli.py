@@ -99,6 +99,89 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _positive_int(minimum: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer (got {text!r})") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be >= {minimum} (got {value})")
+        return value
+
+    return parse
+
+
+class _StatusLine:
+    """A one-line progress display on a terminal: start, iteration, cost, gradient, step."""
+
+    def __init__(self, stream, starts: int):
+        self.stream = stream
+        self.starts = starts
+        self.width = 0
+
+    def __call__(self, p) -> None:
+        text = (f"start {p.start + 1}/{self.starts}  it {p.iteration:4d}  J {p.cost:12.4f}  "
+                f"|grad| {p.gradient_norm:10.4g}  step {p.step:9.3g}  {p.stage}")
+        self.width = max(self.width, len(text))
+        self.stream.write("\r" + text.ljust(self.width))
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.width:
+            self.stream.write("\r" + " " * self.width + "\r")
+            self.stream.flush()
+
+
+def _cmd_optimize(args: argparse.Namespace) -> int:
+    from .optimize import _DEFAULTS, optimize
+
+    scn = _scenario(args.scenario)
+    out = Path(args.out) if args.out else Path("runs") / scn.name
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"{out}: --out must be a folder (it is a file)")
+    _, n_starts, _, _ = _DEFAULTS.get(args.method, (args.method, 1, 100, False))
+    starts = args.starts if args.starts is not None else n_starts
+    show = not args.quiet and sys.stderr.isatty()
+    status = _StatusLine(sys.stderr, starts) if show else None
+    try:
+        result = optimize(scn, args.method, iterations=args.iterations, starts=args.starts,
+                          seed=args.seed, workers=args.workers, callback=status)
+    finally:
+        if status is not None:
+            status.close()
+    result_path = result.write_json(out / "result.json")
+    written = [result_path]
+    from .plotting import write_run_plots
+
+    written += list(write_run_plots(result, out).values())
+    T = scn.mission.horizon
+    print(f"scenario    {scn.name}  ({scn.source})")
+    print(f"method      {result.method}  ({len(result.starts)} start(s), seed {result.seed}, "
+          f"{args.workers} worker(s))")
+    print(f"J           {result.cost:.6f}   (J/T {result.cost / T:.6f}; initial J "
+          f"{result.initial_cost:.6f})")
+    try:
+        from .baselines import tsp_patrol_cost
+        from .problem import Problem
+
+        tsp = tsp_patrol_cost(Problem(scn))
+        print(f"TSP patrol  {tsp:.6f}   (agents evenly spaced on one shortest tour; "
+              f"optimized is {100 * (1 - result.cost / tsp):+.1f}% lower)")
+    except ImportError:  # pragma: no cover - baseline needs ortools
+        pass
+    feas = result.feasibility
+    print(f"feasible    {'yes' if result.feasible else 'NO'}  (inside mission: "
+          f"{feas['inside_mission']})")
+    print(f"time        {result.seconds:.1f} s, {result.evaluations} evaluations")
+    print(f"wrote       {', '.join(str(p) for p in written)}")
+    if not result.feasible:
+        print("persistmon: error: no feasible trajectory was found (see feasibility in "
+              f"{result_path})", file=sys.stderr)
+        return 1
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="persistmon",
@@ -122,6 +205,33 @@ def build_parser() -> argparse.ArgumentParser:
                     help="seed of the initial parameters when --params is not given (default 0)")
     ev.add_argument("--json", action="store_true", help="print the numbers as JSON")
     ev.set_defaults(func=_cmd_evaluate)
+
+    from .optimize import describe, method_names
+
+    names = method_names()
+    op = sub.add_parser(
+        "optimize", help="optimize the trajectories; write result.json and plots",
+        description="Optimize the agents' periodic trajectories for the scenario and write "
+                    "result.json, trajectories.png, cost.png and uncertainty.png into the "
+                    "output folder. Methods:\n" + "\n".join(f"  {n:22s} {describe(n)}"
+                                                          for n in names),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    op.add_argument("scenario", nargs="?", metavar="SCENARIO",
+                    help="scenario TOML file (default: the embedded thesis-multi-agent example)")
+    op.add_argument("--out", metavar="DIR", help="output folder (default runs/<scenario name>)")
+    op.add_argument("--method", default="default", choices=names, metavar="NAME",
+                    help="optimizer (default: default; see the list above)")
+    op.add_argument("--iterations", type=_positive_int(0), metavar="N",
+                    help="iterations per local search (default depends on the method)")
+    op.add_argument("--starts", type=_positive_int(1), metavar="K",
+                    help="number of starting points (default: 8 for default, else 1)")
+    op.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    op.add_argument("--workers", type=_positive_int(1), default=1, metavar="W",
+                    help="worker processes for the starts (default 1); the result does not "
+                         "depend on it")
+    op.add_argument("--quiet", action="store_true", help="print only the summary")
+    op.set_defaults(func=_cmd_optimize)
     return parser
 
 

@@ -161,7 +161,7 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
                           callback)
         feasible = [r for r in runs if r.feasible] or runs
         best = min(feasible, key=lambda r: r.cost)  # min keeps the first of equals
-    index = runs.index(best)
+    index = next(i for i, r in enumerate(runs) if r is best)
     z0 = start_list[index][1]
     positions = problem.positions(best.z)
     ok, worst = inside_mission(problem, positions)

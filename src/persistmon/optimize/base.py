@@ -44,7 +44,7 @@ class Progress:
     stage: str = ""
 
 
-@dataclass
+@dataclass(eq=False)
 class LocalResult:
     """What a run of an optimizer returns (internal coordinates)."""
 

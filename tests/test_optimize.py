@@ -1,0 +1,115 @@
+"""Every registered optimizer decreases J and returns a feasible plan; seeds reproduce."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import persistmon as pm
+from persistmon.costs import inside_mission
+from persistmon.optimize import OPTIMIZERS, method_names, optimize
+from persistmon.problem import Problem
+
+
+@pytest.fixture(scope="module")
+def small():
+    """The thesis two-agent grid on a short horizon (fast)."""
+    scn = pm.load_scenario("examples/thesis-multi-agent.toml")
+    return dataclasses.replace(scn, mission=dataclasses.replace(scn.mission, horizon=20.0,
+                                                                time_step=0.02))
+
+
+@pytest.mark.parametrize("method", sorted(OPTIMIZERS))
+def test_every_local_method_decreases_cost_and_stays_inside(small, method):
+    res = optimize(small, method, iterations=8, seed=1)
+    assert res.cost < res.initial_cost
+    assert res.feasible
+    ok, worst = inside_mission(Problem(small), res.positions)
+    assert ok, worst
+    # the reported cost is the cost of the returned parameters
+    assert res.cost == pytest.approx(pm.cost(small, res.parameters), rel=1e-12)
+    assert len(res.history) >= 2
+    assert res.history[0]["cost"] == pytest.approx(res.initial_cost, rel=1e-12)
+
+
+def test_method_names_cover_registry():
+    names = method_names()
+    assert "default" in names and "stochastic-comparison" in names
+    assert set(OPTIMIZERS) <= set(names)
+
+
+def test_unknown_method():
+    scn = pm.load_scenario("examples/thesis-single-agent.toml")
+    with pytest.raises(ValueError, match="unknown method"):
+        optimize(scn, "newton-raphson-magic")
+
+
+def test_same_seed_same_result_any_workers(small):
+    a = optimize(small, "lbfgsb", iterations=6, starts=3, seed=4, workers=1)
+    b = optimize(small, "lbfgsb", iterations=6, starts=3, seed=4, workers=2)
+    c = optimize(small, "lbfgsb", iterations=6, starts=3, seed=5, workers=1)
+    np.testing.assert_array_equal(a.parameters, b.parameters)
+    assert a.cost == b.cost
+    assert [s["cost"] for s in a.starts] == [s["cost"] for s in b.starts]
+    assert not np.array_equal(a.parameters, c.parameters)
+
+
+def test_dask_executor_gives_the_same_result(small):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        a = optimize(small, "lbfgsb", iterations=5, starts=2, seed=2,
+                     executor=client.get_executor())
+    b = optimize(small, "lbfgsb", iterations=5, starts=2, seed=2)
+    np.testing.assert_array_equal(a.parameters, b.parameters)
+
+
+def test_stochastic_comparison_keeps_the_better(small):
+    res = optimize(small, "stochastic-comparison", iterations=4, starts=3, seed=0)
+    log = res.extra["comparisons"]
+    assert len(log) == 3
+    costs = [s["cost"] for s in res.starts]
+    assert res.cost == pytest.approx(min(costs))  # exact J: p is 0 or 1
+    for entry in log:
+        assert entry["p"] in (0.0, 1.0)
+        assert entry["replaced"] == (entry["candidate_cost"] < entry["incumbent_cost"])
+
+
+def test_stochastic_comparison_noisy_frequency(small):
+    res = optimize(small, "stochastic-comparison", iterations=3, starts=2, seed=0,
+                   options={"repeats": 5, "noise": 0.3})
+    for entry in res.extra["comparisons"]:
+        assert 0.0 <= entry["p"] <= 1.0
+        assert entry["p"] * 5 == pytest.approx(round(entry["p"] * 5))
+
+
+def test_continuation_helps_from_random_starts():
+    """Targets far from a random start give no gradient: the continuation in the sensing
+    radius reaches a lower J than plain L-BFGS-B from the same starts (median of 3)."""
+    rng = np.random.default_rng(1)
+    targets = tuple(pm.Target(float(x), float(y), 0.1, 1.0) for x, y in rng.uniform(1, 19, (30, 2)))
+    scn = pm.Scenario(pm.Mission(20, 20, 100, 0.05), targets,
+                      tuple(pm.Agent(1.0, 1.0, "fourier", {"order": 3}) for _ in range(3)), 3.0)
+    plain = [optimize(scn, "lbfgsb", iterations=60, seed=s).cost for s in range(3)]
+    cont = [optimize(scn, "continuation", iterations=60, seed=s).cost for s in range(3)]
+    assert np.median(cont) < np.median(plain)
+
+
+def test_result_json_roundtrip(small, tmp_path):
+    import json
+
+    res = optimize(small, "gd-normalized", iterations=3)
+    path = res.write_json(tmp_path / "out" / "result.json")
+    data = json.loads(path.read_text())
+    assert data["format"] == "persistmon-result/1"
+    assert data["cost"] == pytest.approx(res.cost)
+    assert data["mean_uncertainty"] == pytest.approx(res.cost / small.mission.horizon)
+    assert data["parameter_names"] == pm.parameter_names(small)
+    pos = np.array(data["trajectory"]["positions"])
+    assert pos.shape == (2, small.mission.steps + 1, 2)
+    assert data["feasibility"]["inside_mission"] is True
+    assert set(data["history"][0]) >= {"iteration", "cost", "gradient_norm", "step", "seconds"}
+    assert not list(path.parent.glob(".*tmp"))
