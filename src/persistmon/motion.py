@@ -21,6 +21,7 @@ for jumps in ``dL/drho`` at panel ends of the size of the quadrature error (~1e-
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numba import njit
@@ -70,6 +71,10 @@ def _invert(cum, coef, rem, h):
         if jn != j:
             j = jn
             v = -1.0
+        elif k > 0 and v != -1.0:
+            # predictor: the previous root moved by the arc-length step over dL/dv
+            dv = (r - rem[k - 1]) * 2.0 / (h * rate[k - 1]) if rate[k - 1] > 0.0 else 0.0
+            v = min(1.0, max(-1.0, v + dv))
         target = r - cum[j]
         length = cum[j + 1] - cum[j]
         if v == -1.0 and length > 0.0:
@@ -146,7 +151,6 @@ class Motion:
     z: Array
     rho: Array  # (K+1,) curve parameter at t_k
     position: Array  # (K+1, 2)
-    velocity: Array  # (K+1, 2) c'(rho_k)  (not the time derivative)
     arc_rate: Array  # (K+1,) dL/drho at rho_k as computed (= ||c'|| to ~1e-12)
     panel: Array  # (K+1,) panel index within the panel table
     local: Array  # (K+1,) v in [-1, 1] inside the panel
@@ -155,6 +159,11 @@ class Motion:
     node_rho: Array  # (P, 8) nodes
     node_velocity: Array  # (P, 8, 2) c' at the nodes
     node_speed: Array  # (P, 8) ||c'|| at the nodes
+
+    @cached_property
+    def velocity(self) -> Array:
+        """``c'(rho_k)``, shape ``(K+1, 2)`` (the curve's tangent, not d/dt)."""
+        return self.family.curve(self.z, self.rho, 1)
 
     def sensitivity_pullback(self, G: Array) -> Array:
         """``sum_k G_k . ds_k/dz`` for ``G`` of shape ``(K+1, 2)``: the gradient of a cost
@@ -167,7 +176,8 @@ class Motion:
         Ga = G[act]
         grad += fam.vjp(z, self.rho[act], Ga, 0)
         # - beta_k dL(rho_k)/dz, beta_k = G_k . c'(rho_k) / L'(rho_k)
-        beta = np.einsum("ka,ka->k", Ga, self.velocity[act]) / self.arc_rate[act]
+        vel = self.family.curve(z, self.rho[act], 1)
+        beta = np.einsum("ka,ka->k", Ga, vel) / self.arc_rate[act]
         W = _panel_weights(self.node_speed.shape[0], self.panel[act], self.local[act], beta,
                            self.lap[act], self.h, WEIGHTS, _LAM)
         used = np.flatnonzero(np.any(W != 0.0, axis=1))
@@ -237,7 +247,7 @@ def fly(family: TrajectoryFamily, z: Array, speed: float, time_step: float, step
     rho = offset + (j + (v + 1.0) / 2.0) * h
     return Motion(
         family=family, z=z, rho=rho,
-        position=family.curve(z, rho, 0), velocity=family.curve(z, rho, 1),
+        position=family.curve(z, rho, 0),
         arc_rate=arc_rate, panel=j, local=v, lap=lap, h=h,
         node_rho=node_rho, node_velocity=node_vel, node_speed=node_speed,
     )

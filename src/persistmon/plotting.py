@@ -1,0 +1,298 @@
+"""Figures of a run: the trajectories (thesis fig. 5.1), the cost J by iteration, and Q_m(t).
+
+The only module that imports matplotlib, and only inside its functions, so ``import persistmon``
+stays light. Figures are drawn on a bare :class:`matplotlib.figure.Figure` with the Agg canvas
+(no pyplot, no global backend switch) and written atomically by :func:`save_figure`.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .problem import Problem
+from .results import Result
+from .uncertainty import uncertainty_history
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+#: figure size (inches) and resolution: small PNGs
+FIGSIZE = (6.0, 6.0)
+DPI = 100
+#: at most this many snapshot curves per agent are drawn (evenly thinned beyond it)
+MAX_SNAPSHOTS = 40
+
+_FILES = {"trajectories": "trajectories.png", "cost": "cost.png",
+          "uncertainty": "uncertainty.png"}
+
+
+def _new_figure(figsize: tuple[float, float] = FIGSIZE) -> tuple[Figure, Axes]:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize, dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig, fig.add_subplot()
+
+
+def save_figure(fig: Figure, path: str | Path) -> Path:
+    """Write ``fig`` to ``path`` atomically: render to a temporary file in the same folder
+    (``.name.XXXX.tmp.png``, same suffix) and rename it into place; the temporary file is
+    removed on error. The format follows the suffix (PNG without one)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fmt = path.suffix[1:].lower() or "png"
+    tmp = path.with_name(f".{path.stem}.{secrets.token_hex(4)}.tmp.{fmt}")
+    # os.open (not mkstemp) so the file gets the usual umask permissions, not 0600
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fig.savefig(fh, format=fmt, dpi=DPI)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+# -- helpers ---------------------------------------------------------------------------------
+
+def _agent_colour(n: int) -> tuple[float, float, float]:
+    from matplotlib.colors import to_rgb
+
+    return to_rgb(f"C{n % 10}")
+
+
+def _lighten(rgb: tuple[float, float, float], amount: float) -> tuple[float, float, float]:
+    """Mix ``rgb`` with white: ``amount`` 0 keeps the colour, 1 gives white."""
+    c = np.asarray(rgb)
+    return tuple(float(v) for v in c + (1.0 - c) * amount)
+
+
+def _curves(problem: Problem, x: Any, tol: float = 3.0) -> list[np.ndarray] | None:
+    """Each agent's path ``(k, 2)`` for public parameters ``x``, cut to its first lap (see
+    :func:`_first_lap`); None when ``x`` is absent or does not fit the scenario's families
+    (e.g. a baseline that only gives positions)."""
+    if x is None:
+        return None
+    x = np.asarray(x, dtype=float)
+    if x.shape != (problem.size,) or not np.all(np.isfinite(x)):
+        return None
+    try:
+        motions = problem.fly(problem.to_internal(x))
+    except Exception:  # a degenerate curve must not stop the figure
+        return None
+    return [_first_lap(m.position, m.lap if m.family.period is not None else None, tol)
+            for m in motions]
+
+
+def _first_lap(position: np.ndarray, lap: np.ndarray | None = None,
+               tol: float = 3.0) -> np.ndarray:
+    """The path up to its first return to the start (one lap of a repeating path), else all
+    of it. ``lap`` (completed periods, periodic families) gives the return exactly; without
+    it, the first point back within ``tol`` step lengths of the start, heading the same way
+    (``tol`` 0.6 cuts only a path that truly repeats; 3 also a nearly closed one)."""
+    position = np.asarray(position, dtype=float)
+    if lap is not None:
+        done = np.flatnonzero(np.asarray(lap) >= 1)
+        return position[: done[0] + 1] if done.size else position
+    if len(position) < 3:
+        return position
+    steps = np.diff(position, axis=0)
+    length = np.linalg.norm(steps, axis=1)
+    if not np.any(length > 0):
+        return position
+    tol = tol * float(np.max(length))
+    dist = np.linalg.norm(position - position[0], axis=1)
+    away = np.flatnonzero(dist > max(4.0 * tol, 10.0 * float(np.max(length))))
+    if not away.size:
+        return position
+    first = steps[0] / (length[0] or 1.0)
+    for k in np.flatnonzero(dist[: len(steps)] < tol):
+        if k > away[0] and steps[k] @ first > 0.9 * length[k]:
+            return position[: k + 1]
+    return position
+
+
+def _pick_snapshots(snapshots: list[tuple[int, np.ndarray]], every: int) -> list:
+    chosen = [(int(i), x) for i, x in snapshots if int(i) != 0 and int(i) % every == 0]
+    if len(chosen) > MAX_SNAPSHOTS:
+        idx = np.unique(np.linspace(0, len(chosen) - 1, MAX_SNAPSHOTS).round().astype(int))
+        chosen = [chosen[i] for i in idx]
+    return chosen
+
+
+def _title(result: Result) -> str:
+    return (f"{result.scenario.name}: {result.method}\n"
+            f"initial J = {result.initial_cost:.4g}, final J = {result.cost:.4g}")
+
+
+# -- figures ---------------------------------------------------------------------------------
+
+def plot_trajectories(result: Result, path: str | Path, every: int = 10) -> Path:
+    """The thesis' figure 5.1: mission, targets, obstacles, initial curves (dashed), the
+    snapshot curves every ``every``-th iteration (thin, light to dark), the final curves
+    (thick, one colour per agent) with each start and its sensing disc.
+
+    Without usable parameters (baselines) only ``result.positions`` is drawn."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Circle, Rectangle
+
+    if every < 1:
+        raise ValueError(f"every must be >= 1 (got {every})")
+    scn = result.scenario
+    w, h = float(scn.mission.width), float(scn.mission.height)
+    problem = Problem(scn)
+    positions = np.asarray(result.positions, dtype=float)
+    # the final paths are cut only where they truly repeat (J is over the whole horizon);
+    # the initial and snapshot curves, context only, also where they nearly close
+    final = _curves(problem, result.parameters, tol=0.6)
+    if final is None or len(final) != positions.shape[0]:
+        final = [_first_lap(p, tol=0.6) for p in positions]  # positions only
+    radius = [float(a.sensing_radius) for a in scn.agents]
+
+    fig, ax = _new_figure()
+    handles: list[Any] = []
+    ax.add_patch(Rectangle((0.0, 0.0), w, h, fill=False, edgecolor="black", lw=1.0, zorder=1))
+    for ob in scn.obstacles:
+        ax.add_patch(Circle((ob.x, ob.y), ob.radius, facecolor="0.55", edgecolor="0.3",
+                            alpha=0.8, zorder=2))
+    if scn.obstacles:
+        handles.append(Line2D([], [], ls="", marker="o", ms=10, mfc="0.55", mec="0.3",
+                              label="obstacle"))
+
+    initial = _curves(problem, result.initial_parameters)
+    if initial is not None:
+        for n, path_n in enumerate(initial):
+            ax.plot(path_n[:, 0], path_n[:, 1], ls=(0, (4, 2)), lw=1.1,
+                    color=_lighten(_agent_colour(n), 0.35), zorder=5.5)
+        handles.append(Line2D([], [], ls=(0, (4, 2)), lw=1.1, color="0.55", label="initial"))
+
+    shots = []
+    if initial is not None:  # the snapshots are in the same families
+        for i, x in _pick_snapshots(result.snapshots, every):
+            pos = _curves(problem, x)
+            if pos is not None:
+                shots.append((i, pos))
+    for j, (_, pos) in enumerate(shots):
+        fade = 0.85 - 0.6 * (j + 1) / len(shots)  # light (early) to dark (late)
+        for n, path_n in enumerate(pos):
+            ax.plot(path_n[:, 0], path_n[:, 1], lw=0.5,
+                    color=_lighten(_agent_colour(n), fade), zorder=4)
+    if shots:
+        handles.append(Line2D([], [], lw=0.6, color="0.5",
+                              label=f"iterations {shots[0][0]}..{shots[-1][0]}"))
+
+    for n, path_n in enumerate(final):
+        c = _agent_colour(n)
+        ax.plot(path_n[:, 0], path_n[:, 1], lw=2.2, color=c, zorder=6)
+        r = radius[n] if n < len(radius) else None
+        if r:
+            # a faint disc at a few points along the path, a clearer one at the start
+            for k in np.linspace(0, len(path_n) - 1, 4, endpoint=False).astype(int)[1:]:
+                ax.add_patch(Circle(tuple(path_n[k]), r, facecolor=(*c, 0.05),
+                                    edgecolor=(*c, 0.45), lw=0.7, ls=":", zorder=5))
+            ax.add_patch(Circle(tuple(path_n[0]), r, facecolor=(*c, 0.15),
+                                edgecolor=c, lw=1.0, zorder=5))
+        ax.plot(*path_n[0], marker="o", ms=8, mfc=c, mec="black", mew=1.0, zorder=8)
+        handles.append(Line2D([], [], lw=2.2, color=c, marker="o", ms=6, mec="black",
+                              label=f"agent {n + 1} (start)"))
+
+    tg = scn.target_positions
+    ax.plot(tg[:, 0], tg[:, 1], ls="", marker="o", ms=4.5, color="black", zorder=7)
+    handles.insert(0, Line2D([], [], ls="", marker="o", ms=4.5, color="black", label="target"))
+
+    margin = 0.05 * max(w, h)
+    ax.set_xlim(-margin, w + margin)
+    ax.set_ylim(-margin, h + margin)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.set_title(_title(result), fontsize=10)
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(4, len(handles)),
+               fontsize="small", frameon=False)
+    return save_figure(fig, path)
+
+
+def plot_cost(result: Result, path: str | Path) -> Path:
+    """The cost J against the iteration (log scale when it spans more than a decade), with
+    the initial and final J marked."""
+    fig, ax = _new_figure()
+    it = np.array([h.get("iteration", i) for i, h in enumerate(result.history)], dtype=float)
+    cost = np.array([h.get("cost", np.nan) for h in result.history], dtype=float)
+    cost = np.where(np.isfinite(cost), cost, np.nan)
+    if it.size:
+        ax.plot(it, cost, lw=1.5, color="C0", marker="." if it.size <= 60 else None,
+                label="J")
+        bad = np.array([h.get("feasible", True) is False for h in result.history])
+        if bad.any():
+            ax.plot(it[bad], cost[bad], ls="", marker="x", color="C3", label="outside mission")
+        stages = [h.get("stage", "") for h in result.history]
+        for i in range(1, len(stages)):
+            if stages[i] != stages[i - 1]:
+                ax.axvline(it[i], color="0.7", lw=0.8, ls=":")
+    else:
+        ax.text(0.5, 0.5, "no iteration history", transform=ax.transAxes, ha="center",
+                color="0.4")
+    ax.axhline(result.initial_cost, color="0.5", ls="--", lw=0.9,
+               label=f"initial J = {result.initial_cost:.4g}")
+    ax.axhline(result.cost, color="C1", ls="--", lw=0.9, label=f"final J = {result.cost:.4g}")
+    values = np.concatenate([cost[np.isfinite(cost)], [result.initial_cost, result.cost]])
+    values = values[np.isfinite(values)]
+    if values.size and values.min() > 0 and values.max() / values.min() > 10.0:
+        ax.set_yscale("log")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("J")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small")
+    ax.set_title(_title(result), fontsize=10)
+    return save_figure(fig, path)
+
+
+def plot_uncertainty(result: Result, path: str | Path) -> Path:
+    """Each target's Q_m(t) over the horizon for the final trajectories (thin lines) and the
+    mean over the targets (thick), computed from ``result.positions`` alone."""
+    problem = Problem(result.scenario)
+    Q = uncertainty_history(result.positions, problem.targets, problem.growth,
+                            problem.reduction, problem.initial_q, problem.radius,
+                            result.time_step)
+    t = np.arange(Q.shape[0]) * float(result.time_step)
+    stride = max(1, -(-Q.shape[0] // 3000))  # a 600-pixel plot needs no more points
+    keep = np.r_[np.arange(0, Q.shape[0], stride), Q.shape[0] - 1] if Q.shape[0] else []
+    t, Q = t[keep], Q[keep]
+    fig, ax = _new_figure()
+    if Q.shape[1]:
+        ax.plot(t, Q, lw=0.6, color="C0", alpha=0.45)
+        ax.plot(t, Q.mean(axis=1), lw=2.2, color="black", label="mean over targets")
+        ax.plot([], [], lw=0.6, color="C0", alpha=0.6, label=f"Q_m(t), {Q.shape[1]} targets")
+        ax.legend(fontsize="small", loc="upper right")
+    ax.set_xlim(t[0], t[-1] if t.size > 1 else 1.0)
+    ax.set_ylim(bottom=0.0)
+    ax.set_xlabel("t")
+    ax.set_ylabel("Q")
+    ax.grid(True, alpha=0.3)
+    T = float(result.scenario.mission.horizon)
+    ax.set_title(f"{result.scenario.name}: {result.method}\n"
+                 f"J = {result.cost:.4g}, J/T = {result.cost / T:.4g}", fontsize=10)
+    return save_figure(fig, path)
+
+
+def write_run_plots(result: Result, out_dir: str | Path) -> dict[str, Path]:
+    """Write ``trajectories.png``, ``cost.png`` and ``uncertainty.png`` into ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    return {
+        "trajectories": plot_trajectories(result, out / _FILES["trajectories"]),
+        "cost": plot_cost(result, out / _FILES["cost"]),
+        "uncertainty": plot_uncertainty(result, out / _FILES["uncertainty"]),
+    }
+
+
+__all__ = ["plot_cost", "plot_trajectories", "plot_uncertainty", "save_figure",
+           "write_run_plots"]

@@ -1,0 +1,108 @@
+"""The run figures: valid PNGs written atomically, baselines without parameters, and
+matplotlib kept out of ``import persistmon``."""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import persistmon as pm
+from persistmon import Obstacle
+from persistmon.optimize import optimize
+from persistmon.plotting import plot_trajectories, save_figure, write_run_plots
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def _short(scn, horizon=20.0):
+    return dataclasses.replace(scn, mission=dataclasses.replace(scn.mission, horizon=horizon))
+
+
+@pytest.fixture(scope="module")
+def run():
+    scn = _short(pm.load_scenario(EXAMPLES / "thesis-multi-agent.toml"))
+    return optimize(scn, "gd-normalized", iterations=12)
+
+
+@pytest.fixture(scope="module")
+def baseline(run):
+    """Positions only (as a baseline may give), in a scenario with an obstacle."""
+    scn = dataclasses.replace(run.scenario, obstacles=(Obstacle(3.0, 3.0, 0.5),))
+    return dataclasses.replace(
+        run, scenario=scn, method="baseline", parameters=np.array([]), parameter_names=[],
+        initial_parameters=np.array([]), history=[], snapshots=[])
+
+
+def _check_pngs(paths: dict[str, Path], out: Path) -> None:
+    assert set(paths) == {"trajectories", "cost", "uncertainty"}
+    for name, path in paths.items():
+        assert path == out / f"{name}.png"
+        data = path.read_bytes()
+        assert data.startswith(PNG)
+        assert 5_000 < len(data) < 200_000, (name, len(data))
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in paths.values())
+
+
+def test_write_run_plots(run, tmp_path):
+    assert run.snapshots and run.history
+    _check_pngs(write_run_plots(run, tmp_path / "plots"), tmp_path / "plots")
+
+
+def test_baseline_positions_only(baseline, tmp_path):
+    _check_pngs(write_run_plots(baseline, tmp_path), tmp_path)
+
+
+def test_without_snapshots_and_every_one(run, tmp_path):
+    plain = dataclasses.replace(run, snapshots=[])
+    assert plot_trajectories(plain, tmp_path / "a.png").read_bytes().startswith(PNG)
+    assert plot_trajectories(run, tmp_path / "b.png", every=1).read_bytes().startswith(PNG)
+    with pytest.raises(ValueError, match="every"):
+        plot_trajectories(run, tmp_path / "c.png", every=0)
+
+
+def test_overwrite_keeps_no_temp_files(run, tmp_path):
+    target = tmp_path / "trajectories.png"
+    target.write_bytes(b"old")
+    plot_trajectories(run, target)
+    assert target.read_bytes().startswith(PNG)
+    assert [p.name for p in tmp_path.iterdir()] == ["trajectories.png"]
+
+
+def test_save_figure_removes_temp_file_on_error(tmp_path):
+    from matplotlib.figure import Figure
+
+    class Boom(RuntimeError):
+        pass
+
+    fig = Figure()
+
+    def fail(fh, **kwargs):
+        fh.write(b"partial")
+        raise Boom
+
+    fig.savefig = fail
+    with pytest.raises(Boom):
+        save_figure(fig, tmp_path / "x.png")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_import_does_not_load_matplotlib():
+    code = "import persistmon, sys; assert 'matplotlib' not in sys.modules"
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_first_lap_cuts_only_a_repeating_path():
+    from persistmon.plotting import _first_lap
+
+    t = np.arange(0.0, 2.0 * 2.0 * np.pi, 0.01)  # two laps of the unit circle at unit speed
+    circle = np.c_[np.cos(t), np.sin(t)]
+    lap = _first_lap(circle, tol=0.6)
+    assert 620 <= len(lap) <= 632
+    spiral = circle * (1.0 + 0.02 * t)[:, None]  # never returns to the start
+    assert len(_first_lap(spiral, tol=0.6)) == len(spiral)
