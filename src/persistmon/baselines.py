@@ -1,0 +1,86 @@
+"""Reference patrols to compare optimized trajectories against.
+
+* TSP-tour patrol: the agents fly one shortest closed tour through all targets at their own
+  speeds, evenly spaced along it, the reference a practitioner would try first; or, in the
+  partitioned variant, each agent loops the tour of its own share of the targets.
+
+Positions are exact by arc length along the straight-line tour at ``t_k = k dt``, so they go
+straight into :func:`~persistmon.uncertainty.cost_from_positions`.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .tours import (
+    assign_groups,
+    closed_cumulative,
+    group_loop,
+    partition_candidates,
+    points_at_arc,
+)
+from .trajectories.base import Array
+from .uncertainty import cost_from_positions
+
+if TYPE_CHECKING:
+    from .problem import Problem
+
+
+def patrol_loops(problem: Problem, partitioned: bool = False,
+                 seed: int = 0) -> list[tuple[Array, float]]:
+    """Each agent's closed polyline and its starting fraction of it.
+
+    Shared: one shortest tour through all targets, agent ``n`` at fraction ``n / N``.
+    Partitioned: each agent from the start of its own group's shortest tour (a lone target is
+    circled at half the sensing radius); of the candidate partitions of
+    :func:`~persistmon.tours.partition_candidates` (heaviest workload to the fastest agent),
+    the one whose patrol has the lowest J.
+    """
+    targets = np.asarray(problem.targets, dtype=float)
+    N = len(problem.families)
+    W, H = problem.width, problem.height
+    radius = np.asarray(problem.radius, dtype=float)
+    if not partitioned:
+        loop = group_loop(targets, np.arange(len(targets)), 0.5 * radius.min(), W, H)
+        return [(loop, n / N) for n in range(N)]
+    best: tuple[float, list[tuple[Array, float]]] | None = None
+    for groups in partition_candidates(targets, N, seed=seed, weights=problem.growth):
+        groups = assign_groups(groups, targets, problem.speed, weights=problem.growth)
+        loops = [(group_loop(targets, groups[n], 0.5 * radius[n], W, H), 0.0) for n in range(N)]
+        J = _cost(problem, _fly_loops(problem, loops))
+        if best is None or J < best[0]:
+            best = (J, loops)
+    assert best is not None
+    return best[1]
+
+
+def _fly_loops(problem: Problem, loops: list[tuple[Array, float]]) -> Array:
+    times = np.asarray(problem.times, dtype=float)
+    out = np.empty((len(loops), times.size, 2))
+    for n, (loop, start) in enumerate(loops):
+        cum = closed_cumulative(loop)
+        total = cum[-1]
+        s = np.mod(start * total + problem.speed[n] * times, total)
+        out[n] = points_at_arc(loop, cum, s)
+    return out
+
+
+def _cost(problem: Problem, positions: Array) -> float:
+    return cost_from_positions(positions, problem.targets, problem.growth, problem.reduction,
+                               problem.initial_q, problem.radius, problem.time_step)
+
+
+def tsp_patrol_positions(problem: Problem, partitioned: bool = False, seed: int = 0) -> Array:
+    """Agent positions ``(N, K+1, 2)`` at ``t_k = k dt`` of the TSP-tour patrol.
+
+    Each agent moves at its own speed ``v_n`` along its straight-line closed tour (see
+    :func:`patrol_loops`), looping it as often as the horizon takes.
+    """
+    return _fly_loops(problem, patrol_loops(problem, partitioned, seed))
+
+
+def tsp_patrol_cost(problem: Problem, partitioned: bool = False, seed: int = 0) -> float:
+    """J (eq. 3.10) of the TSP-tour patrol, on the problem's time grid."""
+    return _cost(problem, tsp_patrol_positions(problem, partitioned, seed))

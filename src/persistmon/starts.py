@@ -1,0 +1,359 @@
+"""Tour-shaped starting points: starts that do not depend on luck (the thesis' second open
+problem, section 3.6 / chapter 4).
+
+Split the targets among the agents, build a short tour for each, and fit each agent's
+trajectory family to its tour: for the spline its control points on the tour (every target
+one of them when there are enough), for Fourier a least-squares fit of the harmonics, for the
+ellipse the first harmonic's ellipse, for Lissajous its box and best phases. These go besides
+the seeded random starts of :meth:`Problem.initial`.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .errors import DegenerateTrajectoryError
+from .tours import (
+    assign_groups,
+    closed_cumulative,
+    closed_polyline_resample,
+    group_loop,
+    partition_candidates,
+)
+from .trajectories import EllipseFamily, FourierFamily, LissajousFamily, SplineFamily
+from .trajectories.base import Array, TrajectoryFamily
+
+if TYPE_CHECKING:
+    from .problem import Problem
+
+TWO_PI = 2.0 * np.pi
+#: the curve keeps this fraction of the mission's larger side from its edges
+MARGIN = 1e-3
+#: samples of the closed polyline for the least-squares fits
+FIT_SAMPLES = 256
+#: Fourier fits: weight of the vertices (targets) against the whole polyline's
+VERTEX_WEIGHT = 10.0
+#: candidate partitions whose fitted starts :func:`tour_starts` evaluates
+PARTITION_TRIALS = 4
+
+
+def fit_family(family: TrajectoryFamily, waypoints: Array, width: float, height: float,
+               offset: float = 0.0, speed_hint: float | None = None,
+               hit_targets: bool = False) -> Array:
+    """Internal parameters ``z`` of a curve of ``family`` that follows a closed polyline.
+
+    The curve starts (``rho = 0``) at fraction ``offset`` of the polyline's arc length and is
+    flown in the polyline's direction. It is kept inside ``[0, width] x [0, height]``: if it
+    leaves the mission, its deviations from its centroid are shrunk until it fits, then it is
+    shifted in; ``z`` is finally clipped to ``family.bounds``.
+
+    Args:
+        family: the agent's trajectory family (spline, Fourier, ellipse or Lissajous).
+        waypoints: ``(V, 2)`` vertices of the closed polyline, in flight order.
+        offset: where on the polyline the curve starts, a fraction of its length.
+        speed_hint: accepted for a uniform signature; the fits do not depend on the speed.
+        hit_targets: favour passing through the vertices (the targets) over following the
+            polyline between them: a spline with more vertices than control points puts them
+            on the most salient vertices instead of equally spaced by arc length; Fourier and
+            ellipse fits weigh the vertices :data:`VERTEX_WEIGHT` against the whole polyline.
+    """
+    del speed_hint  # the shape, not the timing, is fitted: motion flies at full speed
+    verts = np.asarray(waypoints, dtype=float).reshape(-1, 2)
+    if isinstance(family, SplineFamily):
+        z = _spline_points(verts, family.K, offset, hit_targets).ravel()
+    elif isinstance(family, FourierFamily):
+        z = _fit_fourier(verts, family.order, offset, VERTEX_WEIGHT if hit_targets else 0.0)
+    elif isinstance(family, EllipseFamily):
+        z = _fit_ellipse(verts, offset, VERTEX_WEIGHT if hit_targets else 0.0)
+    elif isinstance(family, LissajousFamily):
+        z = _fit_lissajous(verts, family.frequencies, offset)
+    else:
+        raise TypeError(f"no tour fit for the {family.kind!r} trajectory family")
+    z = _keep_inside(family, z, width, height)
+    lo, hi = family.bounds(width, height)
+    return np.clip(z, lo, hi)
+
+
+def tour_starts(problem: Problem, seed: int = 0) -> list[tuple[str, Array]]:
+    """Labelled tour-shaped starts (internal ``z`` for the whole problem, agents in order).
+
+    * ``"partitioned"``: the targets split into one compact group per agent, each agent's
+      family fitted to its own group's shortest tour (a lone target: a circle of half the
+      sensing radius about it). Of the first :data:`PARTITION_TRIALS` candidate partitions
+      (:func:`~persistmon.tours.partition_candidates`, groups no larger than the smallest
+      spline's control-point count where possible; heaviest workload to the fastest agent),
+      the one whose fitted start has the lowest J;
+    * ``"shared"`` (only with two or more agents): one shortest tour through all targets, agent
+      ``n`` starting at fraction ``n / N`` of it, so the agents fly it evenly spaced.
+
+    Each is the lower-J of the plain fit and the ``hit_targets`` fit (:func:`fit_family`).
+    """
+    targets = np.asarray(problem.targets, dtype=float)
+    N = len(problem.families)
+    W, H = problem.width, problem.height
+    radius = np.asarray(problem.radius, dtype=float)
+    sizes = [f.K for f in problem.families if isinstance(f, SplineFamily)]
+    candidates = partition_candidates(targets, N, seed=seed, weights=problem.growth,
+                                      max_size=min(sizes) if sizes else None)
+    partitioned: tuple[float, Array] | None = None
+    for groups in candidates[:PARTITION_TRIALS]:
+        groups = assign_groups(groups, targets, problem.speed, weights=problem.growth)
+        loops = [group_loop(targets, groups[n], 0.5 * radius[n], W, H) for n in range(N)]
+        trial = _best_fit(problem, loops, [0.0] * N)
+        if partitioned is None or trial[0] < partitioned[0]:
+            partitioned = trial
+    assert partitioned is not None
+    starts = [("partitioned", partitioned[1])]
+    if N > 1:
+        loop = group_loop(targets, np.arange(len(targets)), 0.5 * radius.min(), W, H)
+        starts.append(("shared", _best_fit(problem, [loop] * N, [n / N for n in range(N)])[1]))
+    return starts
+
+
+def _best_fit(problem: Problem, loops: list[Array], offsets: list[float]) -> tuple[float, Array]:
+    """``(J, z)`` of the lower-J fit of every agent to its loop: following the loops, or
+    favouring their vertices (``hit_targets``, tried only where it changes a fit)."""
+    best: tuple[float, Array] | None = None
+    agents = list(zip(problem.families, loops, offsets, problem.speed, strict=True))
+    for hit in (False, True):
+        if hit and not any(_hit_changes(fam, loop) for fam, loop, _, _ in agents):
+            continue
+        z = np.concatenate([fit_family(fam, loop, problem.width, problem.height, offset=off,
+                                       speed_hint=v, hit_targets=hit)
+                            for fam, loop, off, v in agents])
+        try:
+            J = problem.cost(z)
+        except DegenerateTrajectoryError:
+            J = np.inf
+        if best is None or J < best[0]:
+            best = (J, z)
+    assert best is not None
+    return best
+
+
+def _hit_changes(family: TrajectoryFamily, loop: Array) -> bool:
+    """Whether ``hit_targets`` changes the fit of ``family`` to ``loop``."""
+    if isinstance(family, SplineFamily):
+        return len(loop) > family.K
+    return isinstance(family, FourierFamily | EllipseFamily)
+
+
+# -- the fits -----------------------------------------------------------------------------------
+
+def _spline_points(verts: Array, K: int, offset: float, salient: bool = False) -> Array:
+    """K control points on the closed polyline, the first at fraction ``offset``.
+
+    With at most K vertices every vertex is a control point (the spline interpolates them, so
+    it passes through every target). With more, K points equally spaced by arc length, or
+    (``salient``) the polyline's K - 1 most salient vertices and the starting point.
+    """
+    if closed_cumulative(verts)[-1] <= 0.0:
+        return closed_polyline_resample(verts, K, offset)
+    if len(verts) <= K:
+        return _through_vertices(verts, K, offset)
+    if not salient:
+        return closed_polyline_resample(verts, K, offset)
+    simple = _simplify(verts, K - 1)
+    start = closed_polyline_resample(verts, 1, offset)[0]
+    return _through_vertices(simple, K, _fraction_of(simple, start))
+
+
+def _simplify(verts: Array, keep: int) -> Array:
+    """The closed polyline with only ``keep`` vertices: drop, one at a time, the vertex
+    nearest the segment joining its neighbours (the least salient one)."""
+    idx = list(range(len(verts)))
+    while len(idx) > max(keep, 2):
+        pts = verts[idx]
+        a, b = np.roll(pts, 1, axis=0), np.roll(pts, -1, axis=0)
+        ab = b - a
+        t = np.clip(np.einsum("ij,ij->i", pts - a, ab)
+                    / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0.0, 1.0)
+        dist = np.hypot(*(a + t[:, None] * ab - pts).T)
+        del idx[int(np.argmin(dist))]
+    return verts[idx]
+
+
+def _fraction_of(verts: Array, point: Array) -> float:
+    """Arc-length fraction of the point of the closed polyline nearest ``point``."""
+    a = verts
+    ab = np.roll(verts, -1, axis=0) - a
+    t = np.clip(np.einsum("ij,ij->i", point - a, ab)
+                / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0.0, 1.0)
+    e = int(np.argmin(np.hypot(*(a + t[:, None] * ab - point).T)))
+    cum = closed_cumulative(verts)
+    return float((cum[e] + t[e] * (cum[e + 1] - cum[e])) / cum[-1])
+
+
+def _through_vertices(verts: Array, K: int, offset: float) -> Array:
+    """K control points: every vertex (at most K of them), the point at fraction ``offset``
+    if one is spare, the rest on the longest edges (each spare to the edge whose pieces are
+    longest so far); rotated so the one at (or nearest) ``offset`` comes first."""
+    V = len(verts)
+    cum = closed_cumulative(verts)
+    total = cum[-1]
+    s0 = (offset % 1.0) * total
+    # the starting point: an existing vertex, or a new one when a control point is spare
+    near = int(np.argmin(np.abs((cum[:V] - s0 + total / 2) % total - total / 2)))
+    on_vertex = abs((cum[near] - s0 + total / 2) % total - total / 2) <= 1e-9 * total
+    if not on_vertex and V < K:
+        e = int(np.clip(np.searchsorted(cum, s0, side="right") - 1, 0, V - 1))
+        t = (s0 - cum[e]) / (cum[e + 1] - cum[e])
+        point = verts[e] + t * (verts[(e + 1) % V] - verts[e])
+        verts = np.insert(verts, e + 1, point, axis=0)
+        start = e + 1
+    else:
+        start = near
+    Va = len(verts)
+    lengths = np.diff(closed_cumulative(verts))
+    spare = np.zeros(Va, dtype=np.int64)
+    for _ in range(K - Va):
+        spare[int(np.argmax(lengths / (spare + 1)))] += 1
+    out = []
+    first = 0
+    for i in range(Va):
+        if i == start:
+            first = len(out)
+        a, b = verts[i], verts[(i + 1) % Va]
+        out.append(a)
+        for j in range(1, spare[i] + 1):
+            out.append(a + j / (spare[i] + 1) * (b - a))
+    return np.roll(np.array(out), -first, axis=0)
+
+
+def _harmonics(verts: Array, order: int, offset: float,
+               vertex_weight: float = 0.0) -> tuple[Array, Array]:
+    """Least-squares ``[c0, s_1..G, c_1..G]`` per axis, shape ``(1 + 2G, 2)``, of the polyline
+    against ``u``, its arc-length fraction from ``offset``; the vertices (targets) weigh
+    ``vertex_weight`` in all against 1 for the whole polyline."""
+    count = max(FIT_SAMPLES, 32 * order)
+    u = np.arange(count) / count
+    pts = closed_polyline_resample(verts, count, offset)
+    weight = np.full(count, 1.0 / count)
+    if vertex_weight > 0.0 and len(verts) > 1:
+        cum = closed_cumulative(verts)
+        u = np.concatenate([u, (cum[:-1] / cum[-1] - offset) % 1.0])
+        pts = np.concatenate([pts, verts])
+        weight = np.concatenate([weight, np.full(len(verts), vertex_weight / len(verts))])
+    g = np.arange(1, order + 1)
+    arg = TWO_PI * np.outer(u, g)
+    design = np.column_stack([np.ones(u.size), np.sin(arg), np.cos(arg)])
+    root = np.sqrt(weight)[:, None]
+    coef, *_ = np.linalg.lstsq(design * root, pts * root, rcond=None)
+    return coef, pts
+
+
+def _fit_fourier(verts: Array, order: int, offset: float, vertex_weight: float = 0.0) -> Array:
+    coef, _ = _harmonics(verts, order, offset, vertex_weight)
+    G = order
+    x, y = coef[:, 0], coef[:, 1]
+    return np.concatenate([[x[0], y[0]], x[1 : 1 + G], x[1 + G :], y[1 : 1 + G], y[1 + G :],
+                           [1.0]])
+
+
+def _fit_ellipse(verts: Array, offset: float, vertex_weight: float = 0.0) -> Array:
+    """The first harmonic ``c0 + M (cos t, sin t)`` as ``R(rot) diag(a, b) R(phase)``."""
+    coef, _ = _harmonics(verts, 1, offset, vertex_weight)
+    # rows: x, y; columns: cos t, sin t
+    Mx = np.array([[coef[2, 0], coef[1, 0]], [coef[2, 1], coef[1, 1]]])
+    U, S, Vt = np.linalg.svd(Mx)
+    du, dv = np.sign(np.linalg.det(U)), np.sign(np.linalg.det(Vt))
+    du = du if du != 0 else 1.0
+    dv = dv if dv != 0 else 1.0
+    U = U @ np.diag([1.0, du])
+    Vt = np.diag([1.0, dv]) @ Vt
+    a, b = S[0], S[1] * du * dv
+    rot = np.arctan2(U[1, 0], U[0, 0])
+    phase = np.arctan2(Vt[1, 0], Vt[0, 0])
+    return np.array([coef[0, 0], coef[0, 1], a, b, rot, phase])
+
+
+def _fit_lissajous(verts: Array, frequencies: tuple[int, int], offset: float) -> Array:
+    """Centre and amplitudes from the polyline's box; each phase by a grid search (the
+    squared distance to the arc-length resampled polyline separates into x and y parts)."""
+    count = FIT_SAMPLES
+    u = np.arange(count) / count
+    pts = closed_polyline_resample(verts, count, offset)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    centre = (lo + hi) / 2
+    amp = np.maximum((hi - lo) / 2, 1e-9)
+    phases = np.linspace(-np.pi, np.pi, 720, endpoint=False)
+    best = []
+    for axis, freq in enumerate(frequencies):
+        curve = centre[axis] + amp[axis] * np.sin(TWO_PI * freq * u[None, :] + phases[:, None])
+        err = ((curve - pts[None, :, axis]) ** 2).sum(axis=1)
+        best.append(phases[int(np.argmin(err))])
+    return np.array([centre[0], centre[1], amp[0], amp[1], best[0], best[1]])
+
+
+# -- keeping the curve inside ----------------------------------------------------------------
+
+def _push_in_spline(family: SplineFamily, z: Array, lo: Array, hi: Array,
+                    rounds: int = 60) -> Array:
+    """Move the two control points around each knot interval where the spline leaves the box
+    ``[lo, hi]`` by the amount it sticks out there (and back into the box), a few rounds."""
+    K = family.K
+    per = 32
+    rho = (np.arange(K * per) + 0.5) / (K * per)
+    pts = np.clip(np.array(z, dtype=float).reshape(K, 2), lo, hi)
+    for _ in range(rounds):
+        c = family.curve(pts.ravel(), rho, 0).reshape(K, per, 2)
+        under = np.maximum(lo - c.min(axis=1), 0.0)  # (K, 2) per knot interval
+        over = np.maximum(c.max(axis=1) - hi, 0.0)
+        if not (under.any() or over.any()):
+            break
+        push = under - over  # interval j lies between control points j and j + 1
+        move = np.zeros_like(pts)
+        for side in (push, np.roll(push, 1, axis=0)):
+            move = np.where(np.abs(side) > np.abs(move), side, move)
+        pts = np.clip(pts + 1.5 * move, lo, hi)
+    return pts.ravel()
+
+
+def _transform(family: TrajectoryFamily, z: Array, scale: Array, centre: Array,
+               shift: Array) -> Array:
+    """Parameters of ``centre + scale * (c - centre) + shift`` for the curve ``c`` of ``z``
+    (``scale`` per axis; the ellipse takes the smaller, its axes being rotated)."""
+    z = np.array(z, dtype=float)
+    if isinstance(family, SplineFamily):
+        pts = z.reshape(-1, 2)
+        return (centre + scale * (pts - centre) + shift).ravel()
+    if isinstance(family, EllipseFamily):
+        scale = np.full(2, scale.min())
+    z[:2] = centre + scale * (z[:2] - centre) + shift
+    if isinstance(family, FourierFamily):
+        G = family.order
+        z[2 : 2 + 2 * G] *= scale[0]
+        z[2 + 2 * G : 2 + 4 * G] *= scale[1]
+    else:  # ellipse (cx, cy, a, b, ...) and Lissajous (cx, cy, ax, ay, ...)
+        z[2:4] *= scale
+    return z
+
+
+def _keep_inside(family: TrajectoryFamily, z: Array, width: float, height: float) -> Array:
+    """Keep the curve in the mission less a margin: a spline first pushes in the control
+    points next to where it overshoots (a local fix that keeps the other targets on the curve);
+    what still sticks out is handled by shrinking the curve's deviations from its centroid (per
+    axis) until it fits, then shifting it in."""
+    margin = MARGIN * max(width, height)
+    lo = np.array([margin, margin])
+    hi = np.array([width - margin, height - margin])
+    if isinstance(family, SplineFamily):
+        z = _push_in_spline(family, z, lo, hi)
+    rho = np.linspace(0.0, 1.0, 4097)
+    for _ in range(4):
+        c = family.curve(z, rho, 0)
+        cmin, cmax = c.min(axis=0), c.max(axis=0)
+        if np.all(cmin >= lo - 1e-12) and np.all(cmax <= hi + 1e-12):
+            break
+        scale = np.minimum(1.0, (hi - lo) / np.maximum(cmax - cmin, 1e-300))
+        scale = np.where(scale < 1.0, scale * (1.0 - 1e-9), 1.0)
+        if isinstance(family, EllipseFamily):
+            scale = np.full(2, scale.min())
+        centroid = c.mean(axis=0)
+        new_min = centroid + scale * (cmin - centroid)
+        new_max = centroid + scale * (cmax - centroid)
+        shift = np.maximum(lo - new_min, 0.0) - np.maximum(new_max - hi, 0.0)
+        z = _transform(family, z, scale, centroid, shift)
+    return z
