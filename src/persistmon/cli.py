@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -142,11 +143,12 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
         raise UsageError(f"{out}: --out must be a folder (it is a file)")
     _, n_starts, _, _ = _DEFAULTS.get(args.method, (args.method, 1, 100, False))
     starts = args.starts if args.starts is not None else n_starts
+    workers = min(args.workers, starts)
     show = not args.quiet and sys.stderr.isatty()
     status = _StatusLine(sys.stderr, starts) if show else None
     try:
         result = optimize(scn, args.method, iterations=args.iterations, starts=args.starts,
-                          seed=args.seed, workers=args.workers, callback=status)
+                          seed=args.seed, workers=workers, callback=status)
     finally:
         if status is not None:
             status.close()
@@ -158,7 +160,7 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     T = scn.mission.horizon
     print(f"scenario    {scn.name}  ({scn.source})")
     print(f"method      {result.method}  ({len(result.starts)} start(s), seed {result.seed}, "
-          f"{args.workers} worker(s))")
+          f"{workers} worker(s))")
     print(f"J           {result.cost:.6f}   (J/T {result.cost / T:.6f}; initial J "
           f"{result.initial_cost:.6f})")
     try:
@@ -227,9 +229,10 @@ def build_parser() -> argparse.ArgumentParser:
     op.add_argument("--starts", type=_positive_int(1), metavar="K",
                     help="number of starting points (default: 8 for default, else 1)")
     op.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    op.add_argument("--workers", type=_positive_int(1), default=1, metavar="W",
-                    help="worker processes for the starts (default 1); the result does not "
-                         "depend on it")
+    op.add_argument("--workers", type=_positive_int(1), default=os.cpu_count() or 1,
+                    metavar="W",
+                    help="worker processes for the starts (default: the number of cores); "
+                         "the result does not depend on it")
     op.add_argument("--quiet", action="store_true", help="print only the summary")
     op.set_defaults(func=_cmd_optimize)
     return parser
@@ -249,6 +252,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("persistmon: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `persistmon optimize | head`
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -87,11 +87,19 @@ def _run_local(scenario: Scenario, method: str, z0: np.ndarray, iterations: int,
     return res
 
 
+def _start_options(method: str, label: str, options: dict[str, Any]) -> dict[str, Any]:
+    """A start that already follows the targets (a tour, or the scenario's own) needs no
+    widened sensing: the continuation would only pull it off its targets first."""
+    if method == "continuation" and "stages" not in options and not label.startswith("random"):
+        return {**options, "stages": ((1.0, 1.0),)}
+    return options
+
+
 def _map_local(scenario, method, starts, iterations, seeds, options, workers, executor,
                callback) -> list[LocalResult]:
     """Run every start; in order, whatever executes them, so the result never depends on
     the number of workers."""
-    jobs = [(scenario, method, z0, iterations, s, options, i, label)
+    jobs = [(scenario, method, z0, iterations, s, _start_options(method, label, options), i, label)
             for i, ((label, z0), s) in enumerate(zip(starts, seeds))]
     if executor is None and workers <= 1:
         return [_run_local(*job, callback=callback) for job in jobs]
