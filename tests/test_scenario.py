@@ -220,11 +220,20 @@ NO_TARGETS = replace("[[targets]]\nx = 1.0\ny = 1.0\n", "")
 NO_MISSION = "[uncertainty]" + BASE.split("[uncertainty]", 1)[1]
 
 BAD = {
+    # the options of the obstacle issue
+    "negative min_separation": (replace("width = 6.0", "width = 6.0\nmin_separation = -1.0"),
+                                "mission.min_separation must be >= 0"),
+    "huge min_separation": (replace("width = 6.0", "width = 6.0\nmin_separation = 9.0"),
+                            "mission.min_separation must be smaller than the mission"),
+    "line_of_sight not a bool": ("[sensing]\nline_of_sight = 1\n" + BASE,
+                                 "sensing.line_of_sight must be true or false"),
+    "unknown sensing key": ("[sensing]\nlos = true\n" + BASE,
+                            "sensing.los is not a known field"),
     # unknown keys, at every level
     "unknown top-level key": ("version = 1\n" + BASE, "version is not a known field"),
     "unknown mission key": (replace("width = 6.0", "widht = 6.0"),
                             "mission.widht is not a known field "
-                            "(known: width, height, horizon, time_step)"),
+                            "(known: width, height, horizon, time_step, min_separation)"),
     "unknown uncertainty key": (replace("initial = 1.0", "inital = 1.0"),
                                 "uncertainty.inital is not a known field"),
     "unknown target key": (replace("x = 1.0\ny = 1.0", "x = 1.0\ny = 1.0\nz = 0.0"),

@@ -41,11 +41,10 @@ class Coverage(CostTerm):
     name: str = "uncertainty"
 
     def evaluate(self, problem, positions, gradient):
-        args = (problem.targets, problem.growth, problem.reduction, problem.initial_q,
-                problem.radius * self.radius_scale, problem.time_step)
+        args, kw = problem.sensing(self.radius_scale)
         if not gradient:
-            return cost_from_positions(positions, *args), None
-        return cost_and_position_gradient(positions, *args)
+            return cost_from_positions(positions, *args, **kw), None
+        return cost_and_position_gradient(positions, *args, **kw)
 
 
 @dataclass(frozen=True)

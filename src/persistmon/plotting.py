@@ -259,9 +259,8 @@ def plot_uncertainty(result: Result, path: str | Path) -> Path:
     """Each target's Q_m(t) over the horizon for the final trajectories (thin lines) and the
     mean over the targets (thick), computed from ``result.positions`` alone."""
     problem = Problem(result.scenario)
-    Q = uncertainty_history(result.positions, problem.targets, problem.growth,
-                            problem.reduction, problem.initial_q, problem.radius,
-                            result.time_step)
+    args, kw = problem.sensing()
+    Q = uncertainty_history(result.positions, *args[:-1], result.time_step, **kw)
     t = np.arange(Q.shape[0]) * float(result.time_step)
     stride = max(1, -(-Q.shape[0] // 3000))  # a 600-pixel plot needs no more points
     keep = np.r_[np.arange(0, Q.shape[0], stride), Q.shape[0] - 1] if Q.shape[0] else []

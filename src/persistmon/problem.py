@@ -61,6 +61,16 @@ class Problem:
         self.reduction = float(scenario.reduction_rate)
         self.radius = np.array([a.sensing_radius for a in scenario.agents], dtype=float)
         self.speed = np.array([a.speed for a in scenario.agents], dtype=float)
+        self.obstacles = scenario.obstacle_array  # (O, 3) discs
+        #: obstacles that block sensing (line of sight), or None
+        self.sight = self.obstacles if scenario.line_of_sight and len(self.obstacles) else None
+        self.min_separation = float(m.min_separation)
+
+    def sensing(self, radius_scale: float = 1.0) -> tuple:
+        """The arguments of :mod:`persistmon.uncertainty`'s functions after the positions:
+        ``(targets, A, B, Q0, radii, dt)`` and the keyword ``obstacles`` (line of sight)."""
+        return (self.targets, self.growth, self.reduction, self.initial_q,
+                self.radius * radius_scale, self.time_step), {"obstacles": self.sight}
 
     # -- names, bounds, coordinates -----------------------------------------------------
     @property
@@ -134,11 +144,10 @@ class Problem:
     def evaluate(self, z: Array, gradient: bool = True) -> Evaluation:
         motions = self.fly(z)
         pos = np.stack([m.position for m in motions])
-        args = (self.targets, self.growth, self.reduction, self.initial_q, self.radius,
-                self.time_step)
+        args, kw = self.sensing()
         if not gradient:
-            return Evaluation(cost_from_positions(pos, *args), None, motions)
-        J, G = cost_and_position_gradient(pos, *args)
+            return Evaluation(cost_from_positions(pos, *args, **kw), None, motions)
+        J, G = cost_and_position_gradient(pos, *args, **kw)
         return Evaluation(J, self.pullback(motions, G), motions)
 
     def pullback(self, motions: tuple[Motion, ...], G: Array) -> Array:
@@ -154,5 +163,5 @@ class Problem:
 
     def uncertainty(self, z: Array) -> Array:
         """Q of every target at every step, shape ``(K+1, M)``."""
-        return uncertainty_history(self.positions(z), self.targets, self.growth, self.reduction,
-                                   self.initial_q, self.radius, self.time_step)
+        args, kw = self.sensing()
+        return uncertainty_history(self.positions(z), *args, **kw)

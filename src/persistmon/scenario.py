@@ -30,6 +30,8 @@ class Mission:
     height: float
     horizon: float
     time_step: float = 0.01
+    #: the smallest distance every pair of agents keeps at every step (0: none)
+    min_separation: float = 0.0
 
     @property
     def steps(self) -> int:
@@ -90,6 +92,8 @@ class Scenario:
     agents: tuple[Agent, ...]
     reduction_rate: float
     obstacles: tuple[Obstacle, ...] = ()
+    #: a target behind an obstacle is not detected (``[sensing] line_of_sight = true``)
+    line_of_sight: bool = False
     name: str = "scenario"
     description: str = ""
     #: the file it was read from, if any (used in messages and results)
@@ -99,6 +103,11 @@ class Scenario:
     def target_positions(self) -> np.ndarray:
         """Target coordinates, shape ``(M, 2)``."""
         return np.array([[t.x, t.y] for t in self.targets], dtype=float).reshape(-1, 2)
+
+    @property
+    def obstacle_array(self) -> np.ndarray:
+        """Obstacles as rows ``(x, y, radius)``, shape ``(O, 3)``."""
+        return np.array([[o.x, o.y, o.radius] for o in self.obstacles], dtype=float).reshape(-1, 3)
 
     @property
     def growth_rates(self) -> np.ndarray:
@@ -112,9 +121,10 @@ class Scenario:
 # -- loading ---------------------------------------------------------------------------------
 
 #: the known keys of each table, in the order they are listed in messages
-TOP_KEYS = ("name", "description", "mission", "uncertainty", "targets", "target_grid", "agents",
-            "obstacles")
-MISSION_KEYS = ("width", "height", "horizon", "time_step")
+TOP_KEYS = ("name", "description", "mission", "uncertainty", "sensing", "targets",
+            "target_grid", "agents", "obstacles")
+MISSION_KEYS = ("width", "height", "horizon", "time_step", "min_separation")
+SENSING_KEYS = ("line_of_sight",)
 UNCERTAINTY_KEYS = ("growth_rate", "reduction_rate", "initial")
 TARGET_KEYS = ("x", "y", "growth_rate", "initial")
 GRID_KEYS = ("x", "y", "shape")
@@ -284,9 +294,10 @@ def _parse(data: Mapping[str, Any], where: str, *, source: str | None,
         check.fail("agents", "must have at least one agent ([[agents]])")
     obstacles = tuple(_obstacle(check, table, f"obstacles[{i}]", mission) for i, table
                       in enumerate(check.tables(data.get("obstacles", []), "obstacles")))
+    line_of_sight = _sensing(check, data)
     return Scenario(mission=mission, targets=tuple(t for t, _ in targets), agents=agents,
-                    reduction_rate=reduction, obstacles=obstacles, name=name,
-                    description=description, source=source)
+                    reduction_rate=reduction, obstacles=obstacles, line_of_sight=line_of_sight,
+                    name=name, description=description, source=source)
 
 
 class _Raw(str):
@@ -308,7 +319,23 @@ def _mission(check: _Checker, data: Mapping[str, Any]) -> Mission:
     if dt > horizon:
         check.fail("mission.time_step", "must be <= mission.horizon",
                    _Raw(f"{dt!r} > {horizon!r}"))
-    return Mission(width=width, height=height, horizon=horizon, time_step=dt)  # K >= 1
+    sep = check.non_negative(check.number(table, "mission", "min_separation", 0.0),
+                             "mission.min_separation")
+    if sep >= min(width, height):
+        check.fail("mission.min_separation", "must be smaller than the mission", sep)
+    return Mission(width=width, height=height, horizon=horizon, time_step=dt,
+                   min_separation=sep)  # K >= 1
+
+
+def _sensing(check: _Checker, data: Mapping[str, Any]) -> bool:
+    if "sensing" not in data:
+        return False
+    table = check.table(data["sensing"], "sensing")
+    check.known(table, "sensing", SENSING_KEYS)
+    value = table.get("line_of_sight", False)
+    if not isinstance(value, bool):
+        check.fail("sensing.line_of_sight", "must be true or false", value)
+    return value
 
 
 def _uncertainty(check: _Checker, data: Mapping[str, Any]) -> tuple[float, float, float]:

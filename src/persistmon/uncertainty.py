@@ -24,8 +24,27 @@ import numpy as np
 from numba import njit
 
 
+@njit(cache=True, inline="always")
+def _visible(ax, ay, tx, ty, obs):
+    """Whether the segment from the agent ``(ax, ay)`` to the target ``(tx, ty)`` misses every
+    obstacle disc ``obs[o] = (x, y, radius)`` (line of sight; no obstacles: always)."""
+    ux = tx - ax
+    uy = ty - ay
+    uu = ux * ux + uy * uy
+    for o in range(obs.shape[0]):
+        cx = obs[o, 0] - ax
+        cy = obs[o, 1] - ay
+        t = (cx * ux + cy * uy) / uu if uu > 0.0 else 0.0
+        t = min(1.0, max(0.0, t))
+        dx = t * ux - cx
+        dy = t * uy - cy
+        if dx * dx + dy * dy < obs[o, 2] * obs[o, 2]:
+            return False
+    return True
+
+
 @njit(cache=True)
-def _detect_row(pos, k, targets, radius, r2, out):
+def _detect_row(pos, k, targets, radius, r2, out, obs):
     """Joint detection ``P_m`` of every target at step ``k`` into ``out``."""
     n_agents = pos.shape[0]
     for m in range(targets.shape[0]):
@@ -36,13 +55,13 @@ def _detect_row(pos, k, targets, radius, r2, out):
             dx = pos[n, k, 0] - tx
             dy = pos[n, k, 1] - ty
             d2 = dx * dx + dy * dy
-            if d2 < r2[n]:
+            if d2 < r2[n] and _visible(pos[n, k, 0], pos[n, k, 1], tx, ty, obs):
                 miss *= np.sqrt(d2) / radius[n]
         out[m] = 1.0 - miss
 
 
 @njit(cache=True)
-def _simulate(pos, targets, growth, reduction, q0, radius, dt, history):
+def _simulate(pos, targets, growth, reduction, q0, radius, dt, history, obs):
     """J, and Q at every step if ``history`` (else an empty array)."""
     n_points = pos.shape[1]
     K = n_points - 1
@@ -54,10 +73,10 @@ def _simulate(pos, targets, growth, reduction, q0, radius, dt, history):
         Q[0] = q
     p_now = np.empty(M)
     p_next = np.empty(M)
-    _detect_row(pos, 0, targets, radius, r2, p_now)
+    _detect_row(pos, 0, targets, radius, r2, p_now, obs)
     total = 0.5 * q.sum()
     for k in range(K):
-        _detect_row(pos, k + 1, targets, radius, r2, p_next)
+        _detect_row(pos, k + 1, targets, radius, r2, p_next, obs)
         for m in range(M):
             nq = q[m] + dt * (growth[m] - 0.5 * reduction * (p_now[m] + p_next[m]))
             q[m] = nq if nq > 0.0 else 0.0
@@ -70,7 +89,7 @@ def _simulate(pos, targets, growth, reduction, q0, radius, dt, history):
 
 
 @njit(cache=True, inline="always")
-def _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count):
+def _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count, obs):
     """Record ``dP_m/ds_n`` at step ``k`` for every agent ``n`` in range of target ``m``.
 
     ``P = 1 - prod_i D_i / r_i`` over the agents in range, so
@@ -85,7 +104,7 @@ def _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count):
         dx = pos[n, k, 0] - tx
         dy = pos[n, k, 1] - ty
         d2 = dx * dx + dy * dy
-        if d2 >= r2[n]:
+        if d2 >= r2[n] or not _visible(pos[n, k, 0], pos[n, k, 1], tx, ty, obs):
             continue
         if count < cap:
             others = 1.0
@@ -94,7 +113,7 @@ def _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count):
                     ex = pos[i, k, 0] - tx
                     ey = pos[i, k, 1] - ty
                     e2 = ex * ex + ey * ey
-                    if e2 < r2[i]:
+                    if e2 < r2[i] and _visible(pos[i, k, 0], pos[i, k, 1], tx, ty, obs):
                         others *= np.sqrt(e2) / radius[i]
             d = np.sqrt(d2)
             c = -others / (radius[n] * d) if d > 0.0 else 0.0
@@ -107,7 +126,7 @@ def _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count):
 
 
 @njit(cache=True)
-def _forward(pos, targets, growth, reduction, q0, radius, dt, pm, pn, pg):
+def _forward(pos, targets, growth, reduction, q0, radius, dt, pm, pn, pg, obs):
     """J, the clip flags, and the in-range pairs (offsets ``start`` by step)."""
     n_agents, n_points, _ = pos.shape
     K = n_points - 1
@@ -130,11 +149,11 @@ def _forward(pos, targets, growth, reduction, q0, radius, dt, pm, pn, pg):
                 dx = pos[n, k, 0] - tx
                 dy = pos[n, k, 1] - ty
                 d2 = dx * dx + dy * dy
-                if d2 < r2[n]:
+                if d2 < r2[n] and _visible(pos[n, k, 0], pos[n, k, 1], tx, ty, obs):
                     miss *= np.sqrt(d2) / radius[n]
                     hit = True
             if hit:
-                count = _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count)
+                count = _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count, obs)
             p = 1.0 - miss
             if k > 0:
                 nq = q[m] + dt * (growth[m] - 0.5 * reduction * (prev[m] + p))
@@ -177,33 +196,43 @@ def _reverse(n_agents, n_points, reduction, dt, clipped, start, pm, pn, pg, weig
     return grad
 
 
-#: pair-buffer sizes seen before, by (agents, steps, targets): spares a retry next call
-_capacity_hint: dict[tuple[int, int, int], int] = {}
 
-
-def _prepare(positions, targets, growth, q0, radius):
+def _prepare(positions, targets, growth, q0, radius, obstacles):
+    obs = np.zeros((0, 3)) if obstacles is None else obstacles
     return (np.ascontiguousarray(positions, dtype=np.float64),
             np.ascontiguousarray(targets, dtype=np.float64),
             np.ascontiguousarray(growth, dtype=np.float64),
             np.ascontiguousarray(q0, dtype=np.float64),
-            np.ascontiguousarray(radius, dtype=np.float64))
+            np.ascontiguousarray(radius, dtype=np.float64),
+            np.ascontiguousarray(np.reshape(obs, (-1, 3)), dtype=np.float64))
 
 
-def cost_from_positions(positions, targets, growth_rate, reduction_rate, initial, radius, time_step):
-    """J for agent ``positions`` ``(N, K+1, 2)`` at ``t_k = k dt``."""
-    args = _prepare(positions, targets, growth_rate, initial, radius)
-    J, _ = _simulate(*args[:3], float(reduction_rate), args[3], args[4], float(time_step), False)
+def cost_from_positions(positions, targets, growth_rate, reduction_rate, initial, radius,
+                        time_step, obstacles=None):
+    """J for agent ``positions`` ``(N, K+1, 2)`` at ``t_k = k dt``; ``obstacles`` ``(O, 3)``
+    block the line of sight (None: sensing sees through everything)."""
+    pos, tgt, growth, q0, rad, obs = _prepare(positions, targets, growth_rate, initial, radius,
+                                              obstacles)
+    J, _ = _simulate(pos, tgt, growth, float(reduction_rate), q0, rad, float(time_step), False,
+                     obs)
     return float(J)
 
 
-def uncertainty_history(positions, targets, growth_rate, reduction_rate, initial, radius, time_step):
+def uncertainty_history(positions, targets, growth_rate, reduction_rate, initial, radius,
+                        time_step, obstacles=None):
     """Q of every target at every step, shape ``(K+1, M)``."""
-    args = _prepare(positions, targets, growth_rate, initial, radius)
-    _, Q = _simulate(*args[:3], float(reduction_rate), args[3], args[4], float(time_step), True)
+    pos, tgt, growth, q0, rad, obs = _prepare(positions, targets, growth_rate, initial, radius,
+                                              obstacles)
+    _, Q = _simulate(pos, tgt, growth, float(reduction_rate), q0, rad, float(time_step), True,
+                     obs)
     return Q
 
 
-def _forward_records(pos, tgt, growth, reduction, q0, rad, dt):
+#: pair-buffer sizes seen before, by (agents, steps, targets): spares a retry next call
+_capacity_hint: dict[tuple[int, int, int], int] = {}
+
+
+def _forward_records(pos, tgt, growth, reduction, q0, rad, dt, obs):
     n_agents, n_points, _ = pos.shape
     key = (n_agents, n_points, tgt.shape[0])
     cap = max(2 * n_agents * n_points, _capacity_hint.get(key, 0))
@@ -211,7 +240,8 @@ def _forward_records(pos, tgt, growth, reduction, q0, rad, dt):
         pm = np.empty(cap, dtype=np.int32)
         pn = np.empty(cap, dtype=np.int32)
         pg = np.empty((cap, 2))
-        J, count, clipped, start = _forward(pos, tgt, growth, reduction, q0, rad, dt, pm, pn, pg)
+        J, count, clipped, start = _forward(pos, tgt, growth, reduction, q0, rad, dt, pm, pn, pg,
+                                            obs)
         if count <= cap:
             break
         cap = int(count * 1.25)
@@ -220,21 +250,25 @@ def _forward_records(pos, tgt, growth, reduction, q0, rad, dt):
 
 
 def cost_and_position_gradient(positions, targets, growth_rate, reduction_rate, initial, radius,
-                               time_step):
+                               time_step, obstacles=None):
     """J and ``dJ/ds`` of shape ``(N, K+1, 2)``."""
-    pos, tgt, growth, q0, rad = _prepare(positions, targets, growth_rate, initial, radius)
-    J, rec = _forward_records(pos, tgt, growth, float(reduction_rate), q0, rad, float(time_step))
+    pos, tgt, growth, q0, rad, obs = _prepare(positions, targets, growth_rate, initial, radius,
+                                              obstacles)
+    J, rec = _forward_records(pos, tgt, growth, float(reduction_rate), q0, rad, float(time_step),
+                              obs)
     G = _reverse(pos.shape[0], pos.shape[1], float(reduction_rate), float(time_step), *rec,
                  np.ones(tgt.shape[0]))
     return float(J), G
 
 
 def per_target_position_gradients(positions, targets, growth_rate, reduction_rate, initial,
-                                  radius, time_step):
+                                  radius, time_step, obstacles=None):
     """``dJ_m/ds`` for every target m (``J_m = int Q_m dt``): a list of ``(N, K+1, 2)``
     arrays, one forward pass and one reverse pass per target (thesis eq. 3.57, sec. 5.2)."""
-    pos, tgt, growth, q0, rad = _prepare(positions, targets, growth_rate, initial, radius)
-    _, rec = _forward_records(pos, tgt, growth, float(reduction_rate), q0, rad, float(time_step))
+    pos, tgt, growth, q0, rad, obs = _prepare(positions, targets, growth_rate, initial, radius,
+                                              obstacles)
+    _, rec = _forward_records(pos, tgt, growth, float(reduction_rate), q0, rad, float(time_step),
+                              obs)
     out = []
     for m in range(tgt.shape[0]):
         onehot = np.zeros(tgt.shape[0])

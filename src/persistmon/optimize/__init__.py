@@ -60,7 +60,8 @@ def make_starts(problem: Problem, count: int, seed: int = 0, tours: bool = True
     random starts. The first start for ``count == 1`` is ``problem.initial(seed)``."""
     out: list[tuple[str, np.ndarray]] = []
     if count <= 1 and not tours:
-        return [(f"initial (seed {seed})", problem.initial(seed))]
+        given = all(a.initial for a in problem.scenario.agents)
+        return [("scenario initial" if given else f"random (seed {seed})", problem.initial(seed))]
     if all(a.initial for a in problem.scenario.agents):
         out.append(("scenario initial", problem.initial(seed)))
     if tours:

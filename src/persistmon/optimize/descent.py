@@ -19,8 +19,8 @@ from .base import Context, LocalResult, finish, register
 def _per_target_gradients(ctx: Context, ev) -> np.ndarray:
     """``grad J_m`` for every target (internal coordinates), shape ``(M, P)``."""
     p = ctx.problem
-    Gs = per_target_position_gradients(ev.positions, p.targets, p.growth, p.reduction,
-                                       p.initial_q, p.radius, p.time_step)
+    args, kw = p.sensing()
+    Gs = per_target_position_gradients(ev.positions, *args, **kw)
     return np.stack([p.pullback(ev.motions, G) for G in Gs])
 
 
