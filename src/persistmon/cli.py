@@ -148,7 +148,7 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     status = _StatusLine(sys.stderr, starts) if show else None
     try:
         result = optimize(scn, args.method, iterations=args.iterations, starts=args.starts,
-                          seed=args.seed, workers=workers, callback=status)
+                          seed=args.seed, workers=workers, callback=status, cost=args.cost)
     finally:
         if status is not None:
             status.close()
@@ -168,18 +168,25 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
         from .problem import Problem
 
         tsp = tsp_patrol_cost(Problem(scn))
-        print(f"TSP patrol  {tsp:.6f}   (agents evenly spaced on one shortest tour; "
-              f"optimized is {100 * (1 - result.cost / tsp):+.1f}% lower)")
+        change = 100 * (result.cost / tsp - 1)
+        print(f"TSP patrol  {tsp:.6f}   (agents evenly spaced on one shortest tour; optimized "
+              f"is {abs(change):.1f}% {'lower' if change < 0 else 'higher'})")
     except ImportError:  # pragma: no cover - baseline needs ortools
         pass
     feas = result.feasibility
-    print(f"feasible    {'yes' if result.feasible else 'NO'}  (inside mission: "
-          f"{feas['inside_mission']})")
+    details = [f"inside mission: {feas['inside_mission']}"]
+    if feas.get("min_obstacle_clearance") is not None:
+        details.append(f"min obstacle clearance {feas['min_obstacle_clearance']:.4g}")
+    if feas.get("min_agent_separation") is not None and feas.get("min_separation"):
+        details.append(f"min separation {feas['min_agent_separation']:.4g} "
+                       f"(needs {feas['min_separation']:g})")
+    print(f"feasible    {'yes' if result.feasible else 'NO'}  ({'; '.join(details)})")
     print(f"time        {result.seconds:.1f} s, {result.evaluations} evaluations")
     print(f"wrote       {', '.join(str(p) for p in written)}")
     if not result.feasible:
-        print("persistmon: error: no feasible trajectory was found (see feasibility in "
-              f"{result_path})", file=sys.stderr)
+        print("persistmon: error: no feasible trajectory was found: violates "
+              f"{', '.join(feas['violated'])} (see feasibility in {result_path})",
+              file=sys.stderr)
         return 1
     return 0
 
@@ -208,7 +215,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--json", action="store_true", help="print the numbers as JSON")
     ev.set_defaults(func=_cmd_evaluate)
 
-    from .optimize import describe, method_names
+    from .optimize import COSTS, describe, method_names
 
     names = method_names()
     op = sub.add_parser(
@@ -224,6 +231,9 @@ def build_parser() -> argparse.ArgumentParser:
     op.add_argument("--out", metavar="DIR", help="output folder (default runs/<scenario name>)")
     op.add_argument("--method", default="default", choices=names, metavar="NAME",
                     help="optimizer (default: default; see the list above)")
+    op.add_argument("--cost", default="uncertainty", choices=COSTS, metavar="COST",
+                    help="what to minimize: uncertainty (J, default), point-to-point (one "
+                         "target's gradient per update), nearest-point (eq. 3.47)")
     op.add_argument("--iterations", type=_positive_int(0), metavar="N",
                     help="iterations per local search (default depends on the method)")
     op.add_argument("--starts", type=_positive_int(1), metavar="K",

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from .errors import DegenerateTrajectoryError
 from .motion import Motion
@@ -64,6 +65,151 @@ class MissionBoundary(CostTerm):
         dt = problem.time_step
         value = float(dt * np.sum(viol * viol))
         return value, (2.0 * dt * viol if gradient else None)
+
+
+@njit(cache=True)
+def _closest(pos, points, scale):
+    """For every point m: the smallest ``||s_{n,k} - w_m|| / scale_n`` over agents and steps,
+    and where it is reached (n, k)."""
+    n_agents, n_points, _ = pos.shape
+    M = points.shape[0]
+    best = np.full(M, np.inf)
+    arg_n = np.zeros(M, dtype=np.int64)
+    arg_k = np.zeros(M, dtype=np.int64)
+    for m in range(M):
+        px = points[m, 0]
+        py = points[m, 1]
+        for n in range(n_agents):
+            inv = 1.0 / (scale[n] * scale[n])
+            for k in range(n_points):
+                dx = pos[n, k, 0] - px
+                dy = pos[n, k, 1] - py
+                d2 = (dx * dx + dy * dy) * inv
+                if d2 < best[m]:
+                    best[m] = d2
+                    arg_n[m] = n
+                    arg_k[m] = k
+    return np.sqrt(best), arg_n, arg_k
+
+
+def closest_approach(positions: Array, points: Array, scale: Array | None = None):
+    """``min_{n,k} ||s_{n,k} - w_m|| / scale_n`` for every point, with the argmin ``(n, k)``."""
+    pos = np.ascontiguousarray(positions, dtype=float)
+    scale = np.ones(pos.shape[0]) if scale is None else np.asarray(scale, dtype=float)
+    return _closest(pos, np.ascontiguousarray(np.reshape(points, (-1, 2)), dtype=float), scale)
+
+
+@dataclass(frozen=True)
+class NearestPoint(CostTerm):
+    """The nearest-point cost (eq. 3.47-3.52): ``sum_m max(0, (D_m / r)^2 - 1/2)^2``, ``D_m``
+    the closest approach of any agent to target m over the horizon (distances in units of
+    each agent's sensing radius). ``aggregate="worst"`` takes the largest term instead of the
+    sum (the thesis prints ``max_m``). The gradient goes through the minimizing step only
+    (envelope theorem), exactly the derivative of this discrete minimum where it is unique.
+    """
+
+    aggregate: str = "sum"
+    name: str = "nearest_point"
+
+    def evaluate(self, problem, positions, gradient):
+        D, an, ak = closest_approach(positions, problem.targets, problem.radius)
+        u = np.maximum(0.0, D * D - 0.5)
+        terms = u * u
+        if self.aggregate == "worst":
+            pick = np.array([int(np.argmax(terms))]) if len(terms) else np.array([], dtype=int)
+            value = float(terms[pick].sum())
+        else:
+            pick = np.arange(len(terms))
+            value = float(terms.sum())
+        if not gradient:
+            return value, None
+        G = np.zeros_like(positions)
+        for m in pick:
+            if u[m] > 0.0:
+                n, k = an[m], ak[m]
+                r = problem.radius[n]
+                G[n, k] += 2.0 * u[m] * 2.0 * (positions[n, k] - problem.targets[m]) / (r * r)
+        return value, G
+
+
+@dataclass(frozen=True)
+class ObstacleAvoidance(CostTerm):
+    """The thesis' obstacle term (eq. 3.53-3.56), generalized to discs:
+    ``sum_o f(D_o / r)``, ``D_o`` the trajectories' closest approach to the edge of obstacle
+    o (negative inside), ``f(d) = 1 - d^2`` for ``0 <= d < 1``, ``1 + d^2`` inside (our
+    extension, so a path inside is pushed out), 0 beyond the sensing radius ``r``."""
+
+    name: str = "obstacle_avoidance"
+
+    def evaluate(self, problem, positions, gradient):
+        obs = problem.obstacles
+        if len(obs) == 0:
+            return 0.0, (np.zeros_like(positions) if gradient else None)
+        r = float(np.min(problem.radius))
+        dist, an, ak = closest_approach(positions, obs[:, :2])
+        d = (dist - obs[:, 2]) / r
+        value = float(np.sum(np.where(d < 0, 1 + d * d, np.where(d < 1, 1 - d * d, 0.0))))
+        if not gradient:
+            return value, None
+        G = np.zeros_like(positions)
+        for o in range(len(obs)):
+            if d[o] < 1.0 and dist[o] > 0:
+                n, k = an[o], ak[o]
+                dfdd = 2 * d[o] if d[o] < 0 else -2 * d[o]
+                G[n, k] += dfdd / r * (positions[n, k] - obs[o, :2]) / dist[o]
+        return value, G
+
+
+@dataclass(frozen=True)
+class ObstaclePenalty(CostTerm):
+    """Penalty ``dt sum_{n,k,o} max(0, R_o + margin - ||s_{n,k} - c_o||)^2``: zero on a
+    path that keeps ``margin`` from every disc, growing smoothly inside it."""
+
+    margin: float = 0.0
+    name: str = "obstacles"
+
+    def evaluate(self, problem, positions, gradient):
+        obs = problem.obstacles
+        G = np.zeros_like(positions) if gradient else None
+        value = 0.0
+        for cx, cy, R in obs:
+            rel = positions - (cx, cy)
+            dist = np.hypot(rel[..., 0], rel[..., 1])
+            depth = np.maximum(0.0, R + self.margin - dist)
+            value += float(np.sum(depth * depth))
+            if gradient:
+                safe = np.where(dist > 0, dist, 1.0)
+                G -= (2.0 * depth / safe)[..., None] * rel
+        dt = problem.time_step
+        return dt * value, (dt * G if gradient else None)
+
+
+@dataclass(frozen=True)
+class SeparationPenalty(CostTerm):
+    """Penalty ``dt sum_k sum_{n<n'} max(0, d + margin - ||s_n - s_n'||)^2`` for the
+    scenario's ``min_separation`` d between agents."""
+
+    distance: float
+    margin: float = 0.0
+    name: str = "separation"
+
+    def evaluate(self, problem, positions, gradient):
+        N = positions.shape[0]
+        G = np.zeros_like(positions) if gradient else None
+        value = 0.0
+        for a in range(N):
+            for b in range(a + 1, N):
+                rel = positions[a] - positions[b]
+                dist = np.hypot(rel[:, 0], rel[:, 1])
+                depth = np.maximum(0.0, self.distance + self.margin - dist)
+                value += float(np.sum(depth * depth))
+                if gradient:
+                    safe = np.where(dist > 0, dist, 1.0)
+                    g = -(2.0 * depth / safe)[:, None] * rel
+                    G[a] += g
+                    G[b] -= g
+        dt = problem.time_step
+        return dt * value, (dt * G if gradient else None)
 
 
 @dataclass
@@ -120,3 +266,42 @@ def inside_mission(problem, positions: Array, tol: float = 1e-9) -> tuple[bool, 
     hi = np.array([problem.width, problem.height])
     worst = float(max(np.max(-positions), np.max(positions - hi), 0.0))
     return worst <= tol, worst
+
+
+def min_obstacle_clearance(problem, positions: Array) -> float | None:
+    """The smallest distance from any agent at any step to any obstacle's edge (negative:
+    inside), or None without obstacles."""
+    obs = problem.obstacles
+    if len(obs) == 0:
+        return None
+    dist, _, _ = closest_approach(positions, obs[:, :2])
+    return float(np.min(dist - obs[:, 2]))
+
+
+def min_agent_separation(positions: Array) -> float | None:
+    """The smallest distance between two agents at the same step, or None for one agent."""
+    N = positions.shape[0]
+    if N < 2:
+        return None
+    best = np.inf
+    for a in range(N):
+        for b in range(a + 1, N):
+            best = min(best, float(np.min(np.linalg.norm(positions[a] - positions[b], axis=1))))
+    return best
+
+
+def feasibility(problem, positions: Array) -> dict:
+    """What a returned plan must satisfy, checked on every simulation step: inside the
+    mission, outside every obstacle, agents apart by ``min_separation``."""
+    inside, worst = inside_mission(problem, positions)
+    clearance = min_obstacle_clearance(problem, positions)
+    separation = min_agent_separation(positions)
+    clear = clearance is None or clearance >= 0.0
+    apart = problem.min_separation <= 0 or separation is None or separation >= problem.min_separation
+    violated = [name for name, ok in (("mission", inside), ("obstacles", clear),
+                                      ("separation", apart)) if not ok]
+    return {"inside_mission": inside, "max_outside": worst,
+            "min_obstacle_clearance": clearance, "obstacles_clear": clear,
+            "min_separation": problem.min_separation or None,
+            "min_agent_separation": separation, "separation_ok": apart,
+            "violated": violated, "feasible": not violated}

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ..costs import inside_mission
+from ..costs import feasibility
 from ..problem import Problem
 from ..results import Result
 from ..scenario import Scenario
@@ -31,6 +31,9 @@ GLOBAL_METHODS = {
     "stochastic-comparison": "thesis chapter 4: local descents from two seeded sample sets, "
                              "incumbent replaced with probability P[J(candidate) < J(incumbent)]",
 }
+
+#: the costs :func:`optimize` can minimize
+COSTS = ("uncertainty", "point-to-point", "nearest-point")
 
 #: (local method, starts, iterations, tour starts) when the user gives none
 _DEFAULTS = {
@@ -76,14 +79,40 @@ def make_starts(problem: Problem, count: int, seed: int = 0, tours: bool = True
     return out[:max(count, 1)]
 
 
+#: how many times the penalty weights grow tenfold when a run ends infeasible
+PENALTY_ROUNDS = 4
+
+
 def _run_local(scenario: Scenario, method: str, z0: np.ndarray, iterations: int, seed: int,
                options: dict[str, Any], index: int, label: str,
                callback: Callable[[Progress], None] | None = None) -> LocalResult:
-    """One local search; a top-level function so worker processes can run it."""
+    """One local search; a top-level function so worker processes can run it.
+
+    A run that ends with no feasible iterate (outside the mission, in an obstacle, agents too
+    close) is resumed from where it stopped with penalty weights ten times larger, up to
+    :data:`PENALTY_ROUNDS` times: a penalty alone guarantees nothing, the final check does.
+    """
     problem = Problem(scenario)
-    ctx = Context(problem, iterations=iterations, seed=seed, callback=callback,
-                  options=options, start=index)
-    res = OPTIMIZERS[method](ctx, np.asarray(z0, dtype=float))
+    options = dict(options)
+    res = None
+    z = np.asarray(z0, dtype=float)
+    for round_ in range(PENALTY_ROUNDS + 1):
+        ctx = Context(problem, iterations=iterations, seed=seed, callback=callback,
+                      options=options, start=index)
+        run = OPTIMIZERS[method](ctx, z)
+        if res is not None:  # continue the history of the earlier rounds
+            offset = res.history[-1]["iteration"] + 1
+            for h in run.history:
+                h["iteration"] += offset
+            run.history = res.history + run.history
+            run.snapshots = res.snapshots + [(i + offset, s) for i, s in run.snapshots]
+            run.evaluations += res.evaluations
+        res = run
+        if res.feasible:
+            break
+        options["penalty_scale"] = float(options.get("penalty_scale", 1.0)) * 10.0
+        z = res.z
+        res.message += f"; infeasible, penalties x{options['penalty_scale']:g}"
     res.label = label
     return res
 
@@ -125,7 +154,7 @@ def _map_local(scenario, method, starts, iterations, seeds, options, workers, ex
 def optimize(scenario: Scenario, method: str = "default", *, iterations: int | None = None,
              starts: int | None = None, seed: int = 0, workers: int = 1,
              executor: Executor | None = None, callback: Callable[[Progress], None] | None = None,
-             options: dict[str, Any] | None = None) -> Result:
+             options: dict[str, Any] | None = None, cost: str = "uncertainty") -> Result:
     """Optimize the scenario's trajectories.
 
     Args:
@@ -139,11 +168,24 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
         callback: called with a :class:`Progress` after every iteration (in-process runs)
             or every finished start (parallel runs).
         options: method options (``eta``, ``epsilon``, ``stages``, ``repeats``, ``noise``...).
+        cost: ``"uncertainty"`` (J, eq. 3.10), ``"nearest-point"`` (eq. 3.47-3.52; option
+            ``aggregate="worst"``) or ``"point-to-point"`` (section 5.2's cycling update).
+            The reported ``cost`` is always J; the optimized objective is in ``history``.
     """
     if method not in method_names():
         raise ValueError(f"unknown method {method!r}; choose one of: {', '.join(method_names())}")
+    if cost not in COSTS:
+        raise ValueError(f"unknown cost {cost!r}; choose one of: {', '.join(COSTS)}")
+    if cost == "point-to-point":
+        # section 5.2: the uncertainty gradient one target at a time is an update rule
+        if method not in ("default", "point-to-point"):
+            raise ValueError("cost 'point-to-point' is the thesis' cycling update: use it with "
+                             "method 'point-to-point' (or the default)")
+        method = "point-to-point"
     t0 = time.perf_counter()
     options = dict(options or {})
+    if cost == "nearest-point":
+        options["cost"] = "nearest-point"
     problem = Problem(scenario)
     local, n_starts, n_iter, tours = _DEFAULTS.get(method, (method, 1, 100, False))
     n_starts = int(starts) if starts is not None else n_starts
@@ -173,25 +215,22 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
     index = next(i for i, r in enumerate(runs) if r is best)
     z0 = start_list[index][1]
     positions = problem.positions(best.z)
-    ok, worst = inside_mission(problem, positions)
-    feasibility = {"inside_mission": ok, "max_outside": worst,
-                   "min_obstacle_clearance": None, "feasible": ok}
     return Result(
         scenario=scenario, method=method, seed=seed, cost=problem.cost(best.z),
         initial_cost=problem.cost(z0),
         parameters=problem.to_public(best.z), parameter_names=problem.public_names,
         initial_parameters=problem.to_public(z0), history=best.history, positions=positions,
-        time_step=problem.time_step, feasibility=feasibility,
+        time_step=problem.time_step, feasibility=feasibility(problem, positions),
         seconds=time.perf_counter() - t0, evaluations=sum(r.evaluations for r in runs),
         snapshots=[(i, problem.to_public(z)) for i, z in best.snapshots],
         starts=[{"index": i, "label": r.label, "cost": r.cost, "feasible": r.feasible,
                  "iterations": len(r.history) - 1, "evaluations": r.evaluations,
                  "message": r.message} for i, r in enumerate(runs)],
         message=best.message,
-        extra={"local_method": local, "chosen_start": index,
+        extra={"local_method": local, "chosen_start": index, "cost_function": cost,
                **({"comparisons": log} if log else {})},
     )
 
 
-__all__ = ["DESCRIPTIONS", "GLOBAL_METHODS", "OPTIMIZERS", "Context", "LocalResult", "Progress",
+__all__ = ["COSTS", "DESCRIPTIONS", "GLOBAL_METHODS", "OPTIMIZERS", "Context", "LocalResult", "Progress",
            "describe", "make_starts", "method_names", "optimize", "register"]

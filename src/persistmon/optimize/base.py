@@ -10,7 +10,15 @@ from typing import Any
 
 import numpy as np
 
-from ..costs import Coverage, MissionBoundary, Objective, inside_mission
+from ..costs import (
+    Coverage,
+    MissionBoundary,
+    NearestPoint,
+    Objective,
+    ObstaclePenalty,
+    SeparationPenalty,
+    feasibility,
+)
 from ..problem import Problem
 from ..trajectories.base import Array
 
@@ -76,12 +84,13 @@ class Trace:
         self.iteration = 0
 
     def record(self, z: Array, cost: float, gradient_norm: float, step: float,
-               positions: Array, stage: str = "") -> None:
-        ok, _ = inside_mission(self.problem, positions)
+               positions: Array, stage: str = "", objective: float | None = None) -> None:
+        ok = feasibility(self.problem, positions)["feasible"]
         self.history.append({
             "iteration": self.iteration, "cost": float(cost),
             "gradient_norm": float(gradient_norm), "step": float(step),
             "seconds": time.perf_counter() - self.t0, "stage": stage, "feasible": ok,
+            **({"objective": float(objective)} if objective is not None else {}),
         })
         self.snapshots.append((self.iteration, np.array(z, dtype=float)))
         if ok and cost < self.best_cost:
@@ -108,13 +117,42 @@ class Context:
         self.start = start
         self.lower, self.upper = problem.bounds()
 
+    @property
+    def cost_name(self) -> str:
+        """The cost being minimized: ``uncertainty`` (J, default) or ``nearest-point``."""
+        return str(self.options.get("cost", "uncertainty"))
+
     def objective(self, radius_scale: float = 1.0, boundary_weight: float | None = None,
                   z_scale: Array | None = None) -> Objective:
-        """Coverage J (optionally with widened sensing) plus the boundary penalty."""
+        """The cost (J with optionally widened sensing, or the nearest-point cost) plus the
+        penalties that keep a plan feasible: mission boundary, obstacles, separation. The
+        penalty weights scale with the problem and grow with ``options["penalty_scale"]``."""
+        p = self.problem
         w = self.boundary_weight(z_scale) if boundary_weight is None else boundary_weight
-        margin = 1e-3 * min(self.problem.width, self.problem.height)
-        return Objective(self.problem, [(1.0, Coverage(radius_scale)),
-                                        (w, MissionBoundary(margin))])
+        w *= float(self.options.get("penalty_scale", 1.0))
+        size = min(p.width, p.height)
+        margin = 1e-3 * size
+        if self.cost_name == "nearest-point":
+            main = NearestPoint(str(self.options.get("aggregate", "sum")))
+            # scale the nearest-point cost to the size of J, so the penalties weigh the same
+            ref = p.cost(z_scale) if z_scale is not None else 1.0
+            value = main.evaluate(p, p.positions(z_scale), False)[0] if z_scale is not None else 1.0
+            main_weight = ref / max(value, 1e-3 * len(p.targets), 1e-12)
+        else:
+            main, main_weight = Coverage(radius_scale), 1.0
+        terms = [(main_weight, main), (w, MissionBoundary(margin))]
+        if len(p.obstacles):
+            terms.append((w, ObstaclePenalty(margin)))
+        if p.min_separation > 0:
+            terms.append((w, SeparationPenalty(p.min_separation, margin)))
+        return Objective(p, terms)
+
+    def true_cost(self, ev, radius_scale: float = 1.0) -> float:
+        """The coverage J of an evaluated point (re-evaluated when the objective is another
+        cost or has widened sensing)."""
+        if self.cost_name == "uncertainty" and radius_scale == 1.0:
+            return ev.parts["uncertainty"]
+        return Coverage().evaluate(self.problem, ev.positions, False)[0]
 
     def boundary_weight(self, z: Array | None = None) -> float:
         """Penalty weight scaled to the problem: a path 1% of the mission size outside over
@@ -141,6 +179,6 @@ def finish(ctx: Context, trace: Trace, z_last: Array, evaluations: int, message:
     else:
         z = z_last
         J = ctx.problem.cost(z)
-        feasible = inside_mission(ctx.problem, ctx.problem.positions(z))[0]
+        feasible = feasibility(ctx.problem, ctx.problem.positions(z))["feasible"]
     return LocalResult(z=z, cost=float(J), history=trace.history, snapshots=trace.snapshots,
                        evaluations=evaluations, message=message, feasible=feasible, label=label)

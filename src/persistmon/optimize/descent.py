@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..costs import Coverage, MissionBoundary
+from ..costs import Objective, ObstacleAvoidance
 from ..errors import DegenerateTrajectoryError
 from ..uncertainty import per_target_position_gradients
 from .base import Context, LocalResult, finish, register
@@ -24,16 +24,17 @@ def _per_target_gradients(ctx: Context, ev) -> np.ndarray:
     return np.stack([p.pullback(ev.motions, G) for G in Gs])
 
 
-def _boundary_gradient(ctx: Context, ev, weight: float) -> np.ndarray:
-    margin = 1e-3 * min(ctx.problem.width, ctx.problem.height)
-    _, G = MissionBoundary(margin).evaluate(ctx.problem, ev.positions, True)
-    return weight * ctx.problem.pullback(ev.motions, G)
+def _penalty_gradient(ctx: Context, obj: Objective, ev) -> np.ndarray:
+    """The gradient of the objective's penalty terms alone (all but the cost)."""
+    G = np.zeros_like(ev.positions)
+    for w, term in obj.terms[1:]:
+        G += w * term.evaluate(ctx.problem, ev.positions, True)[1]
+    return ctx.problem.pullback(ev.motions, G)
 
 
 def _descend(ctx: Context, z0: np.ndarray, rule: str) -> LocalResult:
     opts = ctx.options
     obj = ctx.objective(z_scale=z0)
-    w_boundary = obj.terms[1][0]
     trace = ctx.trace()
     z = ctx.project(np.asarray(z0, dtype=float))
     ev = obj.evaluate(z)
@@ -46,7 +47,7 @@ def _descend(ctx: Context, z0: np.ndarray, rule: str) -> LocalResult:
         # rules scale it so the first step moves the parameters by 0.1
         eta = 0.15 if rule in ("normalized", "per-target", "point-to-point") else 0.1 / max(g0, 1e-300)
     eta = float(eta)
-    trace.record(z, ev.parts["uncertainty"], g0, 0.0, ev.positions, rule)
+    trace.record(z, ctx.true_cost(ev), g0, 0.0, ev.positions, rule, ev.value)
     M = len(ctx.problem.targets)
     message = f"reached {ctx.iterations} iterations"
     for it in range(ctx.iterations):
@@ -63,7 +64,7 @@ def _descend(ctx: Context, z0: np.ndarray, rule: str) -> LocalResult:
         elif rule in ("per-target", "point-to-point"):
             gm = _per_target_gradients(ctx, ev)
             norms = np.linalg.norm(gm, axis=1)
-            gb = _boundary_gradient(ctx, ev, w_boundary)
+            gb = _penalty_gradient(ctx, obj, ev)
             if rule == "per-target":
                 # eq. 3.57, grad J = sum_m eta_m grad J_m, with eta_m = eta / (M |grad J_m|):
                 # every target pulls with the same strength
@@ -84,8 +85,8 @@ def _descend(ctx: Context, z0: np.ndarray, rule: str) -> LocalResult:
             break
         step = float(np.linalg.norm(z_new - z))
         z, g = z_new, ev.gradient
-        trace.record(z, ev.parts["uncertainty"], float(np.linalg.norm(g)), step, ev.positions,
-                     rule)
+        trace.record(z, ctx.true_cost(ev), float(np.linalg.norm(g)), step, ev.positions, rule,
+                     ev.value)
     return finish(ctx, trace, z, obj.evaluations, message, label=rule)
 
 
@@ -123,9 +124,10 @@ def armijo(ctx: Context, z0: np.ndarray) -> LocalResult:
     z = ctx.project(np.asarray(z0, dtype=float))
     ev = obj.evaluate(z)
     f, g = ev.value, ev.gradient
-    true_J = (lambda e: e.parts["uncertainty"]) if radius_scale == 1.0 else (
-        lambda e: Coverage().evaluate(ctx.problem, e.positions, False)[0])
-    trace.record(z, true_J(ev), np.linalg.norm(g), 0.0, ev.positions, "armijo")
+    def true_J(e):
+        return ctx.true_cost(e, radius_scale)
+
+    trace.record(z, true_J(ev), np.linalg.norm(g), 0.0, ev.positions, "armijo", ev.value)
     s = float(opts.get("initial_step", 0.1))  # step length in parameter units
     c1 = 1e-4
     message = f"reached {ctx.iterations} iterations"
@@ -152,6 +154,42 @@ def armijo(ctx: Context, z0: np.ndarray) -> LocalResult:
             break
         step = float(np.linalg.norm(dz))
         z, ev, f, g = z_new, ev_new, ev_new.value, ev_new.gradient
-        trace.record(z, true_J(ev), np.linalg.norm(g), step, ev.positions, "armijo")
+        trace.record(z, true_J(ev), np.linalg.norm(g), step, ev.positions, "armijo", ev.value)
         s *= 2.0
     return finish(ctx, trace, z, obj.evaluations, message, label="armijo")
+
+
+@register("gd-obstacle", "thesis: sigma -= eta3 eta1 grad J1 + (1 - eta3) eta2 grad J2, J2 the "
+                         "obstacle term (eq. 3.53-3.56)")
+def gd_obstacle(ctx: Context, z0: np.ndarray) -> LocalResult:
+    """The thesis' combined update with the coverage cost J1 (and the feasibility penalties)
+    and the obstacle term J2. Unless given, eta1 and eta2 normalize their gradients (steps of
+    0.15 in parameter units) and eta3 = 0.5."""
+    opts = ctx.options
+    obj1 = ctx.objective(z_scale=z0)
+    obj2 = Objective(ctx.problem, [(1.0, ObstacleAvoidance())])
+    eta3 = float(opts.get("eta3", 0.5))
+    trace = ctx.trace()
+    z = ctx.project(np.asarray(z0, dtype=float))
+    ev1 = obj1.evaluate(z)
+    trace.record(z, ctx.true_cost(ev1), np.linalg.norm(ev1.gradient), 0.0, ev1.positions,
+                 "gd-obstacle", ev1.value)
+    message = f"reached {ctx.iterations} iterations"
+    for _ in range(ctx.iterations):
+        g1 = ev1.gradient
+        g2 = obj2.evaluate(z).gradient
+        n1, n2 = float(np.linalg.norm(g1)), float(np.linalg.norm(g2))
+        eta1 = float(opts.get("eta1", 0.15 / n1 if n1 > 0 else 0.0))
+        eta2 = float(opts.get("eta2", 0.15 / n2 if n2 > 0 else 0.0))
+        z_new = ctx.project(z - eta3 * eta1 * g1 - (1.0 - eta3) * eta2 * g2)
+        try:
+            ev1 = obj1.evaluate(z_new)
+        except DegenerateTrajectoryError as exc:
+            message = f"stopped: {exc}"
+            break
+        step = float(np.linalg.norm(z_new - z))
+        z = z_new
+        trace.record(z, ctx.true_cost(ev1), np.linalg.norm(ev1.gradient), step, ev1.positions,
+                     "gd-obstacle", ev1.value)
+    return finish(ctx, trace, z, obj1.evaluations + obj2.evaluations, message,
+                  label="gd-obstacle")

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import minimize
 
-from ..costs import Coverage
 from .base import Context, LocalResult, finish, register
 
 
@@ -33,12 +32,11 @@ def run_lbfgsb(ctx: Context, z0: np.ndarray, radius_scale: float = 1.0, iteratio
         return ev.value, ev.gradient
 
     def true_J(ev):
-        if radius_scale == 1.0:
-            return ev.parts["uncertainty"]
-        return Coverage().evaluate(ctx.problem, ev.positions, False)[0]
+        return ctx.true_cost(ev, radius_scale)
 
     last = {"z": z0}
-    trace.record(z0, true_J(ev0), np.linalg.norm(ev0.gradient), 0.0, ev0.positions, stage)
+    trace.record(z0, true_J(ev0), np.linalg.norm(ev0.gradient), 0.0, ev0.positions, stage,
+                 ev0.value)
     cache[z0.tobytes()] = ev0
 
     def callback(xk):
@@ -47,7 +45,8 @@ def run_lbfgsb(ctx: Context, z0: np.ndarray, radius_scale: float = 1.0, iteratio
             ev = obj.evaluate(xk)
         step = float(np.linalg.norm(xk - last["z"]))
         last["z"] = np.array(xk)
-        trace.record(xk, true_J(ev), np.linalg.norm(ev.gradient), step, ev.positions, stage)
+        trace.record(xk, true_J(ev), np.linalg.norm(ev.gradient), step, ev.positions, stage,
+                     ev.value)
 
     if iterations <= 0:
         return z0, trace, obj.evaluations, "no iterations"
