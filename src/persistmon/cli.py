@@ -191,6 +191,51 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_baseline(args: argparse.Namespace) -> int:
+    from .compare import baseline
+    from .plotting import plot_trajectories, plot_uncertainty
+
+    scn = _scenario(args.scenario)
+    out = Path(args.out) if args.out else Path("runs") / f"{scn.name}-{args.kind}"
+    result = baseline(scn, args.kind, seed=args.seed)
+    written = [result.write_json(out / "result.json"),
+               plot_trajectories(result, out / "trajectories.png"),
+               plot_uncertainty(result, out / "uncertainty.png")]
+    T = scn.mission.horizon
+    print(f"scenario    {scn.name}  ({scn.source})")
+    print(f"baseline    {args.kind}")
+    print(f"J           {result.cost:.6f}   (J/T {result.cost / T:.6f})")
+    print(f"feasible    {'yes' if result.feasible else 'NO'}")
+    print(f"wrote       {', '.join(str(p) for p in written)}")
+    return 0 if result.feasible else 1
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from .compare import compare
+
+    scn = _scenario(args.scenario)
+    out = Path(args.out) if args.out else Path("runs") / f"{scn.name}-compare"
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()] if args.methods else None
+
+    def progress(name: str) -> None:
+        if not args.quiet and sys.stderr.isatty():
+            sys.stderr.write(f"\rrunning {name} ...".ljust(60))
+            sys.stderr.flush()
+
+    try:
+        comp = compare(scn, methods, seed=args.seed, iterations=args.iterations,
+                       workers=args.workers, progress=progress)
+    except ValueError as exc:
+        raise UsageError(f"--methods: {exc}") from None
+    finally:
+        if not args.quiet and sys.stderr.isatty():
+            sys.stderr.write("\r" + " " * 60 + "\r")
+    files = comp.write(out)
+    print(comp.markdown())
+    print(f"wrote       {', '.join(str(p) for p in files.values())}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="persistmon",
@@ -245,6 +290,42 @@ def build_parser() -> argparse.ArgumentParser:
                          "the result does not depend on it")
     op.add_argument("--quiet", action="store_true", help="print only the summary")
     op.set_defaults(func=_cmd_optimize)
+
+    from .compare import BASELINE_KINDS
+
+    bl = sub.add_parser(
+        "baseline", help="a simple patrol (TSP tour, partitioned tours, lawnmower) as a result",
+        description="Evaluate a baseline patrol under the same cost J and write result.json "
+                    "(same schema as optimize), trajectories.png and uncertainty.png.",
+    )
+    bl.add_argument("scenario", nargs="?", metavar="SCENARIO",
+                    help="scenario TOML file (default: the embedded thesis-multi-agent example)")
+    bl.add_argument("--kind", default="tsp", choices=BASELINE_KINDS,
+                    help="tsp: agents evenly spaced on one shortest tour; tsp-partitioned: one "
+                         "tour per agent over its share of the targets; lawnmower: a "
+                         "boustrophedon sweep (default tsp)")
+    bl.add_argument("--out", metavar="DIR", help="output folder (default runs/<name>-<kind>)")
+    bl.add_argument("--seed", type=int, default=0, help="seed of the target partition")
+    bl.set_defaults(func=_cmd_baseline)
+
+    cp = sub.add_parser(
+        "compare", help="run the baselines and every method; write a comparison table",
+        description="Run the baselines and the optimizers on one scenario and write "
+                    "comparison.csv, comparison.md, convergence.png (cost against iteration) "
+                    "and trajectories.png (each method's final trajectories).",
+    )
+    cp.add_argument("scenario", nargs="?", metavar="SCENARIO",
+                    help="scenario TOML file (default: the embedded thesis-multi-agent example)")
+    cp.add_argument("--out", metavar="DIR", help="output folder (default runs/<name>-compare)")
+    cp.add_argument("--methods", metavar="A,B,...",
+                    help="comma-separated methods and baselines (default: all)")
+    cp.add_argument("--iterations", type=_positive_int(0), metavar="N",
+                    help="iterations per local search (default depends on the method)")
+    cp.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    cp.add_argument("--workers", type=_positive_int(1), default=os.cpu_count() or 1,
+                    metavar="W", help="worker processes for multi-start methods")
+    cp.add_argument("--quiet", action="store_true", help="print only the table")
+    cp.set_defaults(func=_cmd_compare)
     return parser
 
 

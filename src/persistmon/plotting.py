@@ -295,3 +295,66 @@ def write_run_plots(result: Result, out_dir: str | Path) -> dict[str, Path]:
 
 __all__ = ["plot_cost", "plot_trajectories", "plot_uncertainty", "save_figure",
            "write_run_plots"]
+
+
+# -- comparisons ---------------------------------------------------------------------------
+
+def plot_convergence(results: dict[str, Result], path: str | Path) -> Path:
+    """Cost J against iteration for every method on one plot (the thesis' comparison);
+    methods without iterations (baselines) are horizontal lines."""
+    fig, ax = _new_figure((7.0, 4.5))
+    longest = max((len(r.history) for r in results.values()), default=1)
+    for i, (name, res) in enumerate(results.items()):
+        colour = f"C{i % 10}"
+        if len(res.history) > 1:
+            it = [h["iteration"] for h in res.history]
+            ax.plot(it, [h["cost"] for h in res.history], color=colour, lw=1.4, label=name)
+        else:
+            ax.axhline(res.cost, color=colour, lw=1.2, ls="--", label=f"{name} (baseline)")
+    ax.set_xlim(0, max(1, longest - 1))
+    costs = [h["cost"] for r in results.values() for h in r.history] + \
+        [r.cost for r in results.values()]
+    positive = [c for c in costs if c > 0]
+    if positive and max(positive) / min(positive) > 10:
+        ax.set_yscale("log")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("J")
+    ax.set_title(f"{next(iter(results.values())).scenario.name}: cost against iteration",
+                 fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize="x-small", ncol=2, frameon=False)
+    return save_figure(fig, path)
+
+
+def plot_comparison_trajectories(results: dict[str, Result], path: str | Path) -> Path:
+    """Each method's final trajectories, side by side, with targets and obstacles."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Circle, Rectangle
+
+    n = len(results)
+    cols = min(4, n)
+    rows = -(-n // cols)
+    fig = Figure(figsize=(3.0 * cols, 3.1 * rows), dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(rows, cols, squeeze=False)
+    for ax in axes.ravel()[n:]:
+        ax.set_axis_off()
+    for ax, (name, res) in zip(axes.ravel(), results.items()):
+        scn = res.scenario
+        w, h = float(scn.mission.width), float(scn.mission.height)
+        ax.add_patch(Rectangle((0, 0), w, h, fill=False, edgecolor="black", lw=0.8))
+        for ob in scn.obstacles:
+            ax.add_patch(Circle((ob.x, ob.y), ob.radius, facecolor="0.55", edgecolor="0.3"))
+        for k, pos in enumerate(np.asarray(res.positions)):
+            path_k = _first_lap(pos, tol=0.6)
+            ax.plot(path_k[:, 0], path_k[:, 1], lw=1.2, color=_agent_colour(k))
+        tg = scn.target_positions
+        ax.plot(tg[:, 0], tg[:, 1], ls="", marker="o", ms=2.5, color="black")
+        ax.set_xlim(-0.03 * w, 1.03 * w)
+        ax.set_ylim(-0.03 * h, 1.03 * h)
+        ax.set_aspect("equal")
+        ax.set_axis_off()
+        flag = "" if res.feasible else " (infeasible)"
+        ax.set_title(f"{name}\nJ = {res.cost:.4g}{flag}", fontsize=8)
+    return save_figure(fig, path)
