@@ -4,8 +4,11 @@
   speeds, evenly spaced along it, the reference a practitioner would try first; or, in the
   partitioned variant, each agent loops the tour of its own share of the targets.
 
-Positions are exact by arc length along the straight-line tour at ``t_k = k dt``, so they go
-straight into :func:`~persistmon.uncertainty.cost_from_positions`.
+Positions are exact by arc length along the tour at ``t_k = k dt``, so they go straight into
+:func:`~persistmon.uncertainty.cost_from_positions`. Without obstacles the tour is flown in
+straight lines between the targets; with obstacles it is the shortest by the distances around
+the obstacles inflated by a clearance, flown along those detours
+(:func:`~persistmon.tours.obstacle_distances`), so no position enters an obstacle.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from .tours import (
     group_loop,
     partition_candidates,
     points_at_arc,
+    problem_paths,
 )
 from .trajectories.base import Array
 from .uncertainty import cost_from_positions
@@ -28,8 +32,8 @@ if TYPE_CHECKING:
     from .problem import Problem
 
 
-def patrol_loops(problem: Problem, partitioned: bool = False,
-                 seed: int = 0) -> list[tuple[Array, float]]:
+def patrol_loops(problem: Problem, partitioned: bool = False, seed: int = 0,
+                 clearance: float | None = None) -> list[tuple[Array, float]]:
     """Each agent's closed polyline and its starting fraction of it.
 
     Shared: one shortest tour through all targets, agent ``n`` at fraction ``n / N``.
@@ -37,18 +41,28 @@ def patrol_loops(problem: Problem, partitioned: bool = False,
     circled at half the sensing radius); of the candidate partitions of
     :func:`~persistmon.tours.partition_candidates` (heaviest workload to the fastest agent),
     the one whose patrol has the lowest J.
+
+    With obstacles, the tours (and the partitions' and workloads' lengths) go around the
+    obstacles inflated by ``clearance`` (``None``: :func:`~persistmon.tours.default_clearance`
+    of the sensing radii), and the loops include the detours.
     """
     targets = np.asarray(problem.targets, dtype=float)
     N = len(problem.families)
     W, H = problem.width, problem.height
     radius = np.asarray(problem.radius, dtype=float)
+    paths = problem_paths(problem, clearance)
+    dist = None if paths is None else paths.distances
     if not partitioned:
-        loop = group_loop(targets, np.arange(len(targets)), 0.5 * radius.min(), W, H)
+        loop = group_loop(targets, np.arange(len(targets)), 0.5 * radius.min(), W, H,
+                          paths=paths)
         return [(loop, n / N) for n in range(N)]
     best: tuple[float, list[tuple[Array, float]]] | None = None
-    for groups in partition_candidates(targets, N, seed=seed, weights=problem.growth):
-        groups = assign_groups(groups, targets, problem.speed, weights=problem.growth)
-        loops = [(group_loop(targets, groups[n], 0.5 * radius[n], W, H), 0.0) for n in range(N)]
+    for groups in partition_candidates(targets, N, seed=seed, weights=problem.growth,
+                                       distances=dist):
+        groups = assign_groups(groups, targets, problem.speed, weights=problem.growth,
+                               distances=dist)
+        loops = [(group_loop(targets, groups[n], 0.5 * radius[n], W, H, paths=paths), 0.0)
+                 for n in range(N)]
         J = _cost(problem, _fly_loops(problem, loops))
         if best is None or J < best[0]:
             best = (J, loops)
@@ -68,19 +82,26 @@ def _fly_loops(problem: Problem, loops: list[tuple[Array, float]]) -> Array:
 
 
 def _cost(problem: Problem, positions: Array) -> float:
+    sensing = getattr(problem, "sensing", None)
+    if sensing is not None:  # the problem's sensing model (e.g. line of sight)
+        args, kw = sensing()
+        return cost_from_positions(positions, *args, **kw)
     return cost_from_positions(positions, problem.targets, problem.growth, problem.reduction,
                                problem.initial_q, problem.radius, problem.time_step)
 
 
-def tsp_patrol_positions(problem: Problem, partitioned: bool = False, seed: int = 0) -> Array:
+def tsp_patrol_positions(problem: Problem, partitioned: bool = False, seed: int = 0,
+                         clearance: float | None = None) -> Array:
     """Agent positions ``(N, K+1, 2)`` at ``t_k = k dt`` of the TSP-tour patrol.
 
-    Each agent moves at its own speed ``v_n`` along its straight-line closed tour (see
-    :func:`patrol_loops`), looping it as often as the horizon takes.
+    Each agent moves at its own speed ``v_n`` along its closed tour (see
+    :func:`patrol_loops`: straight lines, or around the obstacles), looping it as often as
+    the horizon takes.
     """
-    return _fly_loops(problem, patrol_loops(problem, partitioned, seed))
+    return _fly_loops(problem, patrol_loops(problem, partitioned, seed, clearance))
 
 
-def tsp_patrol_cost(problem: Problem, partitioned: bool = False, seed: int = 0) -> float:
+def tsp_patrol_cost(problem: Problem, partitioned: bool = False, seed: int = 0,
+                    clearance: float | None = None) -> float:
     """J (eq. 3.10) of the TSP-tour patrol, on the problem's time grid."""
-    return _cost(problem, tsp_patrol_positions(problem, partitioned, seed))
+    return _cost(problem, tsp_patrol_positions(problem, partitioned, seed, clearance))

@@ -6,6 +6,10 @@ trajectory family to its tour: for the spline its control points on the tour (ev
 one of them when there are enough), for Fourier a least-squares fit of the harmonics, for the
 ellipse the first harmonic's ellipse, for Lissajous its box and best phases. These go besides
 the seeded random starts of :meth:`Problem.initial`.
+
+With obstacles the tours are the shortest by the obstacle-aware distances and are flown along
+their detours around the obstacles (:func:`~persistmon.tours.obstacle_distances`), and of the
+fits those whose flown positions keep out of every obstacle are preferred.
 """
 
 from __future__ import annotations
@@ -16,11 +20,18 @@ import numpy as np
 
 from .errors import DegenerateTrajectoryError
 from .tours import (
+    POLYGON_SIDES,
+    ObstaclePaths,
     assign_groups,
     closed_cumulative,
     closed_polyline_resample,
     group_loop,
+    obstacle_array,
+    obstacle_gap,
     partition_candidates,
+    points_at_arc,
+    problem_paths,
+    segment_gaps,
 )
 from .trajectories import EllipseFamily, FourierFamily, LissajousFamily, SplineFamily
 from .trajectories.base import Array, TrajectoryFamily
@@ -41,7 +52,8 @@ PARTITION_TRIALS = 4
 
 def fit_family(family: TrajectoryFamily, waypoints: Array, width: float, height: float,
                offset: float = 0.0, speed_hint: float | None = None,
-               hit_targets: bool = False) -> Array:
+               hit_targets: bool = False, obstacles: object = None,
+               clearance: float = 0.0) -> Array:
     """Internal parameters ``z`` of a curve of ``family`` that follows a closed polyline.
 
     The curve starts (``rho = 0``) at fraction ``offset`` of the polyline's arc length and is
@@ -58,11 +70,20 @@ def fit_family(family: TrajectoryFamily, waypoints: Array, width: float, height:
             polyline between them: a spline with more vertices than control points puts them
             on the most salient vertices instead of equally spaced by arc length; Fourier and
             ellipse fits weigh the vertices :data:`VERTEX_WEIGHT` against the whole polyline.
+        obstacles: discs ``(O, 3)`` (or :class:`~persistmon.scenario.Obstacle` s) the
+            polyline goes around (e.g. :func:`~persistmon.tours.expand_tour`'s detours).
+            A spline with more vertices than control points then keeps the detour vertices
+            it needs (those whose shortcut would pass nearer an obstacle than its radius
+            plus half of ``clearance``), then (``hit_targets``) the most salient others, or
+            control points spread by arc length between them; finally the control points
+            next to where the spline still swings nearer than that are pushed outwards.
+        clearance: the clearance the detours keep (:func:`~persistmon.tours.obstacle_distances`).
     """
     del speed_hint  # the shape, not the timing, is fitted: motion flies at full speed
     verts = np.asarray(waypoints, dtype=float).reshape(-1, 2)
+    obs = obstacle_array(obstacles)
     if isinstance(family, SplineFamily):
-        z = _spline_points(verts, family.K, offset, hit_targets).ravel()
+        z = _spline_points(verts, family.K, offset, hit_targets, obs, clearance).ravel()
     elif isinstance(family, FourierFamily):
         z = _fit_fourier(verts, family.order, offset, VERTEX_WEIGHT if hit_targets else 0.0)
     elif isinstance(family, EllipseFamily):
@@ -72,11 +93,18 @@ def fit_family(family: TrajectoryFamily, waypoints: Array, width: float, height:
     else:
         raise TypeError(f"no tour fit for the {family.kind!r} trajectory family")
     z = _keep_inside(family, z, width, height)
+    if isinstance(family, SplineFamily) and len(obs):
+        margin = MARGIN * max(width, height)
+        lo_box = np.array([margin, margin])
+        hi_box = np.array([width - margin, height - margin])
+        z = _push_out_spline(family, z, obs, 0.5 * clearance, lo_box, hi_box)
+        z = _keep_inside(family, z, width, height)
     lo, hi = family.bounds(width, height)
     return np.clip(z, lo, hi)
 
 
-def tour_starts(problem: Problem, seed: int = 0) -> list[tuple[str, Array]]:
+def tour_starts(problem: Problem, seed: int = 0,
+                clearance: float | None = None) -> list[tuple[str, Array]]:
     """Labelled tour-shaped starts (internal ``z`` for the whole problem, agents in order).
 
     * ``"partitioned"``: the targets split into one compact group per agent, each agent's
@@ -89,46 +117,64 @@ def tour_starts(problem: Problem, seed: int = 0) -> list[tuple[str, Array]]:
       ``n`` starting at fraction ``n / N`` of it, so the agents fly it evenly spaced.
 
     Each is the lower-J of the plain fit and the ``hit_targets`` fit (:func:`fit_family`).
+
+    With obstacles, tours, partitions and workloads use the shortest paths around the
+    obstacles inflated by ``clearance`` (``None``: :func:`~persistmon.tours.default_clearance`
+    of the sensing radii), the loops follow those detours, and a start whose positions keep
+    out of every obstacle beats one that enters an obstacle, whatever their J.
     """
     targets = np.asarray(problem.targets, dtype=float)
     N = len(problem.families)
     W, H = problem.width, problem.height
     radius = np.asarray(problem.radius, dtype=float)
+    paths = problem_paths(problem, clearance)
+    dist = None if paths is None else paths.distances
     sizes = [f.K for f in problem.families if isinstance(f, SplineFamily)]
     candidates = partition_candidates(targets, N, seed=seed, weights=problem.growth,
-                                      max_size=min(sizes) if sizes else None)
-    partitioned: tuple[float, Array] | None = None
+                                      max_size=min(sizes) if sizes else None, distances=dist)
+    partitioned: tuple[tuple[bool, float], Array] | None = None
     for groups in candidates[:PARTITION_TRIALS]:
-        groups = assign_groups(groups, targets, problem.speed, weights=problem.growth)
-        loops = [group_loop(targets, groups[n], 0.5 * radius[n], W, H) for n in range(N)]
-        trial = _best_fit(problem, loops, [0.0] * N)
+        groups = assign_groups(groups, targets, problem.speed, weights=problem.growth,
+                               distances=dist)
+        loops = [group_loop(targets, groups[n], 0.5 * radius[n], W, H, paths=paths)
+                 for n in range(N)]
+        trial = _best_fit(problem, loops, [0.0] * N, paths)
         if partitioned is None or trial[0] < partitioned[0]:
             partitioned = trial
     assert partitioned is not None
     starts = [("partitioned", partitioned[1])]
     if N > 1:
-        loop = group_loop(targets, np.arange(len(targets)), 0.5 * radius.min(), W, H)
-        starts.append(("shared", _best_fit(problem, [loop] * N, [n / N for n in range(N)])[1]))
+        loop = group_loop(targets, np.arange(len(targets)), 0.5 * radius.min(), W, H,
+                          paths=paths)
+        starts.append(("shared", _best_fit(problem, [loop] * N, [n / N for n in range(N)],
+                                           paths)[1]))
     return starts
 
 
-def _best_fit(problem: Problem, loops: list[Array], offsets: list[float]) -> tuple[float, Array]:
-    """``(J, z)`` of the lower-J fit of every agent to its loop: following the loops, or
-    favouring their vertices (``hit_targets``, tried only where it changes a fit)."""
-    best: tuple[float, Array] | None = None
+def _best_fit(problem: Problem, loops: list[Array], offsets: list[float],
+              paths: ObstaclePaths | None = None) -> tuple[tuple[bool, float], Array]:
+    """``((enters, J), z)`` of the best fit of every agent to its loop: following the loops,
+    or favouring their vertices (``hit_targets``, tried only where it changes a fit). Best:
+    the lower J, of those that keep out of the obstacles (``enters`` false) if any do."""
+    best: tuple[tuple[bool, float], Array] | None = None
     agents = list(zip(problem.families, loops, offsets, problem.speed, strict=True))
+    obs = None if paths is None else paths.obstacles
+    clearance = 0.0 if paths is None else paths.clearance
     for hit in (False, True):
         if hit and not any(_hit_changes(fam, loop) for fam, loop, _, _ in agents):
             continue
         z = np.concatenate([fit_family(fam, loop, problem.width, problem.height, offset=off,
-                                       speed_hint=v, hit_targets=hit)
+                                       speed_hint=v, hit_targets=hit, obstacles=obs,
+                                       clearance=clearance)
                             for fam, loop, off, v in agents])
         try:
             J = problem.cost(z)
+            enters = obs is not None and obstacle_gap(problem.positions(z), obs) < 0.0
         except DegenerateTrajectoryError:
-            J = np.inf
-        if best is None or J < best[0]:
-            best = (J, z)
+            J, enters = np.inf, obs is not None
+        key = (bool(enters), float(J))
+        if best is None or key < best[0]:
+            best = (key, z)
     assert best is not None
     return best
 
@@ -142,37 +188,112 @@ def _hit_changes(family: TrajectoryFamily, loop: Array) -> bool:
 
 # -- the fits -----------------------------------------------------------------------------------
 
-def _spline_points(verts: Array, K: int, offset: float, salient: bool = False) -> Array:
+def _spline_points(verts: Array, K: int, offset: float, salient: bool = False,
+                   obstacles: Array | None = None, clearance: float = 0.0) -> Array:
     """K control points on the closed polyline, the first at fraction ``offset``.
 
     With at most K vertices every vertex is a control point (the spline interpolates them, so
     it passes through every target). With more, K points equally spaced by arc length, or
-    (``salient``) the polyline's K - 1 most salient vertices and the starting point.
+    (``salient``) the polyline's K - 1 most salient vertices and the starting point. With
+    ``obstacles``, the vertices the polyline needs to keep clear of them (:func:`_needed`)
+    come first: the other points are spread by arc length between them, or (``salient``)
+    the most salient other vertices are added to them.
     """
     if closed_cumulative(verts)[-1] <= 0.0:
         return closed_polyline_resample(verts, K, offset)
     if len(verts) <= K:
         return _through_vertices(verts, K, offset)
+    need = None
+    if obstacles is not None and len(obstacles):
+        need = _needed(verts, obstacles, clearance)
+        if not need.any():
+            need = None
     if not salient:
-        return closed_polyline_resample(verts, K, offset)
-    simple = _simplify(verts, K - 1)
+        if need is None:
+            return closed_polyline_resample(verts, K, offset)
+        if need.sum() <= K - 1:
+            return _arc_spread(verts, need, K, offset)
+    simple = _simplify(verts, K - 1, need)
     start = closed_polyline_resample(verts, 1, offset)[0]
     return _through_vertices(simple, K, _fraction_of(simple, start))
 
 
-def _simplify(verts: Array, keep: int) -> Array:
+def _salience(pts: Array) -> Array:
+    """Distance of each vertex of the closed polyline to the segment joining its neighbours."""
+    a, b = np.roll(pts, 1, axis=0), np.roll(pts, -1, axis=0)
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", pts - a, ab)
+                / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0.0, 1.0)
+    return np.hypot(*(a + t[:, None] * ab - pts).T)
+
+
+def _simplify(verts: Array, keep: int, protect: Array | None = None) -> Array:
     """The closed polyline with only ``keep`` vertices: drop, one at a time, the vertex
-    nearest the segment joining its neighbours (the least salient one)."""
+    nearest the segment joining its neighbours (the least salient one); the ``protect`` ed
+    vertices (a mask) only when no other is left."""
     idx = list(range(len(verts)))
+    big = 0.0
+    if protect is not None:
+        big = 1e6 * float(np.ptp(verts, axis=0).max() + 1.0)
     while len(idx) > max(keep, 2):
-        pts = verts[idx]
-        a, b = np.roll(pts, 1, axis=0), np.roll(pts, -1, axis=0)
-        ab = b - a
-        t = np.clip(np.einsum("ij,ij->i", pts - a, ab)
-                    / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0.0, 1.0)
-        dist = np.hypot(*(a + t[:, None] * ab - pts).T)
+        dist = _salience(verts[idx])
+        if protect is not None:
+            dist = dist + big * protect[idx]
         del idx[int(np.argmin(dist))]
     return verts[idx]
+
+
+def _shortcut_free(pts: Array, obstacles: Array, clearance: float) -> Array:
+    """Whether dropping each vertex of the closed polyline keeps the shortcut between its
+    neighbours at least ``radius + clearance / 2`` from every obstacle centre."""
+    a, b = np.roll(pts, 1, axis=0), np.roll(pts, -1, axis=0)
+    gaps = segment_gaps(a, b, obstacles[:, :2])
+    return np.all(gaps >= obstacles[None, :, 2] + 0.5 * clearance, axis=1)
+
+
+def _needed(verts: Array, obstacles: Array, clearance: float) -> Array:
+    """Mask of the detour vertices the closed polyline needs to keep clear of the obstacles.
+
+    Detour vertices: those on the polygons :func:`~persistmon.tours.obstacle_distances` puts
+    about the obstacles inflated by ``clearance`` (no farther from a centre than their
+    vertices). Drop, one at a time, the least salient detour vertex whose shortcut keeps
+    ``radius + clearance / 2`` from every obstacle (:func:`_shortcut_free`); the detour
+    vertices left are needed.
+    """
+    centres = obstacles[:, :2]
+    reach = (obstacles[:, 2] + clearance) / np.cos(np.pi / POLYGON_SIDES)
+    tol = 1e-6 * float(np.abs(verts).max() + reach.max())
+    gap = np.hypot(*(verts[:, None, :] - centres[None]).transpose(2, 0, 1))
+    detour = np.any(gap <= reach[None, :] + tol, axis=1)
+    idx = np.arange(len(verts))
+    while len(idx) > 3:
+        pts = verts[idx]
+        droppable = detour[idx] & _shortcut_free(pts, obstacles, clearance)
+        if not droppable.any():
+            break
+        idx = np.delete(idx, int(np.argmin(np.where(droppable, _salience(pts), np.inf))))
+    mask = np.zeros(len(verts), dtype=bool)
+    mask[idx[detour[idx]]] = True
+    return mask
+
+
+def _arc_spread(verts: Array, fixed: Array, K: int, offset: float) -> Array:
+    """K points on the closed polyline: the ``fixed`` vertices (a mask, fewer than K), the
+    point at fraction ``offset`` (first), and the rest spread by arc length between them
+    (each spare to the gap whose pieces are longest so far, equally spaced in each gap)."""
+    cum = closed_cumulative(verts)
+    total = cum[-1]
+    s0 = (offset % 1.0) * total
+    rel = np.sort((cum[:-1][fixed] - s0) % total)
+    rel = rel[(rel > 1e-9 * total) & (rel < total * (1 - 1e-9))]
+    rel = np.concatenate([[0.0], rel])
+    gaps = np.diff(np.concatenate([rel, [total]]))
+    spare = np.zeros(len(rel), dtype=np.int64)
+    for _ in range(K - len(rel)):
+        spare[int(np.argmax(gaps / (spare + 1)))] += 1
+    s = np.concatenate([r + gaps[i] * np.arange(spare[i] + 1) / (spare[i] + 1)
+                        for i, r in enumerate(rel)])
+    return points_at_arc(verts, cum, (s0 + s) % total)
 
 
 def _fraction_of(verts: Array, point: Array) -> float:
@@ -307,6 +428,41 @@ def _push_in_spline(family: SplineFamily, z: Array, lo: Array, hi: Array,
         move = np.zeros_like(pts)
         for side in (push, np.roll(push, 1, axis=0)):
             move = np.where(np.abs(side) > np.abs(move), side, move)
+        pts = np.clip(pts + 1.5 * move, lo, hi)
+    return pts.ravel()
+
+
+def _push_out_spline(family: SplineFamily, z: Array, obstacles: Array, margin: float,
+                     lo: Array, hi: Array, rounds: int = 60) -> Array:
+    """Move the two control points around each knot interval where the spline comes nearer
+    an obstacle than its radius plus ``margin`` outwards (away from the centre, by how far it
+    is in), a few rounds, keeping them in the box ``[lo, hi]``; the spline's version of
+    following the detours where its uniform knots make it swing into an obstacle."""
+    K = family.K
+    per = 32
+    rho = (np.arange(K * per) + 0.5) / (K * per)
+    pts = np.array(z, dtype=float).reshape(K, 2)
+    reach = obstacles[:, 2] + margin
+    for _ in range(rounds):
+        c = family.curve(pts.ravel(), rho, 0)  # (K per, 2)
+        rel = c[:, None, :] - obstacles[None, :, :2]  # (K per, O, 2)
+        dist = np.hypot(rel[..., 0], rel[..., 1])
+        depth = reach[None, :] - dist
+        if not (depth > 0).any():
+            break
+        worst = np.argmax(depth, axis=1)  # per sample, its deepest obstacle
+        rows = np.arange(len(c))
+        d = depth[rows, worst]
+        away = rel[rows, worst] / np.maximum(dist[rows, worst], 1e-12)[:, None]
+        d = d.reshape(K, per)
+        at = np.argmax(d, axis=1)  # the deepest sample of each knot interval
+        push = np.where((d[np.arange(K), at] > 0)[:, None],
+                        d[np.arange(K), at][:, None] * away.reshape(K, per, 2)[np.arange(K), at],
+                        0.0)
+        move = np.zeros_like(pts)  # interval j lies between control points j and j + 1
+        for side in (push, np.roll(push, 1, axis=0)):
+            bigger = np.hypot(*side.T) > np.hypot(*move.T)
+            move = np.where(bigger[:, None], side, move)
         pts = np.clip(pts + 1.5 * move, lo, hi)
     return pts.ravel()
 
