@@ -3,6 +3,8 @@
 * TSP-tour patrol: the agents fly one shortest closed tour through all targets at their own
   speeds, evenly spaced along it, the reference a practitioner would try first; or, in the
   partitioned variant, each agent loops the tour of its own share of the targets.
+* Lawnmower sweep: a boustrophedon over the targets' bounding box, lanes one sensing radius
+  apart, closed into a loop, the agents evenly spaced along it.
 
 Positions are exact by arc length along the tour at ``t_k = k dt``, so they go straight into
 :func:`~persistmon.uncertainty.cost_from_positions`. Without obstacles the tour is flown in
@@ -19,6 +21,9 @@ import numpy as np
 
 from .tours import (
     assign_groups,
+    default_clearance,
+    expand_tour,
+    obstacle_distances,
     closed_cumulative,
     group_loop,
     partition_candidates,
@@ -105,3 +110,45 @@ def tsp_patrol_cost(problem: Problem, partitioned: bool = False, seed: int = 0,
                     clearance: float | None = None) -> float:
     """J (eq. 3.10) of the TSP-tour patrol, on the problem's time grid."""
     return _cost(problem, tsp_patrol_positions(problem, partitioned, seed, clearance))
+
+
+def lawnmower_loop(problem: Problem, clearance: float | None = None) -> Array:
+    """The closed boustrophedon polyline: horizontal lanes over the targets' bounding box
+    (widened by half a lane), one (smallest) sensing radius apart, then back to the start;
+    with obstacles, waypoints inside an inflated disc are pushed to its edge and every leg
+    goes around the obstacles."""
+    targets = np.asarray(problem.targets, dtype=float)
+    W, H = problem.width, problem.height
+    spacing = float(np.min(problem.radius))
+    lo = np.clip(targets.min(axis=0) - 0.5 * spacing, 0.0, [W, H])
+    hi = np.clip(targets.max(axis=0) + 0.5 * spacing, 0.0, [W, H])
+    lanes = max(1, int(np.ceil((hi[1] - lo[1]) / spacing - 1e-9)) + 1)
+    ys = np.linspace(lo[1], hi[1], lanes) if lanes > 1 else np.array([0.5 * (lo[1] + hi[1])])
+    way = []
+    for i, y in enumerate(ys):
+        xs = (lo[0], hi[0]) if i % 2 == 0 else (hi[0], lo[0])
+        way += [(xs[0], y), (xs[1], y)]
+    way = np.array(way, dtype=float)
+    if len(way) >= 2 and lanes % 2 == 1:  # odd lanes end on the far side: come back along x
+        way = np.vstack([way, [[lo[0], ys[-1]]]])
+    obs = np.asarray(problem.obstacles, dtype=float).reshape(-1, 3)
+    if len(obs) == 0:
+        return way
+    c = default_clearance(problem.radius, W, H) if clearance is None else float(clearance)
+    for x, y, r in obs:
+        rel = way - (x, y)
+        d = np.hypot(rel[:, 0], rel[:, 1])
+        inside = d < r + c
+        if np.any(inside):
+            safe = np.where(d > 0, d, 1.0)[:, None]
+            way[inside] = np.clip((x, y) + rel[inside] / safe[inside] * (r + c) * 1.0001,
+                                  0.0, [W, H])
+    _, paths = obstacle_distances(way, obs, c, W, H)
+    return expand_tour(way, np.arange(len(way)), paths)
+
+
+def lawnmower_positions(problem: Problem, clearance: float | None = None) -> Array:
+    """Agent positions ``(N, K+1, 2)`` sweeping the lawnmower loop, evenly spaced along it."""
+    loop = lawnmower_loop(problem, clearance)
+    N = len(problem.families)
+    return _fly_loops(problem, [(loop, n / N) for n in range(N)])
