@@ -21,11 +21,11 @@ import numpy as np
 
 from .tours import (
     assign_groups,
+    closed_cumulative,
     default_clearance,
     expand_tour,
-    obstacle_distances,
-    closed_cumulative,
     group_loop,
+    obstacle_distances,
     partition_candidates,
     points_at_arc,
     problem_paths,

@@ -297,7 +297,8 @@ def feasibility(problem, positions: Array) -> dict:
     clearance = min_obstacle_clearance(problem, positions)
     separation = min_agent_separation(positions)
     clear = clearance is None or clearance >= 0.0
-    apart = problem.min_separation <= 0 or separation is None or separation >= problem.min_separation
+    need = problem.min_separation
+    apart = need <= 0 or separation is None or separation >= need
     violated = [name for name, ok in (("mission", inside), ("obstacles", clear),
                                       ("separation", apart)) if not ok]
     return {"inside_mission": inside, "max_outside": worst,

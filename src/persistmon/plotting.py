@@ -340,7 +340,7 @@ def plot_comparison_trajectories(results: dict[str, Result], path: str | Path) -
     axes = fig.subplots(rows, cols, squeeze=False)
     for ax in axes.ravel()[n:]:
         ax.set_axis_off()
-    for ax, (name, res) in zip(axes.ravel(), results.items()):
+    for ax, (name, res) in zip(axes.ravel(), results.items(), strict=False):
         scn = res.scenario
         w, h = float(scn.mission.width), float(scn.mission.height)
         ax.add_patch(Rectangle((0, 0), w, h, fill=False, edgecolor="black", lw=0.8))

@@ -48,7 +48,8 @@ class Problem:
         self.families = tuple(families)
         sizes = [f.size for f in self.families]
         edges = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
-        self.slices = tuple(slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]))
+        self.slices = tuple(slice(int(a), int(b))
+                            for a, b in zip(edges[:-1], edges[1:], strict=True))
         self.size = int(edges[-1])
         m = scenario.mission
         self.width, self.height = float(m.width), float(m.height)
@@ -84,7 +85,7 @@ class Problem:
         return [f"agent{n}.{p}" for n, f in enumerate(self.families) for p in f.get_public_names()]
 
     def bounds(self) -> tuple[Array, Array]:
-        lo, hi = zip(*(f.bounds(self.width, self.height) for f in self.families))
+        lo, hi = zip(*(f.bounds(self.width, self.height) for f in self.families), strict=True)
         return np.concatenate(lo), np.concatenate(hi)
 
     def split(self, z: Array) -> list[Array]:
@@ -94,15 +95,17 @@ class Problem:
         return [z[s] for s in self.slices]
 
     def to_public(self, z: Array) -> Array:
-        return np.concatenate([f.to_public(p) for f, p in zip(self.families, self.split(z))])
+        pairs = zip(self.families, self.split(z), strict=True)
+        return np.concatenate([f.to_public(p) for f, p in pairs])
 
     def to_internal(self, x: Array) -> Array:
-        return np.concatenate([f.to_internal(p) for f, p in zip(self.families, self.split(x))])
+        pairs = zip(self.families, self.split(x), strict=True)
+        return np.concatenate([f.to_internal(p) for f, p in pairs])
 
     def gradient_to_public(self, x: Array, grad_z: Array) -> Array:
         """Chain rule ``dJ/dx = (dz/dx)^T dJ/dz``."""
         parts = [f.internal_jacobian(p).T @ g
-                 for f, p, g in zip(self.families, self.split(x), self.split(grad_z))]
+                 for f, p, g in zip(self.families, self.split(x), self.split(grad_z), strict=True)]
         return np.concatenate(parts)
 
     # -- starts -------------------------------------------------------------------------
@@ -111,7 +114,7 @@ class Problem:
         ``initial`` values (public names) put over it; every curve inside the mission."""
         rng = np.random.default_rng(seed)
         parts = []
-        for n, (fam, agent) in enumerate(zip(self.families, self.scenario.agents)):
+        for fam, agent in zip(self.families, self.scenario.agents, strict=True):
             for _ in range(100):
                 z = fam.default(self.width, self.height, rng)
                 if agent.initial:
@@ -134,7 +137,7 @@ class Problem:
     def fly(self, z: Array) -> tuple[Motion, ...]:
         return tuple(
             fly(f, p, float(v), self.time_step, self.steps)
-            for f, p, v in zip(self.families, self.split(z), self.speed)
+            for f, p, v in zip(self.families, self.split(z), self.speed, strict=True)
         )
 
     def positions(self, z: Array) -> Array:

@@ -18,7 +18,8 @@ def detection(distance: ArrayLike, radius: ArrayLike) -> NDArray[np.float64]:
     return np.maximum(0.0, 1.0 - np.asarray(distance, float) / np.asarray(radius, float))
 
 
-def joint_detection(positions: ArrayLike, targets: ArrayLike, radii: ArrayLike) -> NDArray[np.float64]:
+def joint_detection(positions: ArrayLike, targets: ArrayLike,
+                    radii: ArrayLike) -> NDArray[np.float64]:
     """``P_m = 1 - prod_n (1 - p_n(w_m, s_n))`` for agent ``positions`` of shape ``(..., N, 2)``
     and ``targets`` ``(M, 2)``; returns shape ``(..., M)``."""
     pos = np.asarray(positions, float)

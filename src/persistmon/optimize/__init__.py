@@ -20,7 +20,7 @@ from ..costs import feasibility
 from ..problem import Problem
 from ..results import Result
 from ..scenario import Scenario
-from . import continuation, descent, lbfgs  # noqa: F401  (register the methods)
+from . import alternatives, continuation, descent, lbfgs  # noqa: F401  (register the methods)
 from .base import DESCRIPTIONS, OPTIMIZERS, Context, LocalResult, Progress, register
 from .stochastic import stochastic_comparison
 
@@ -96,7 +96,7 @@ def _run_local(scenario: Scenario, method: str, z0: np.ndarray, iterations: int,
     options = dict(options)
     res = None
     z = np.asarray(z0, dtype=float)
-    for round_ in range(PENALTY_ROUNDS + 1):
+    for _ in range(PENALTY_ROUNDS + 1):
         ctx = Context(problem, iterations=iterations, seed=seed, callback=callback,
                       options=options, start=index)
         run = OPTIMIZERS[method](ctx, z)
@@ -130,7 +130,7 @@ def _map_local(scenario, method, starts, iterations, seeds, options, workers, ex
     """Run every start; in order, whatever executes them, so the result never depends on
     the number of workers."""
     jobs = [(scenario, method, z0, iterations, s, _start_options(method, label, options), i, label)
-            for i, ((label, z0), s) in enumerate(zip(starts, seeds))]
+            for i, ((label, z0), s) in enumerate(zip(starts, seeds, strict=True))]
     if executor is None and workers <= 1:
         return [_run_local(*job, callback=callback) for job in jobs]
     own = executor is None
@@ -232,5 +232,6 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
     )
 
 
-__all__ = ["COSTS", "DESCRIPTIONS", "GLOBAL_METHODS", "OPTIMIZERS", "Context", "LocalResult", "Progress",
+__all__ = ["COSTS", "DESCRIPTIONS", "GLOBAL_METHODS", "OPTIMIZERS", "Context", "LocalResult",
+           "Progress",
            "describe", "make_starts", "method_names", "optimize", "register"]

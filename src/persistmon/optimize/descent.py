@@ -45,7 +45,8 @@ def _descend(ctx: Context, z0: np.ndarray, rule: str) -> LocalResult:
     if eta is None:
         # the normalized rules take eta in parameter units (thesis: 0.1 to 0.2); the raw
         # rules scale it so the first step moves the parameters by 0.1
-        eta = 0.15 if rule in ("normalized", "per-target", "point-to-point") else 0.1 / max(g0, 1e-300)
+        normalized = rule in ("normalized", "per-target", "point-to-point")
+        eta = 0.15 if normalized else 0.1 / max(g0, 1e-300)
     eta = float(eta)
     trace.record(z, ctx.true_cost(ev), g0, 0.0, ev.positions, rule, ev.value)
     M = len(ctx.problem.targets)

@@ -8,7 +8,8 @@ from scipy.optimize import minimize
 from .base import Context, LocalResult, finish, register
 
 
-def run_lbfgsb(ctx: Context, z0: np.ndarray, radius_scale: float = 1.0, iterations: int | None = None,
+def run_lbfgsb(ctx: Context, z0: np.ndarray, radius_scale: float = 1.0,
+               iterations: int | None = None,
                trace=None, stage: str = "lbfgsb", boundary_weight: float | None = None):
     """One L-BFGS-B run; returns (z, trace, evaluations, message)."""
     iterations = ctx.iterations if iterations is None else int(iterations)
@@ -51,7 +52,7 @@ def run_lbfgsb(ctx: Context, z0: np.ndarray, radius_scale: float = 1.0, iteratio
     if iterations <= 0:
         return z0, trace, obj.evaluations, "no iterations"
     res = minimize(fun, z0, jac=True, method="L-BFGS-B",
-                   bounds=list(zip(ctx.lower, ctx.upper)), callback=callback,
+                   bounds=list(zip(ctx.lower, ctx.upper, strict=True)), callback=callback,
                    options={"maxiter": iterations, "maxcor": 20, "ftol": 1e-12, "gtol": 1e-9})
     return np.asarray(res.x), trace, obj.evaluations, str(res.message)
 

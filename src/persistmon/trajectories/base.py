@@ -75,7 +75,8 @@ class TrajectoryFamily(ABC):
 
     @abstractmethod
     def jacobian(self, z: Array, rho: Array, d: int = 0) -> Array:
-        """``d/dz`` of the ``d``-th ``rho``-derivative (``d`` in 0, 1), shape ``(len(rho), 2, P)``."""
+        """``d/dz`` of the ``d``-th ``rho``-derivative (``d`` in 0, 1), shape
+        ``(len(rho), 2, P)``."""
 
     def vjp(self, z: Array, rho: Array, cotangent: Array, d: int = 0) -> Array:
         """``sum_k cotangent[k] . d c^(d)(rho_k) / dz``, shape ``(P,)``.
@@ -87,7 +88,8 @@ class TrajectoryFamily(ABC):
         cot = np.asarray(cotangent, dtype=float).reshape(-1, 2)
         out = np.zeros(self.size)
         for s in range(0, rho.size, 16384):
-            out += np.einsum("na,nap->p", cot[s : s + 16384], self.jacobian(z, rho[s : s + 16384], d))
+            sl = slice(s, s + 16384)
+            out += np.einsum("na,nap->p", cot[sl], self.jacobian(z, rho[sl], d))
         return out
 
     # -- bounds and starts --------------------------------------------------------------

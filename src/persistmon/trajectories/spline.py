@@ -112,6 +112,7 @@ class SplineFamily(TrajectoryFamily):
         cy = rng.uniform(0.4, 0.6) * height
         rx = rng.uniform(0.4, 0.7) * min(cx, width - cx)
         ry = rng.uniform(0.4, 0.7) * min(cy, height - cy)
-        th = rng.uniform(0, 2 * np.pi) + rng.choice([-1.0, 1.0]) * 2 * np.pi * np.arange(self.K) / self.K
+        th0 = rng.uniform(0, 2 * np.pi)  # drawn first: keeps the seeded starts as they were
+        th = th0 + rng.choice([-1.0, 1.0]) * 2 * np.pi * np.arange(self.K) / self.K
         pts = np.column_stack([cx + rx * np.cos(th), cy + ry * np.sin(th)])
         return pts.ravel()
