@@ -9,6 +9,8 @@ and seeded random starts, each descended by L-BFGS-B with a sensing-radius conti
 
 from __future__ import annotations
 
+import multiprocessing
+import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import Executor, ProcessPoolExecutor
@@ -134,7 +136,12 @@ def _map_local(scenario, method, starts, iterations, seeds, options, workers, ex
     if executor is None and workers <= 1:
         return [_run_local(*job, callback=callback) for job in jobs]
     own = executor is None
-    pool: Executor = ProcessPoolExecutor(max_workers=workers) if own else executor
+    if own:
+        # JAX's runtime is multithreaded and must not be forked; start fresh workers then
+        ctx = multiprocessing.get_context("forkserver") if "jax" in sys.modules else None
+        pool: Executor = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    else:
+        pool = executor
     try:
         futures = [pool.submit(_run_local, *job) for job in jobs]
         results = []

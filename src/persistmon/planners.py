@@ -1,0 +1,370 @@
+"""A discrete-time, discrete-space planner: the dynamic-programming kind of approach the
+thesis compares itself with (its section 1.3), on the same J.
+
+The agents move on a grid graph over the mission (nodes ``spacing`` apart, 4- or
+8-neighbour edges, nodes in or edges through an obstacle removed), one edge or a stay per
+planning step of ``plan_dt = longest edge / slowest speed``. At every step a receding-horizon
+search looks ``horizon_steps`` moves ahead: each agent in turn (sequential, greedy
+coordination: the agents before it with their new plans, the agents after it with their
+previous plans shifted by one step) enumerates all its move sequences of that depth,
+simulates the uncertainty of every target forward over the look-ahead with the same
+detection model and Lindley recursion as J, and keeps the sequence of least
+
+    int_window sum_m Q_m dt  -  c sum_m Q_m(end) exp(-d_m(end) / l)
+
+(the second term, weight ``terminal_weight``, a tie-breaker that draws an agent with no
+target within reach of its look-ahead towards the largest uncertainties; ``d_m`` the
+distance from the sequence's last node to target m). Every agent then makes the first move
+of its plan, and the search repeats until T.
+
+The positions at the scenario's ``t_k = k dt`` interpolate linearly along the edges, one
+edge per ``plan_dt`` (at most the agent's speed), so they never leave the mission or enter
+an obstacle, and :func:`persistmon.uncertainty.cost_from_positions` gives their J exactly.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numba import njit
+
+from .costs import feasibility
+from .uncertainty import _visible, cost_from_positions
+
+if TYPE_CHECKING:
+    from .problem import Problem
+
+#: move offsets in grid units: stay, then the 4 axis moves, then the 4 diagonals
+MOVES = np.array([(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)])
+
+
+# --------------------------------------------------------------------------------------
+# the grid graph
+# --------------------------------------------------------------------------------------
+def _segment_hits_disc(a: np.ndarray, b: np.ndarray, c: np.ndarray, r: float) -> bool:
+    """Whether the segment a-b comes closer than r to c."""
+    ab = b - a
+    L2 = float(ab @ ab)
+    t = 0.0 if L2 == 0 else float(np.clip((c - a) @ ab / L2, 0.0, 1.0))
+    d = a + t * ab - c
+    return bool(d @ d < r * r)
+
+
+def grid_graph(problem: Problem, spacing: float, neighbours: int = 4,
+               clearance: float | None = None):
+    """Nodes ``(V, 2)``, the neighbour table ``(V, 1 + neighbours)`` (column 0 the stay, -1
+    where a move leaves the grid or meets an obstacle) and the grid shape ``(nx, ny)``.
+
+    The nodes are ``spacing`` apart and centred in the mission; a node closer than
+    ``clearance`` (default ``1e-6`` times the mission size) to an obstacle's disc is removed,
+    and so is an edge whose segment comes that close."""
+    if neighbours not in (4, 8):
+        raise ValueError(f"neighbours must be 4 or 8 (got {neighbours!r})")
+    W, H = problem.width, problem.height
+    if not spacing > 0:
+        raise ValueError(f"spacing must be > 0 (got {spacing!r})")
+    nx = int(np.floor(W / spacing + 1e-9)) + 1
+    ny = int(np.floor(H / spacing + 1e-9)) + 1
+    ox = 0.5 * (W - (nx - 1) * spacing)
+    oy = 0.5 * (H - (ny - 1) * spacing)
+    clearance = 1e-6 * min(W, H) if clearance is None else float(clearance)
+    obs = np.reshape(problem.obstacles, (-1, 3))
+    ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    xy = np.stack([ox + ii.ravel() * spacing, oy + jj.ravel() * spacing], -1)
+    free = np.ones(len(xy), dtype=bool)
+    for cx, cy, R in obs:
+        free &= np.hypot(xy[:, 0] - cx, xy[:, 1] - cy) >= R + clearance
+    index = -np.ones((nx, ny), dtype=np.int64)
+    cells = np.flatnonzero(free)
+    index.ravel()[cells] = np.arange(len(cells))
+    nodes = xy[cells]
+    gi, gj = ii.ravel()[cells], jj.ravel()[cells]
+    moves = MOVES[: 1 + neighbours]
+    nbr = -np.ones((len(nodes), len(moves)), dtype=np.int64)
+    for d, (di, dj) in enumerate(moves):
+        ti, tj = gi + di, gj + dj
+        ok = (ti >= 0) & (ti < nx) & (tj >= 0) & (tj < ny)
+        tgt = np.where(ok, index[np.clip(ti, 0, nx - 1), np.clip(tj, 0, ny - 1)], -1)
+        nbr[:, d] = tgt
+    if len(obs):
+        for v in range(len(nodes)):
+            for d in range(1, len(moves)):
+                u = nbr[v, d]
+                if u >= 0 and any(_segment_hits_disc(nodes[v], nodes[u], np.array([cx, cy]),
+                                                     R + clearance) for cx, cy, R in obs):
+                    nbr[v, d] = -1
+    return nodes, nbr, (nx, ny)
+
+
+# --------------------------------------------------------------------------------------
+# the look-ahead
+# --------------------------------------------------------------------------------------
+@njit(cache=True)
+def _sample_path(path_xy, frac):
+    """Positions at the look-ahead samples of a node path ``(H+1, 2)``: the start, then
+    ``len(frac)`` points along every edge."""
+    H = path_xy.shape[0] - 1
+    sub = frac.shape[0]
+    out = np.empty((H * sub + 1, 2))
+    out[0] = path_xy[0]
+    for e in range(H):
+        for i in range(sub):
+            f = frac[i]
+            out[1 + e * sub + i, 0] = (1.0 - f) * path_xy[e, 0] + f * path_xy[e + 1, 0]
+            out[1 + e * sub + i, 1] = (1.0 - f) * path_xy[e, 1] + f * path_xy[e + 1, 1]
+    return out
+
+
+@njit(cache=True)
+def _miss(pos, targets, radius, obs):
+    """``prod`` factor ``1 - p(w_m, s)`` of one agent at every sample, ``(L+1, M)``."""
+    L1 = pos.shape[0]
+    M = targets.shape[0]
+    out = np.ones((L1, M))
+    r2 = radius * radius
+    for k in range(L1):
+        for m in range(M):
+            dx = pos[k, 0] - targets[m, 0]
+            dy = pos[k, 1] - targets[m, 1]
+            d2 = dx * dx + dy * dy
+            if d2 < r2 and _visible(pos[k, 0], pos[k, 1], targets[m, 0], targets[m, 1], obs):
+                out[k, m] = np.sqrt(d2) / radius
+    return out
+
+
+@njit(cache=True)
+def _score(seqs, nbr, nodes, start, frac, others_miss, others_pos, q0, targets, growth, B,
+           radius, dl, obs, terminal, length, separation):
+    """The look-ahead score of every move sequence (``inf`` where a move is not allowed;
+    ``1e200 (1 + violations)`` where it comes closer than ``separation`` to another agent)."""
+    S, H = seqs.shape
+    M = targets.shape[0]
+    sub = frac.shape[0]
+    L = H * sub
+    r2 = radius * radius
+    sep2 = separation * separation
+    n_others = others_pos.shape[0]
+    scores = np.empty(S)
+    path = np.empty((H + 1, 2))
+    q = np.empty(M)
+    p_prev = np.empty(M)
+    for s in range(S):
+        v = start
+        ok = True
+        path[0] = nodes[v]
+        for e in range(H):
+            v = nbr[v, seqs[s, e]]
+            if v < 0:
+                ok = False
+                break
+            path[e + 1] = nodes[v]
+        if not ok:
+            scores[s] = np.inf
+            continue
+        pos = _sample_path(path, frac)
+        clash = 0
+        if separation > 0.0:
+            for k in range(1, L + 1):
+                for o in range(n_others):
+                    dx = pos[k, 0] - others_pos[o, k, 0]
+                    dy = pos[k, 1] - others_pos[o, k, 1]
+                    if dx * dx + dy * dy < sep2:
+                        clash += 1
+        for m in range(M):
+            q[m] = q0[m]
+        total = 0.5 * q.sum()
+        for k in range(L + 1):
+            for m in range(M):
+                dx = pos[k, 0] - targets[m, 0]
+                dy = pos[k, 1] - targets[m, 1]
+                d2 = dx * dx + dy * dy
+                own = 1.0
+                if d2 < r2 and _visible(pos[k, 0], pos[k, 1], targets[m, 0], targets[m, 1], obs):
+                    own = np.sqrt(d2) / radius
+                p = 1.0 - own * others_miss[k, m]
+                if k > 0:
+                    nq = q[m] + dl * (growth[m] - 0.5 * B * (p_prev[m] + p))
+                    q[m] = nq if nq > 0.0 else 0.0
+                p_prev[m] = p
+            if k > 0:
+                total += (0.5 if k == L else 1.0) * q.sum()
+        value = dl * total
+        if terminal > 0.0:
+            pull = 0.0
+            for m in range(M):
+                dx = pos[L, 0] - targets[m, 0]
+                dy = pos[L, 1] - targets[m, 1]
+                d = np.sqrt(dx * dx + dy * dy)
+                mine = True  # a target another agent ends closer to is that agent's
+                for o in range(n_others):
+                    ex = others_pos[o, L, 0] - targets[m, 0]
+                    ey = others_pos[o, L, 1] - targets[m, 1]
+                    if ex * ex + ey * ey < d * d:
+                        mine = False
+                if mine:
+                    pull = max(pull, q0[m] * np.exp(-d / length))
+            value -= terminal * pull
+        scores[s] = value if clash == 0 else 1e200 * (1.0 + clash)
+    return scores
+
+
+@njit(cache=True)
+def _advance(q, pos_all, targets, growth, B, radius, dl, obs):
+    """Q after the samples ``pos_all`` ``(N, L+1, 2)`` (Lindley, trapezoid in P)."""
+    N, L1, _ = pos_all.shape
+    M = targets.shape[0]
+    q = q.copy()
+    p_prev = np.empty(M)
+    for k in range(L1):
+        for m in range(M):
+            miss = 1.0
+            for n in range(N):
+                dx = pos_all[n, k, 0] - targets[m, 0]
+                dy = pos_all[n, k, 1] - targets[m, 1]
+                d2 = dx * dx + dy * dy
+                if d2 < radius[n] * radius[n] and _visible(pos_all[n, k, 0], pos_all[n, k, 1],
+                                                           targets[m, 0], targets[m, 1], obs):
+                    miss *= np.sqrt(d2) / radius[n]
+            p = 1.0 - miss
+            if k > 0:
+                nq = q[m] + dl * (growth[m] - 0.5 * B * (p_prev[m] + p))
+                q[m] = nq if nq > 0.0 else 0.0
+            p_prev[m] = p
+    return q
+
+
+def _interpolate(paths_xy: np.ndarray, plan_dt: float, times: np.ndarray) -> np.ndarray:
+    """Positions ``(N, K+1, 2)`` at ``times`` along node paths ``(N, J+1, 2)`` visited at
+    ``j plan_dt``, linearly along each edge."""
+    J = paths_xy.shape[1] - 1
+    u = times / plan_dt
+    j = np.clip(np.floor(u).astype(np.int64), 0, J - 1)
+    f = np.clip(u - j, 0.0, 1.0)[None, :, None]
+    return (1.0 - f) * paths_xy[:, j] + f * paths_xy[:, j + 1]
+
+
+# --------------------------------------------------------------------------------------
+# the planner
+# --------------------------------------------------------------------------------------
+def grid_plan(problem: Problem, spacing: float | None = None, horizon_steps: int = 3,
+              seed: int = 0, *, neighbours: int = 4, substeps: int | None = None,
+              terminal_weight: float = 1.0, length_scale: float | None = None,
+              start: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    """Plan the agents' moves on a grid graph by a receding-horizon search (module doc).
+
+    Args:
+        spacing: distance between grid nodes (default: half the smallest sensing radius).
+        horizon_steps: moves looked ahead (``(1 + neighbours) ** horizon_steps`` sequences
+            per agent and step).
+        seed: the agents start at the grid node nearest the start of
+            ``problem.initial(seed)``'s curves (unless ``start`` ``(N, 2)`` is given), or
+            the nearest at least ``min_separation`` from the agents before. With a
+            ``min_separation`` no move sequence that comes closer to another agent's plan
+            (at the look-ahead samples) is chosen while another one is left.
+        neighbours: 4 (axis moves) or 8 (and diagonals; ``plan_dt`` is then a diagonal's
+            length over the slowest speed, so axis moves go slower than that speed).
+        substeps: look-ahead samples per move (default: ``plan_dt / dt``, at most 10).
+        terminal_weight: ``c`` of the tie-breaking term, in units of the look-ahead window.
+        length_scale: ``l`` of that term (default: a quarter of the mission's diagonal).
+
+    Returns:
+        positions ``(N, K+1, 2)`` at the scenario's ``t_k = k dt``, and an info dict with
+        the cost J (exact, :func:`~persistmon.uncertainty.cost_from_positions`), the grid,
+        ``plan_dt``, the node paths, the feasibility check and the seconds it took.
+    """
+    t0 = time.perf_counter()
+    p = problem
+    N = len(p.families)
+    radius = np.asarray(p.radius, dtype=float)
+    speed = np.asarray(p.speed, dtype=float)
+    spacing = 0.5 * float(radius.min()) if spacing is None else float(spacing)
+    H = int(horizon_steps)
+    if H < 1:
+        raise ValueError(f"horizon_steps must be >= 1 (got {horizon_steps!r})")
+    nodes, nbr, shape = grid_graph(p, spacing, neighbours)
+    if len(nodes) == 0:
+        raise ValueError("no grid node is free of obstacles: use a smaller spacing")
+    edge = spacing * (np.sqrt(2.0) if neighbours == 8 else 1.0)
+    plan_dt = edge / float(speed.min())
+    T = float(p.times[-1])
+    n_plan = max(1, int(np.ceil(T / plan_dt - 1e-9)))
+    sub = int(substeps) if substeps is not None else int(
+        min(10, max(1, round(plan_dt / p.time_step))))
+    frac = np.arange(1, sub + 1) / sub
+    dl = plan_dt / sub
+    length = (0.25 * np.hypot(p.width, p.height) if length_scale is None
+              else float(length_scale))
+    terminal = float(terminal_weight) * H * plan_dt
+    obs = np.ascontiguousarray(np.reshape(p.sight if p.sight is not None else np.zeros((0, 3)),
+                                          (-1, 3)), dtype=float)
+    targets = np.ascontiguousarray(p.targets, dtype=float)
+    growth = np.ascontiguousarray(p.growth, dtype=float)
+    B = float(p.reduction)
+    sep = float(p.min_separation)
+
+    # starts: the nearest free node to each agent's given or seeded start
+    if start is None:
+        start = p.positions(p.initial(seed))[:, 0] if N else np.zeros((0, 2))
+    start = np.asarray(start, dtype=float).reshape(N, 2)
+    chosen: list[int] = []
+    for s0 in start:  # the nearest node at least min_separation from the agents before
+        order = np.argsort(np.sum((nodes - s0) ** 2, 1), kind="stable")
+        pick = next((int(v) for v in order
+                     if all(np.hypot(*(nodes[v] - nodes[c])) >= sep for c in chosen)),
+                    int(order[0]))
+        chosen.append(pick)
+    cur = np.array(chosen, dtype=np.int64)
+
+    D = nbr.shape[1]
+    seqs = np.ascontiguousarray(
+        np.stack(np.meshgrid(*[np.arange(D)] * H, indexing="ij"), -1).reshape(-1, H))
+    plans = np.repeat(cur[:, None], H + 1, axis=1)  # node paths, (N, H+1)
+    visited = [cur.copy()]
+    q = np.ascontiguousarray(p.initial_q, dtype=float).copy()
+    L = H * sub
+    for _ in range(n_plan):
+        plans[:, 0] = cur
+        samples = np.stack([_sample_path(nodes[plans[n]], frac) for n in range(N)])
+        misses = np.stack([_miss(samples[n], targets, radius[n], obs) for n in range(N)])
+        for n in range(N):
+            others = [i for i in range(N) if i != n]
+            om = (np.prod(misses[others], axis=0) if others else np.ones((L + 1, len(targets))))
+            opos = samples[others] if others else np.zeros((0, L + 1, 2))
+            scores = _score(seqs, nbr, nodes, int(cur[n]), frac, np.ascontiguousarray(om),
+                            np.ascontiguousarray(opos), q, targets, growth, B, float(radius[n]),
+                            dl, obs, terminal, length, sep)
+            best = int(np.argmin(scores))
+            path = [int(cur[n])]
+            for d in seqs[best]:
+                path.append(int(nbr[path[-1], d]))
+            plans[n] = path
+            samples[n] = _sample_path(nodes[plans[n]], frac)
+            misses[n] = _miss(samples[n], targets, radius[n], obs)
+        # every agent makes its first move; Q follows at the look-ahead resolution
+        step = np.ascontiguousarray(samples[:, : sub + 1])
+        q = _advance(q, step, targets, growth, B, radius, dl, obs)
+        cur = plans[:, 1].copy()
+        visited.append(cur.copy())
+        plans = np.concatenate([plans[:, 1:], plans[:, -1:]], axis=1)  # shift, then stay
+
+    paths_xy = nodes[np.stack(visited, axis=1)]  # (N, n_plan+1, 2)
+    times = np.asarray(p.times, dtype=float)
+    positions = _interpolate(paths_xy, plan_dt, times)
+    args, kw = p.sensing()
+    J = cost_from_positions(positions, *args, **kw)
+    info = {
+        "cost": float(J), "mean_uncertainty": float(J / T) if T > 0 else float("nan"),
+        "spacing": spacing, "neighbours": neighbours, "grid_shape": shape,
+        "nodes": int(len(nodes)), "plan_dt": plan_dt, "horizon_steps": H,
+        "sequences_per_agent": int(len(seqs)), "substeps": sub, "decisions": n_plan,
+        "terminal_weight": float(terminal_weight), "length_scale": length,
+        "start_nodes": nodes[np.stack(visited, axis=1)[:, 0]],
+        "node_paths": paths_xy, "feasibility": feasibility(p, positions),
+        "seconds": time.perf_counter() - t0,
+    }
+    return positions, info
+
+
+__all__ = ["MOVES", "grid_graph", "grid_plan"]
