@@ -43,20 +43,15 @@ def _visible(ax, ay, tx, ty, obs):
     return True
 
 
-@njit(cache=True, inline="always")
-def _see_all(ax, ay, tx, ty, obs):
-    """Sensing without line of sight: every target in range is seen."""
-    return True
-
-
 def _sight(obs):
-    """The visibility test the kernels are compiled with: a separate specialization without
-    obstacles keeps the hot loop as tight as before line of sight existed (3x faster)."""
-    return _visible if obs.shape[0] else _see_all
+    """The obstacles the kernels test line of sight against, or None. The kernels are
+    compiled separately for None (``if obs is not None`` is pruned at compile time): without
+    visibility code the hot loop stays as tight as a plain cost loop (3x faster)."""
+    return obs if obs.shape[0] else None
 
 
 @njit(cache=True)
-def _detect_row(pos, k, targets, radius, r2, out, obs, visible):
+def _detect_row(pos, k, targets, radius, r2, out, obs):
     """Joint detection ``P_m`` of every target at step ``k`` into ``out``."""
     n_agents = pos.shape[0]
     for m in range(targets.shape[0]):
@@ -67,13 +62,16 @@ def _detect_row(pos, k, targets, radius, r2, out, obs, visible):
             dx = pos[n, k, 0] - tx
             dy = pos[n, k, 1] - ty
             d2 = dx * dx + dy * dy
-            if d2 < r2[n] and visible(pos[n, k, 0], pos[n, k, 1], tx, ty, obs):
+            seen = d2 < r2[n]
+            if obs is not None:
+                seen = seen and _visible(pos[n, k, 0], pos[n, k, 1], tx, ty, obs)
+            if seen:
                 miss *= np.sqrt(d2) / radius[n]
         out[m] = 1.0 - miss
 
 
 @njit(cache=True)
-def _simulate(pos, targets, growth, reduction, q0, radius, dt, history, obs, visible):
+def _simulate(pos, targets, growth, reduction, q0, radius, dt, history, obs):
     """J, and Q at every step if ``history`` (else an empty array)."""
     n_points = pos.shape[1]
     K = n_points - 1
@@ -85,10 +83,10 @@ def _simulate(pos, targets, growth, reduction, q0, radius, dt, history, obs, vis
         Q[0] = q
     p_now = np.empty(M)
     p_next = np.empty(M)
-    _detect_row(pos, 0, targets, radius, r2, p_now, obs, visible)
+    _detect_row(pos, 0, targets, radius, r2, p_now, obs)
     total = 0.5 * q.sum()
     for k in range(K):
-        _detect_row(pos, k + 1, targets, radius, r2, p_next, obs, visible)
+        _detect_row(pos, k + 1, targets, radius, r2, p_next, obs)
         for m in range(M):
             nq = q[m] + dt * (growth[m] - 0.5 * reduction * (p_now[m] + p_next[m]))
             q[m] = nq if nq > 0.0 else 0.0
@@ -101,7 +99,7 @@ def _simulate(pos, targets, growth, reduction, q0, radius, dt, history, obs, vis
 
 
 @njit(cache=True, inline="always")
-def _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count, obs, visible):
+def _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count, obs):
     """Record ``dP_m/ds_n`` at step ``k`` for every agent ``n`` in range of target ``m``.
 
     ``P = 1 - prod_i D_i / r_i`` over the agents in range, so
@@ -116,8 +114,11 @@ def _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count, obs, visible):
         dx = pos[n, k, 0] - tx
         dy = pos[n, k, 1] - ty
         d2 = dx * dx + dy * dy
-        if d2 >= r2[n] or not visible(pos[n, k, 0], pos[n, k, 1], tx, ty, obs):
+        if d2 >= r2[n]:
             continue
+        if obs is not None:
+            if not _visible(pos[n, k, 0], pos[n, k, 1], tx, ty, obs):
+                continue
         if count < cap:
             others = 1.0
             for i in range(n_agents):
@@ -125,7 +126,10 @@ def _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count, obs, visible):
                     ex = pos[i, k, 0] - tx
                     ey = pos[i, k, 1] - ty
                     e2 = ex * ex + ey * ey
-                    if e2 < r2[i] and visible(pos[i, k, 0], pos[i, k, 1], tx, ty, obs):
+                    seen = e2 < r2[i]
+                    if obs is not None:
+                        seen = seen and _visible(pos[i, k, 0], pos[i, k, 1], tx, ty, obs)
+                    if seen:
                         others *= np.sqrt(e2) / radius[i]
             d = np.sqrt(d2)
             c = -others / (radius[n] * d) if d > 0.0 else 0.0
@@ -138,7 +142,7 @@ def _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count, obs, visible):
 
 
 @njit(cache=True)
-def _forward(pos, targets, growth, reduction, q0, radius, dt, pm, pn, pg, obs, visible):
+def _forward(pos, targets, growth, reduction, q0, radius, dt, pm, pn, pg, obs):
     """J, the clip flags, and the in-range pairs (offsets ``start`` by step)."""
     n_agents, n_points, _ = pos.shape
     K = n_points - 1
@@ -161,11 +165,14 @@ def _forward(pos, targets, growth, reduction, q0, radius, dt, pm, pn, pg, obs, v
                 dx = pos[n, k, 0] - tx
                 dy = pos[n, k, 1] - ty
                 d2 = dx * dx + dy * dy
-                if d2 < r2[n] and visible(pos[n, k, 0], pos[n, k, 1], tx, ty, obs):
+                seen = d2 < r2[n]
+                if obs is not None:
+                    seen = seen and _visible(pos[n, k, 0], pos[n, k, 1], tx, ty, obs)
+                if seen:
                     miss *= np.sqrt(d2) / radius[n]
                     hit = True
             if hit:
-                count = _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count, obs, visible)
+                count = _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count, obs)
             p = 1.0 - miss
             if k > 0:
                 nq = q[m] + dt * (growth[m] - 0.5 * reduction * (prev[m] + p))
@@ -226,7 +233,7 @@ def cost_from_positions(positions, targets, growth_rate, reduction_rate, initial
     pos, tgt, growth, q0, rad, obs = _prepare(positions, targets, growth_rate, initial, radius,
                                               obstacles)
     J, _ = _simulate(pos, tgt, growth, float(reduction_rate), q0, rad, float(time_step), False,
-                     obs, _sight(obs))
+                     _sight(obs))
     return float(J)
 
 
@@ -236,7 +243,7 @@ def uncertainty_history(positions, targets, growth_rate, reduction_rate, initial
     pos, tgt, growth, q0, rad, obs = _prepare(positions, targets, growth_rate, initial, radius,
                                               obstacles)
     _, Q = _simulate(pos, tgt, growth, float(reduction_rate), q0, rad, float(time_step), True,
-                     obs, _sight(obs))
+                     _sight(obs))
     return Q
 
 
@@ -253,7 +260,7 @@ def _forward_records(pos, tgt, growth, reduction, q0, rad, dt, obs):
         pn = np.empty(cap, dtype=np.int32)
         pg = np.empty((cap, 2))
         J, count, clipped, start = _forward(pos, tgt, growth, reduction, q0, rad, dt, pm, pn, pg,
-                                            obs, _sight(obs))
+                                            _sight(obs))
         if count <= cap:
             break
         cap = int(count * 1.25)
