@@ -304,11 +304,13 @@ def plot_convergence(results: dict[str, Result], path: str | Path) -> Path:
     methods without iterations (baselines) are horizontal lines."""
     fig, ax = _new_figure((7.0, 4.5))
     longest = max((len(r.history) for r in results.values()), default=1)
+    styles = ("-", "-.", ":")
     for i, (name, res) in enumerate(results.items()):
         colour = f"C{i % 10}"
         if len(res.history) > 1:
             it = [h["iteration"] for h in res.history]
-            ax.plot(it, [h["cost"] for h in res.history], color=colour, lw=1.4, label=name)
+            ax.plot(it, [h["cost"] for h in res.history], color=colour, lw=1.4,
+                    ls=styles[(i // 10) % len(styles)], label=name)
         else:
             ax.axhline(res.cost, color=colour, lw=1.2, ls="--", label=f"{name} (baseline)")
     ax.set_xlim(0, max(1, longest - 1))

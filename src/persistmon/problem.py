@@ -109,21 +109,24 @@ class Problem:
         return np.concatenate(parts)
 
     # -- starts -------------------------------------------------------------------------
-    def initial(self, seed: int | np.random.Generator | None = 0) -> Array:
-        """A seeded start (internal ``z``): each family's random default, with the scenario's
-        ``initial`` values (public names) put over it; every curve inside the mission."""
+    def initial(self, seed: int | np.random.Generator | None = 0,
+                use_scenario: bool = True) -> Array:
+        """A seeded start (internal ``z``): each family's random default inside the mission,
+        with the scenario's ``initial`` values (public names) put over it unless
+        ``use_scenario`` is False (random starts of a multi-start)."""
         rng = np.random.default_rng(seed)
         parts = []
         for fam, agent in zip(self.families, self.scenario.agents, strict=True):
+            given = agent.initial if use_scenario else {}
             for _ in range(100):
                 z = fam.default(self.width, self.height, rng)
-                if agent.initial:
+                if given:
                     x = fam.to_public(z)
                     names = fam.get_public_names()
-                    for key, value in agent.initial.items():
+                    for key, value in given.items():
                         x[names.index(key)] = float(value)
                     z = fam.to_internal(x)
-                if agent.initial or self._inside(fam, z):
+                if given or self._inside(fam, z):
                     break
             parts.append(z)
         return np.concatenate(parts)

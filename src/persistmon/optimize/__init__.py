@@ -76,7 +76,7 @@ def make_starts(problem: Problem, count: int, seed: int = 0, tours: bool = True
     seeds = _start_seeds(seed, max(count, 1))
     i = 0
     while len(out) < count:
-        out.append((f"random (seed {seeds[i]})", problem.initial(seeds[i])))
+        out.append((f"random (seed {seeds[i]})", problem.initial(seeds[i], use_scenario=False)))
         i += 1
     return out[:max(count, 1)]
 
@@ -96,25 +96,35 @@ def _run_local(scenario: Scenario, method: str, z0: np.ndarray, iterations: int,
     """
     problem = Problem(scenario)
     options = dict(options)
-    res = None
+    best: LocalResult | None = None
+    history: list[dict[str, Any]] = []
+    snapshots: list[tuple[int, np.ndarray]] = []
+    evaluations = 0
     z = np.asarray(z0, dtype=float)
     for _ in range(PENALTY_ROUNDS + 1):
         ctx = Context(problem, iterations=iterations, seed=seed, callback=callback,
                       options=options, start=index)
         run = OPTIMIZERS[method](ctx, z)
-        if res is not None:  # continue the history of the earlier rounds
-            offset = res.history[-1]["iteration"] + 1
-            for h in run.history:
-                h["iteration"] += offset
-            run.history = res.history + run.history
-            run.snapshots = res.snapshots + [(i + offset, s) for i, s in run.snapshots]
-            run.evaluations += res.evaluations
-        res = run
-        if res.feasible:
+        offset = history[-1]["iteration"] + 1 if history else 0
+        for h in run.history:
+            h["iteration"] += offset
+        history += run.history
+        snapshots += [(i + offset, s) for i, s in run.snapshots]
+        evaluations += run.evaluations
+        if run.feasible and (best is None or not best.feasible or run.cost < best.cost):
+            best = run
+        elif best is None:
+            best = run
+        # a run whose search ended outside the feasible set (its best feasible point may be
+        # only the start) resumes from where it ended with penalties ten times larger
+        ended_feasible = bool(run.history[-1].get("feasible", True)) if run.history else True
+        if ended_feasible:
             break
         options["penalty_scale"] = float(options.get("penalty_scale", 1.0)) * 10.0
-        z = res.z
-        res.message += f"; infeasible, penalties x{options['penalty_scale']:g}"
+        z = run.z_last
+        best.message += f"; ended infeasible, penalties x{options['penalty_scale']:g}"
+    res = best
+    res.history, res.snapshots, res.evaluations = history, snapshots, evaluations
     res.label = label
     return res
 

@@ -65,6 +65,7 @@ class LocalResult:
     feasible: bool = True
     label: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    z_last: Array | None = None  # the last iterate (where a resumed run continues)
 
 
 class Trace:
@@ -181,4 +182,5 @@ def finish(ctx: Context, trace: Trace, z_last: Array, evaluations: int, message:
         J = ctx.problem.cost(z)
         feasible = feasibility(ctx.problem, ctx.problem.positions(z))["feasible"]
     return LocalResult(z=z, cost=float(J), history=trace.history, snapshots=trace.snapshots,
-                       evaluations=evaluations, message=message, feasible=feasible, label=label)
+                       evaluations=evaluations, message=message, feasible=feasible, label=label,
+                       z_last=np.array(z_last, dtype=float))
