@@ -158,3 +158,17 @@ def test_nearest_point_cost_optimizes(tmp_path):
     hist = [h["objective"] for h in res.history]
     assert min(hist) < hist[0]
     assert res.extra["cost_function"] == "nearest-point"
+
+
+def test_thesis_obstacle_term_in_a_weighted_objective():
+    """options["obstacle_weight"] adds the thesis' J_obs to the objective of L-BFGS-B/Armijo:
+    with it the plan keeps more clearance from the disc than without."""
+    from persistmon.optimize import optimize
+
+    scn = _scenario(horizon=20.0, obstacles=[(3.0, 3.0, 0.5)])
+    plain = optimize(scn, "lbfgsb", iterations=15, seed=0)
+    weighted = optimize(scn, "lbfgsb", iterations=15, seed=0, options={"obstacle_weight": 0.5})
+    assert weighted.feasible and plain.feasible
+    assert weighted.history[0]["objective"] > plain.history[0]["objective"]
+    assert (weighted.feasibility["min_obstacle_clearance"]
+            >= plain.feasibility["min_obstacle_clearance"])

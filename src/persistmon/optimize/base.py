@@ -15,6 +15,7 @@ from ..costs import (
     MissionBoundary,
     NearestPoint,
     Objective,
+    ObstacleAvoidance,
     ObstaclePenalty,
     SeparationPenalty,
     feasibility,
@@ -144,6 +145,12 @@ class Context:
         terms = [(main_weight, main), (w, MissionBoundary(margin))]
         if len(p.obstacles):
             terms.append((w, ObstaclePenalty(margin)))
+            # the thesis' obstacle term (eq. 3.53-3.56) as part of one weighted objective:
+            # options["obstacle_weight"] = eta, in units of the start's cost J
+            eta = float(self.options.get("obstacle_weight", 0.0))
+            if eta > 0:
+                ref = p.cost(z_scale) if z_scale is not None else 1.0
+                terms.append((eta * ref, ObstacleAvoidance()))
         if p.min_separation > 0:
             terms.append((w, SeparationPenalty(p.min_separation, margin)))
         return Objective(p, terms)
