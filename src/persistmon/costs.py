@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from .errors import DegenerateTrajectoryError
 from .motion import Motion
 from .trajectories.base import Array
 from .uncertainty import cost_and_position_gradient, cost_from_positions
@@ -251,14 +250,6 @@ class Objective:
     def value_and_gradient(self, z: Array) -> tuple[float, Array]:
         ev = self.evaluate(z, True)
         return ev.value, ev.gradient
-
-    def safe_value_and_gradient(self, z: Array, fallback: float) -> tuple[float, Array]:
-        """As :meth:`value_and_gradient`, but a degenerate curve (zero length) gives
-        ``fallback`` and a zero gradient, so line searches back off instead of failing."""
-        try:
-            return self.value_and_gradient(z)
-        except DegenerateTrajectoryError:
-            return float(fallback), np.zeros(self.problem.size)
 
 
 def inside_mission(problem, positions: Array, tol: float = 1e-9) -> tuple[bool, float]:

@@ -4,7 +4,7 @@ One agent at distance ``D`` from a target detects it with probability
 ``p(D) = max(0, 1 - D / r)``; agents detect independently, so the joint probability is
 ``P = 1 - prod_n (1 - p_n) = 1 - prod_n min(1, D_n / r_n)`` (the errata to eq. 3.8).
 The compiled loop in :mod:`persistmon.uncertainty` inlines these same formulas; the numpy
-versions here are the reference the tests hold it against, and what plots use.
+versions here are the reference the tests hold it against.
 """
 
 from __future__ import annotations

@@ -10,8 +10,6 @@ observed frequency over ``repeats`` noisy comparisons when J is estimated with n
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from ..problem import Problem
@@ -56,4 +54,4 @@ def stochastic_comparison(problem: Problem, incumbent: LocalResult, candidates: 
     return incumbent, log
 
 
-__all__ = ["compare", "stochastic_comparison", "replace"]
+__all__ = ["compare", "noisy_cost", "replace_growth", "stochastic_comparison"]
