@@ -22,7 +22,7 @@ The single-start runs (thesis rules, L-BFGS-B, continuation) run side by side, o
 (``--workers``); their times are single-core times. The default method and the command are
 then timed alone, on ``--workers`` cores.
 
-    python bench/quality.py            # full run (about 12 minutes on 2 cores)
+    python bench/quality.py            # full run (about 8-9 minutes on 2 cores)
     python bench/quality.py --quick    # smoke test (about a minute): 2 scenarios, short runs
 """
 
@@ -241,6 +241,12 @@ def fmt(x: float | None, digits: int = 1) -> str:
     return f"{x:,.{digits}f}"
 
 
+def fmt_run(run: dict[str, Any]) -> str:
+    """J of a run, marked when its trajectories are infeasible (outside the mission, in an
+    obstacle, agents too close)."""
+    return fmt(run["J"]) + ("" if run.get("feasible", True) else " (infeasible)")
+
+
 def table(header: list[str], rows: list[list[str]]) -> str:
     lines = ["| " + " | ".join(header) + " |",
              "|" + "|".join("---" if i == 0 else "--:" for i in range(len(header))) + "|"]
@@ -257,20 +263,21 @@ def main_table(cases: list[Case], seeds: list[int]) -> str:
     for c in cases:
         rule = c.jobs[(MAIN_RULE, 0)]
         rules = {m: c.jobs[(m, 0)] for m in (*THESIS_RULES, "gd-obstacle") if (m, 0) in c.jobs}
-        best_m = min(rules, key=lambda m: rules[m]["J"])
+        # the best *feasible* rule (an infeasible J is no achievement), if any is feasible
+        best_m = min(rules, key=lambda m: (not rules[m]["feasible"], rules[m]["J"]))
         lb = [c.jobs[("lbfgsb", s)]["J"] for s in seeds if ("lbfgsb", s) in c.jobs]
         d = c.default
         ratio = d["J"] / c.tsp
-        ok = d["J"] <= c.tsp * (1 + 1e-9)
+        ok = d["J"] <= c.tsp * (1 + 1e-9) and d["feasible"]
         verdict = ("yes" if ok else "**NO**") if c.expr else ("yes" if ok else "no") + " (n/b)"
         note = ""
         if c.scn.obstacles:
             note = " (obstacle ignored)" if (d["clearance"] or 0.0) < 0 else ""
         rows.append([
             c.key + note, str(len(c.scn.targets)), str(len(c.scn.agents)),
-            family_label(c.scn), "yes" if c.expr else "no", fmt(rule["J"]),
-            f"{fmt(rules[best_m]['J'])} ({best_m})", fmt(c.jobs[("lbfgsb", 0)]["J"]),
-            fmt(median(lb)) + (" (fixed start)" if c.fixed else ""), fmt(d["J"]),
+            family_label(c.scn), "yes" if c.expr else "no", fmt_run(rule),
+            f"{fmt_run(rules[best_m])} ({best_m})", fmt_run(c.jobs[("lbfgsb", 0)]),
+            fmt(median(lb)) + (" (fixed start)" if c.fixed else ""), fmt_run(d),
             fmt(c.tsp), fmt(c.tsp_part), f"{ratio:.3f}", f"{rule['seconds']:.1f} s",
             f"{c.jobs[('lbfgsb', 0)]['seconds']:.1f} s", f"{d['seconds']:.1f} s", verdict,
         ])
@@ -422,7 +429,8 @@ def main() -> int:
           f"TSP: agents evenly spaced on one shortest tour through all targets, at their "
           f"speed; TSP part.: each agent loops its own group's tour. expr.: the family can "
           f"express the tour (spline K >= ceil(M/N) or Fourier order >= 6), where "
-          f"default <= TSP is required; n/b = not binding. Times of single-start runs are "
+          f"default <= TSP is required; n/b = not binding. Best rule: the lowest J of the "
+          f"thesis' rules whose result is feasible. Times of single-start runs are "
           f"single-core.\n")
     print(main_table(cases, seeds))
     print()
