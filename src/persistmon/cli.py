@@ -236,6 +236,66 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from .online import simulate
+    from .plotting import animate, plot_flown, plot_uncertainty
+
+    scn = _scenario(args.scenario)
+    out = Path(args.out) if args.out else Path("runs") / f"{scn.name}-simulate"
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"{out}: --out must be a folder (it is a file)")
+    if not any(t.known for t in scn.targets):
+        raise UsageError(f"{scn.source or scn.name}: targets: the planner knows no target "
+                         "(set known = true on at least one)")
+    show = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
+    sim = simulate(scn, replan_every=args.replan_every, seed=args.seed, workers=args.workers,
+                   iterations=args.iterations, starts=args.starts,
+                   replan_iterations=args.replan_iterations, reference=not args.no_reference,
+                   callback=show)
+    result = sim.to_result()
+    written = [result.write_json(out / "result.json"),
+               plot_flown(result, out / "trajectories.png"),
+               plot_uncertainty(result, out / "uncertainty.png")]
+    if not args.no_animation:
+        written.append(animate(result, out / "mission.gif"))
+    T = scn.mission.horizon
+    hidden_t = sum(not t.known for t in scn.targets)
+    hidden_o = sum(not o.known for o in scn.obstacles)
+    print(f"scenario        {scn.name}  ({scn.source}); hidden: {hidden_t} target(s), "
+          f"{hidden_o} obstacle(s)")
+    print(f"closed loop J   {sim.cost:.6f}   (J/T {sim.cost / T:.6f}; {len(sim.replans)} "
+          f"re-plan(s), {len(sim.discoveries)} thing(s) learned)")
+    print(f"first plan J    {sim.first_plan_cost:.6f}   (planned on the initial belief, flown "
+          "without re-planning)")
+    if sim.full_knowledge is not None:
+        rec = sim.recovered
+        note = f"; re-planning recovers {100 * rec:.0f}% of the gap" if rec is not None else ""
+        print(f"full knowledge  {sim.full_knowledge_cost:.6f}   (planned knowing everything"
+              f"{note})")
+    if sim.replans:
+        secs = [r["seconds"] for r in sim.replans]
+        print(f"re-plan time    {np.mean(secs):.2f} s mean, {max(secs):.2f} s max")
+    print(f"feasible        {'yes' if result.feasible else 'NO'}")
+    print(f"time            {sim.seconds:.1f} s")
+    print(f"wrote           {', '.join(str(p) for p in written)}")
+    return 0
+
+
+def _cmd_animate(args: argparse.Namespace) -> int:
+    from .plotting import animate
+    from .results import ResultFileError, load_result
+
+    scn = load_scenario(args.scenario) if args.scenario else None
+    try:
+        result = load_result(args.result, scn)
+    except ResultFileError as exc:
+        raise UsageError(str(exc)) from None
+    out = Path(args.out) if args.out else Path(args.result).with_name("mission.gif")
+    path = animate(result, out, frames=args.frames, fps=args.fps)
+    print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="persistmon",
@@ -326,6 +386,56 @@ def build_parser() -> argparse.ArgumentParser:
                     metavar="W", help="worker processes for multi-start methods")
     cp.add_argument("--quiet", action="store_true", help="print only the table")
     cp.set_defaults(func=_cmd_compare)
+
+    sm = sub.add_parser(
+        "simulate", help="fly a mission in closed loop, re-planning as the world is learned",
+        description="Plan on what the planner believes (targets and obstacles with known = "
+                    "false are hidden, believed_growth_rate is assumed), fly the plan, learn "
+                    "on every detection and re-optimize, warm-started from the current plan, "
+                    "when something is learned and every --replan-every seconds. Reports the "
+                    "realized J next to the first plan flown without re-planning and the "
+                    "plan made with full knowledge, and writes result.json (with the "
+                    "re-planning events), trajectories.png (flown paths, re-planning points), "
+                    "uncertainty.png and mission.gif.",
+    )
+    sm.add_argument("scenario", nargs="?", metavar="SCENARIO",
+                    help="scenario TOML file (default: the embedded thesis-multi-agent example)")
+    sm.add_argument("--replan-every", type=float, metavar="SECONDS",
+                    help="also re-plan every SECONDS of mission time (default: only when "
+                         "something is learned)")
+    sm.add_argument("--out", metavar="DIR", help="output folder (default runs/<name>-simulate)")
+    sm.add_argument("--iterations", type=_positive_int(0), metavar="N",
+                    help="iterations per local search of the first and full-knowledge plans")
+    sm.add_argument("--starts", type=_positive_int(1), metavar="K",
+                    help="starting points of the first and full-knowledge plans (default 8)")
+    sm.add_argument("--replan-iterations", type=_positive_int(0), default=60, metavar="N",
+                    help="L-BFGS-B iterations of each re-plan from its warm start (default 60)")
+    sm.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    sm.add_argument("--workers", type=_positive_int(1), default=os.cpu_count() or 1,
+                    metavar="W", help="worker processes for the multi-start plans")
+    sm.add_argument("--no-reference", action="store_true",
+                    help="skip the full-knowledge plan (one optimization less)")
+    sm.add_argument("--no-animation", action="store_true", help="do not write mission.gif")
+    sm.add_argument("--quiet", action="store_true", help="print only the summary")
+    sm.set_defaults(func=_cmd_simulate)
+
+    an = sub.add_parser(
+        "animate", help="an animated GIF of a result's mission",
+        description="Write an animated GIF of a result: agents with their sensing discs, "
+                    "targets coloured by their current uncertainty, hidden targets and "
+                    "obstacles appearing when found (simulate results).",
+    )
+    an.add_argument("result", metavar="RESULT.json", help="a result.json of optimize, "
+                    "baseline or simulate")
+    an.add_argument("--scenario", metavar="SCENARIO",
+                    help="the scenario file (default: the path stored in the result)")
+    an.add_argument("--out", metavar="FILE.gif",
+                    help="output file (default: mission.gif next to the result)")
+    an.add_argument("--frames", type=_positive_int(2), default=120, metavar="N",
+                    help="number of frames (default 120)")
+    an.add_argument("--fps", type=_positive_int(1), default=12, metavar="N",
+                    help="frames per second (default 12)")
+    an.set_defaults(func=_cmd_animate)
     return parser
 
 

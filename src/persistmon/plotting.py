@@ -360,3 +360,174 @@ def plot_comparison_trajectories(results: dict[str, Result], path: str | Path) -
         flag = "" if res.feasible else " (infeasible)"
         ax.set_title(f"{name}\nJ = {res.cost:.4g}{flag}", fontsize=8)
     return save_figure(fig, path)
+
+
+# -- closed-loop missions and animations ---------------------------------------------------
+
+def _discovery_steps(result: Result) -> tuple[dict[int, int], dict[int, int]]:
+    """Step at which each hidden target / obstacle was discovered (from ``result.events``)."""
+    targets: dict[int, int] = {}
+    obstacles: dict[int, int] = {}
+    for d in result.events.get("discoveries", []):
+        if d.get("kind") == "target":
+            targets.setdefault(int(d["index"]), int(d["step"]))
+        elif d.get("kind") == "obstacle":
+            obstacles.setdefault(int(d["index"]), int(d["step"]))
+    return targets, obstacles
+
+
+def _draw_world(ax, scn, w: float, h: float) -> None:
+    from matplotlib.patches import Rectangle
+
+    ax.add_patch(Rectangle((0.0, 0.0), w, h, fill=False, edgecolor="black", lw=1.0, zorder=1))
+    margin = 0.05 * max(w, h)
+    ax.set_xlim(-margin, w + margin)
+    ax.set_ylim(-margin, h + margin)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+
+
+def plot_flown(result: Result, path: str | Path) -> Path:
+    """A closed-loop mission (:func:`persistmon.simulate`): the flown paths, the points where
+    the agents re-planned (numbered), known targets (filled) and hidden ones (open: their
+    discovery time next to them), obstacles (hidden ones dashed)."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Circle
+
+    scn = result.scenario
+    w, h = float(scn.mission.width), float(scn.mission.height)
+    pos = np.asarray(result.positions, dtype=float)
+    dt = float(result.time_step)
+    found_t, found_o = _discovery_steps(result)
+    fig, ax = _new_figure()
+    _draw_world(ax, scn, w, h)
+    handles: list[Any] = [Line2D([], [], ls="", marker="o", ms=5, color="black",
+                                 label="target (known)")]
+    for j, ob in enumerate(scn.obstacles):
+        hidden = not ob.known
+        ax.add_patch(Circle((ob.x, ob.y), ob.radius, facecolor="0.55" if not hidden else "0.8",
+                            edgecolor="0.3", ls="--" if hidden else "-", alpha=0.8, zorder=2))
+        if hidden and j in found_o:
+            ax.annotate(f"found t={found_o[j] * dt:.3g}", (ob.x, ob.y + ob.radius), fontsize=7,
+                        ha="center", va="bottom", color="0.25", zorder=9)
+    for n in range(pos.shape[0]):
+        c = _agent_colour(n)
+        ax.plot(pos[n, :, 0], pos[n, :, 1], lw=0.9, color=c, alpha=0.8, zorder=5)
+        ax.plot(*pos[n, 0], marker="o", ms=8, mfc=c, mec="black", mew=1.0, zorder=8)
+        handles.append(Line2D([], [], lw=1.5, color=c, marker="o", ms=6, mec="black",
+                              label=f"agent {n + 1} flown (start)"))
+    replans = result.events.get("replans", [])
+    for i, r in enumerate(replans):
+        k = int(r["step"])
+        for n in range(pos.shape[0]):
+            ax.plot(*pos[n, k], marker="X", ms=8, mfc="white", mec="C3", mew=1.3, zorder=9)
+            if n == 0:
+                ax.annotate(str(i + 1), pos[n, k], textcoords="offset points", xytext=(4, 4),
+                            fontsize=7, color="C3", zorder=10)
+    if replans:
+        handles.append(Line2D([], [], ls="", marker="X", ms=8, mfc="white", mec="C3",
+                              label=f"re-plan ({len(replans)})"))
+    for m, t in enumerate(scn.targets):
+        if t.known:
+            ax.plot(t.x, t.y, ls="", marker="o", ms=5, color="black", zorder=7)
+        else:
+            ax.plot(t.x, t.y, ls="", marker="o", ms=6, mfc="white", mec="black", zorder=7)
+            label = f"t={found_t[m] * dt:.3g}" if m in found_t else "never found"
+            ax.annotate(label, (t.x, t.y), textcoords="offset points", xytext=(5, -9),
+                        fontsize=7, color="0.25", zorder=9)
+    if any(not t.known for t in scn.targets):
+        handles.append(Line2D([], [], ls="", marker="o", ms=6, mfc="white", mec="black",
+                              label="target (hidden)"))
+    ax.set_title(_title(result), fontsize=10)
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(3, len(handles)),
+               fontsize="small", frameon=False)
+    return save_figure(fig, path)
+
+
+#: animation defaults: frames, frames per second, trail length (fraction of the horizon)
+GIF_FRAMES = 120
+GIF_FPS = 12
+TRAIL = 0.05
+
+
+def animate(result: Result, path: str | Path, frames: int = GIF_FRAMES,
+            fps: int = GIF_FPS) -> Path:
+    """An animated GIF of the mission: agents with their sensing discs and a short trail,
+    targets coloured by their current uncertainty Q_m(t), hidden targets drawn open until
+    found, hidden obstacles appearing when found. Written atomically."""
+    from matplotlib.animation import PillowWriter
+    from matplotlib.patches import Circle
+
+    if frames < 2:
+        raise ValueError(f"frames must be >= 2 (got {frames})")
+    scn = result.scenario
+    w, h = float(scn.mission.width), float(scn.mission.height)
+    pos = np.asarray(result.positions, dtype=float)
+    dt = float(result.time_step)
+    problem = Problem(scn)
+    args, kw = problem.sensing()
+    Q = uncertainty_history(pos, *args[:-1], dt, **kw)
+    K = pos.shape[1] - 1
+    steps = np.unique(np.linspace(0, K, frames).round().astype(int))
+    trail = max(1, int(TRAIL * K))
+    found_t, found_o = _discovery_steps(result)
+    replan_steps = [int(r["step"]) for r in result.events.get("replans", [])]
+    tg = scn.target_positions
+    qmax = float(np.max(Q)) if Q.size and np.max(Q) > 0 else 1.0
+
+    fig, ax = _new_figure((5.0, 5.0))
+    _draw_world(ax, scn, w, h)
+    obstacle_patches = []
+    for ob in scn.obstacles:
+        patch = Circle((ob.x, ob.y), ob.radius, facecolor="0.55", edgecolor="0.3", alpha=0.85,
+                       zorder=2, visible=ob.known)
+        ax.add_patch(patch)
+        obstacle_patches.append(patch)
+    scat = ax.scatter(tg[:, 0], tg[:, 1], c=Q[0], cmap="plasma", vmin=0.0, vmax=qmax, s=36,
+                      edgecolors="black", linewidths=0.6, zorder=7)
+    fig.colorbar(scat, ax=ax, shrink=0.8, label="Q (uncertainty)")
+    hidden = np.array([not t.known for t in scn.targets], dtype=bool)
+    discs, trails, dots = [], [], []
+    for n, agent in enumerate(scn.agents):
+        c = _agent_colour(n)
+        disc = Circle(tuple(pos[n, 0]), agent.sensing_radius, facecolor=(*c, 0.12),
+                      edgecolor=c, lw=1.0, zorder=5)
+        ax.add_patch(disc)
+        discs.append(disc)
+        trails.append(ax.plot([], [], lw=1.2, color=c, zorder=6)[0])
+        dots.append(ax.plot([], [], marker="o", ms=7, mfc=c, mec="black", zorder=8)[0])
+    label = ax.set_title("", fontsize=10)
+
+    def draw(k: int) -> None:
+        for n in range(pos.shape[0]):
+            discs[n].center = tuple(pos[n, k])
+            seg = pos[n, max(0, k - trail):k + 1]
+            trails[n].set_data(seg[:, 0], seg[:, 1])
+            dots[n].set_data([pos[n, k, 0]], [pos[n, k, 1]])
+        scat.set_array(Q[k])
+        faces = scat.to_rgba(Q[k])
+        unseen = hidden & np.array([found_t.get(m, K + 1) > k for m in range(len(tg))])
+        faces[unseen] = (1.0, 1.0, 1.0, 1.0)  # a hidden target is drawn open until found
+        scat.set_facecolors(faces)
+        for j, patch in enumerate(obstacle_patches):
+            patch.set_visible(scn.obstacles[j].known or found_o.get(j, K + 1) <= k)
+        n_replans = sum(1 for s in replan_steps if s <= k)
+        label.set_text(f"{scn.name}: t = {k * dt:.1f} / {K * dt:g}"
+                       + (f", {n_replans} re-plan(s)" if replan_steps else "")
+                       + f"\nmean Q = {Q[k].mean():.3g}")
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.{secrets.token_hex(4)}.tmp.gif")
+    try:
+        writer = PillowWriter(fps=fps)
+        with writer.saving(fig, str(tmp), dpi=80):
+            for k in steps:
+                draw(int(k))
+                writer.grab_frame()
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path

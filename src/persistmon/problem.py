@@ -17,6 +17,7 @@ from .motion import Motion, fly
 from .scenario import Scenario
 from .trajectories import TrajectoryFamily, make_family
 from .trajectories.base import Array
+from .trajectories.pinned import PinnedStart
 from .uncertainty import cost_and_position_gradient, cost_from_positions, uncertainty_history
 
 
@@ -42,9 +43,12 @@ class Problem:
         families: list[TrajectoryFamily] = []
         for i, agent in enumerate(scenario.agents):
             try:
-                families.append(make_family(agent.trajectory, dict(agent.options)))
+                family = make_family(agent.trajectory, dict(agent.options))
             except ValueError as exc:
                 raise ScenarioError(f"{src}: agents[{i}].{exc}") from None
+            if agent.start is not None:  # the curve begins where the agent is
+                family = PinnedStart(family, agent.start)
+            families.append(family)
         self.families = tuple(families)
         sizes = [f.size for f in self.families]
         edges = np.concatenate([[0], np.cumsum(sizes)]).astype(int)

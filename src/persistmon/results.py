@@ -44,6 +44,8 @@ class Result:
     starts: list[dict[str, Any]] = field(default_factory=list)
     message: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    #: closed-loop runs (:func:`persistmon.simulate`): ``replans`` and ``discoveries``
+    events: dict[str, Any] = field(default_factory=dict)
 
     @property
     def mean_uncertainty(self) -> float:
@@ -75,6 +77,7 @@ class Result:
             "starts": [_plain(s) for s in self.starts],
             "message": self.message,
             **({"extra": _plain(self.extra)} if self.extra else {}),
+            **({"events": _plain(self.events)} if self.events else {}),
         }
 
     def write_json(self, path: str | Path) -> Path:
@@ -126,3 +129,56 @@ def write_atomic(path: str | Path, data: bytes) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+class ResultFileError(ValueError):
+    """A ``result.json`` that cannot be read back (one-line message naming the file)."""
+
+
+def load_result(path: str | Path, scenario: Scenario | None = None) -> Result:
+    """Read a ``persistmon-result/1`` file back into a :class:`Result` (for plots and
+    animations). The scenario is loaded from the path the result names unless given."""
+    from .scenario import load_scenario
+
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ResultFileError(f"{path}: cannot read result file ({exc.strerror})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ResultFileError(f"{path}: not a JSON file ({exc})") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise ResultFileError(f"{path}: format must be {FORMAT!r} (not a persistmon result?)")
+    if scenario is None:
+        src = (data.get("scenario") or {}).get("path")
+        if not src:
+            raise ResultFileError(f"{path}: scenario.path is missing; give the scenario file")
+        if not Path(src).is_file():
+            raise ResultFileError(f"{path}: scenario.path {src!r} does not exist; give the "
+                                  "scenario file")
+        scenario = load_scenario(src)
+    try:
+        traj = data["trajectory"]
+        positions = np.asarray(traj["positions"], dtype=float)
+        dt = float(traj["time_step"])
+    except (KeyError, TypeError, ValueError):
+        raise ResultFileError(f"{path}: trajectory.positions and trajectory.time_step must be "
+                              "given") from None
+    N = len(scenario.agents)
+    K = scenario.mission.steps
+    if positions.shape != (N, K + 1, 2):
+        raise ResultFileError(f"{path}: trajectory.positions has shape {positions.shape}, the "
+                              f"scenario needs ({N}, {K + 1}, 2)")
+    return Result(
+        scenario=scenario, method=str(data.get("method", "")), seed=int(data.get("seed", 0)),
+        cost=float(data.get("cost", np.nan)), initial_cost=float(data.get("initial_cost", np.nan)),
+        parameters=np.asarray(data.get("parameters", []), dtype=float),
+        parameter_names=list(data.get("parameter_names", [])),
+        initial_parameters=np.asarray(data.get("initial_parameters", []), dtype=float),
+        history=list(data.get("history", [])), positions=positions, time_step=dt,
+        feasibility=dict(data.get("feasibility") or {}),
+        seconds=float((data.get("timing") or {}).get("seconds", 0.0)),
+        evaluations=int((data.get("timing") or {}).get("evaluations", 0)),
+        message=str(data.get("message", "")), extra=dict(data.get("extra") or {}),
+        events=dict(data.get("events") or {}),
+    )

@@ -47,6 +47,15 @@ class Target:
     y: float
     growth_rate: float
     initial: float
+    #: False: the planner does not know of the target until an agent detects it
+    known: bool = True
+    #: the growth rate the planner assumes until it detects the target (None: the true one)
+    believed_growth_rate: float | None = None
+
+    @property
+    def belief_growth_rate(self) -> float:
+        """What the planner assumes ``growth_rate`` is before it detects the target."""
+        return self.growth_rate if self.believed_growth_rate is None else self.believed_growth_rate
 
 
 @dataclass(frozen=True)
@@ -62,11 +71,18 @@ class Agent:
     trajectory: str = "fourier"
     options: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
     initial: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
+    #: where the agent is at t = 0: its curve is translated to begin there (None: free)
+    start: tuple[float, float] | None = None
 
     def __reduce__(self):
         # MappingProxyType does not pickle; worker processes need scenarios
         return (_make_agent, (self.sensing_radius, self.speed, self.trajectory,
-                              dict(self.options), dict(self.initial)))
+                              dict(self.options), dict(self.initial)),
+                {"start": self.start})
+
+    def __setstate__(self, state):
+        for key, value in state.items():
+            object.__setattr__(self, key, value)
 
 
 def _make_agent(sensing_radius, speed, trajectory, options, initial) -> Agent:
@@ -81,6 +97,8 @@ class Obstacle:
     x: float
     y: float
     radius: float
+    #: False: the planner does not know of the obstacle until an agent senses its edge
+    known: bool = True
 
 
 @dataclass(frozen=True)
@@ -126,10 +144,10 @@ TOP_KEYS = ("name", "description", "mission", "uncertainty", "sensing", "targets
 MISSION_KEYS = ("width", "height", "horizon", "time_step", "min_separation")
 SENSING_KEYS = ("line_of_sight",)
 UNCERTAINTY_KEYS = ("growth_rate", "reduction_rate", "initial")
-TARGET_KEYS = ("x", "y", "growth_rate", "initial")
+TARGET_KEYS = ("x", "y", "growth_rate", "initial", "known", "believed_growth_rate")
 GRID_KEYS = ("x", "y", "shape")
-AGENT_KEYS = ("sensing_radius", "speed", "trajectory", "initial")
-OBSTACLE_KEYS = ("x", "y", "radius")
+AGENT_KEYS = ("sensing_radius", "speed", "trajectory", "initial", "start")
+OBSTACLE_KEYS = ("x", "y", "radius", "known")
 
 DEFAULT_SCENARIO = "thesis-multi-agent.toml"
 
@@ -252,6 +270,12 @@ class _Checker:
             self.fail(path, f"must be in [0, {upper!r}] (inside the mission)", value)
         return value
 
+    def boolean(self, table: Mapping[str, Any], path: str, key: str, default: bool) -> bool:
+        value = table.get(key, default)
+        if not isinstance(value, bool):
+            self.fail(_join(path, key), "must be true or false", value)
+        return value
+
     def string(self, table: Mapping[str, Any], key: str, default: str) -> str:
         value = table.get(key, default)
         if not isinstance(value, str):
@@ -288,7 +312,10 @@ def _parse(data: Mapping[str, Any], where: str, *, source: str | None,
             at = f"targets[{i}].growth_rate" if overridden else "uncertainty.growth_rate"
             check.fail("uncertainty.reduction_rate", "must be > every growth rate",
                        _Raw(f"{reduction!r} <= {target.growth_rate!r} at {at}"))
-    agents = tuple(_agent(check, table, f"agents[{i}]")
+        if target.believed_growth_rate is not None and not reduction > target.believed_growth_rate:
+            check.fail(f"targets[{i}].believed_growth_rate", "must be < uncertainty.reduction_rate",
+                       _Raw(f"{target.believed_growth_rate!r} >= {reduction!r}"))
+    agents = tuple(_agent(check, table, f"agents[{i}]", mission)
                    for i, table in enumerate(check.tables(data.get("agents", []), "agents")))
     if not agents:
         check.fail("agents", "must have at least one agent ([[agents]])")
@@ -367,7 +394,13 @@ def _targets(check: _Checker, data: Mapping[str, Any], mission: Mission, growth:
         a = check.positive(check.number(table, path, "growth_rate", growth),
                            f"{path}.growth_rate")
         q0 = check.non_negative(check.number(table, path, "initial", initial), f"{path}.initial")
-        out.append((Target(x=x, y=y, growth_rate=a, initial=q0), "growth_rate" in table))
+        known = check.boolean(table, path, "known", True)
+        believed = None
+        if "believed_growth_rate" in table:
+            believed = check.positive(check.number(table, path, "believed_growth_rate"),
+                                      f"{path}.believed_growth_rate")
+        out.append((Target(x=x, y=y, growth_rate=a, initial=q0, known=known,
+                           believed_growth_rate=believed), "growth_rate" in table))
     if "target_grid" in data:
         for x, y in _grid(check, check.table(data["target_grid"], "target_grid"), mission):
             out.append((Target(x=x, y=y, growth_rate=growth, initial=initial), False))
@@ -403,7 +436,7 @@ def _grid(check: _Checker, table: Mapping[str, Any],
     return [(float(x), float(y)) for y in ys for x in xs]
 
 
-def _agent(check: _Checker, table: Mapping[str, Any], path: str) -> Agent:
+def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Mission) -> Agent:
     kind = table.get("trajectory", "fourier")
     if not isinstance(kind, str) or kind not in FAMILIES:
         check.fail(f"{path}.trajectory", f"must be one of: {', '.join(FAMILIES)}", kind)
@@ -426,8 +459,20 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str) -> Agent:
                 check.fail(full, f"is not a parameter of the {kind!r} trajectory "
                                  f"(parameters: {', '.join(names)})")
             initial[key] = check.as_number(value, full)
+    start = None
+    if "start" in table:
+        full = f"{path}.start"
+        value = table["start"]
+        if not isinstance(value, list | tuple) or len(value) != 2:
+            check.fail(full, "must be two numbers [x, y]", value)
+        sx, sy = (check.as_number(v, full) for v in value)
+        if not (0.0 <= sx <= mission.width and 0.0 <= sy <= mission.height):
+            check.fail(full, f"must lie in the mission [0, {mission.width:g}] x "
+                             f"[0, {mission.height:g}]", value)
+        start = (sx, sy)
     return Agent(sensing_radius=radius, speed=speed, trajectory=kind,
-                 options=MappingProxyType(options), initial=MappingProxyType(initial))
+                 options=MappingProxyType(options), initial=MappingProxyType(initial),
+                 start=start)
 
 
 def _obstacle(check: _Checker, table: Mapping[str, Any], path: str,
@@ -436,4 +481,5 @@ def _obstacle(check: _Checker, table: Mapping[str, Any], path: str,
     x = check.inside(check.number(table, path, "x"), f"{path}.x", mission.width)
     y = check.inside(check.number(table, path, "y"), f"{path}.y", mission.height)
     radius = check.positive(check.number(table, path, "radius"), f"{path}.radius")
-    return Obstacle(x=x, y=y, radius=radius)
+    known = check.boolean(table, path, "known", True)
+    return Obstacle(x=x, y=y, radius=radius, known=known)

@@ -1,0 +1,380 @@
+"""Online adaptation: fly a plan in a world the planner only partly knows, and re-plan.
+
+A scenario can say that the world differs from what the planner believes (thesis section
+1.2's "online adaptation of the robots planned trajectory"):
+
+* a target or obstacle with ``known = false`` is invisible to the planner until an agent
+  detects it: a target when it is within an agent's sensing range (and in sight, with
+  ``line_of_sight``), an obstacle when its edge is;
+* a target's ``believed_growth_rate`` is what the planner assumes until it detects the
+  target; on detection it observes the target's uncertainty, and since ``Q`` grows linearly
+  while no agent sees it, the observation reveals the true rate.
+
+:func:`simulate` runs the mission in closed loop: plan on the belief, fly the plan, update
+the belief on every detection, and re-optimize, warm-started from the current plan, when
+something new is learned (a discovery, or a growth rate other than believed) and every
+``replan_every`` seconds. A new plan is a curve of the agent's family that begins where the
+agent is (:class:`~persistmon.trajectories.pinned.PinnedStart`), so the flown path is
+continuous in position; it covers the rest of the horizon, from the targets' current
+uncertainty as the planner believes it.
+
+The realized J of the true world is reported next to two references: the plan made with
+full knowledge from the start, and the first plan flown without re-planning.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+from .costs import Coverage, feasibility
+from .problem import Problem
+from .results import Result
+from .scenario import Scenario
+from .trajectories.pinned import shifted
+
+#: a growth rate counts as learned (a surprise worth a re-plan) when it differs from the
+#: belief by more than this fraction
+RATE_TOLERANCE = 1e-9
+
+
+@dataclass
+class Belief:
+    """What the planner knows at one step: which targets and obstacles, the growth rates,
+    and the targets' uncertainty (observed at the last detection, grown since)."""
+
+    known_targets: np.ndarray  # (M,) bool
+    known_obstacles: np.ndarray  # (O,) bool
+    rates: np.ndarray  # (M,) believed growth rates
+    last_seen: np.ndarray  # (M,) step of the last detection, -1: never
+    observed: np.ndarray  # (M,) Q at the last detection
+
+    def uncertainty(self, truth: Scenario, step: int) -> np.ndarray:
+        """The believed Q of every target at ``step``."""
+        dt = truth.mission.time_step
+        never = self.last_seen < 0
+        q = np.where(never, truth.initial_uncertainty + self.rates * step * dt,
+                     self.observed + self.rates * (step - self.last_seen) * dt)
+        return np.maximum(q, 0.0)
+
+
+def initial_belief(truth: Scenario) -> Belief:
+    M, O = len(truth.targets), len(truth.obstacles)
+    return Belief(
+        known_targets=np.array([t.known for t in truth.targets], dtype=bool).reshape(M),
+        known_obstacles=np.array([o.known for o in truth.obstacles], dtype=bool).reshape(O),
+        rates=np.array([t.belief_growth_rate for t in truth.targets], dtype=float).reshape(M),
+        last_seen=np.full(M, -1, dtype=np.int64),
+        observed=np.zeros(M),
+    )
+
+
+def full_knowledge(truth: Scenario) -> Scenario:
+    """The scenario as a planner that knew everything would see it."""
+    targets = tuple(dataclasses.replace(t, known=True, believed_growth_rate=None)
+                    for t in truth.targets)
+    obstacles = tuple(dataclasses.replace(o, known=True) for o in truth.obstacles)
+    return dataclasses.replace(truth, targets=targets, obstacles=obstacles)
+
+
+def belief_scenario(truth: Scenario, belief: Belief, step: int,
+                    starts: np.ndarray | None = None,
+                    warm: list[dict[str, float]] | None = None) -> tuple[Scenario, np.ndarray]:
+    """The planning problem at ``step``: the known targets with their believed rates and
+    uncertainty, the known obstacles, the rest of the horizon, agents beginning at
+    ``starts`` ``(N, 2)`` (None: free, as at the mission's start) with ``warm`` starting
+    parameters (public names). Returns it and the indices of its targets in ``truth``."""
+    m = truth.mission
+    index = np.flatnonzero(belief.known_targets)
+    if index.size == 0:
+        raise ValueError(f"{truth.source or truth.name}: targets: the planner knows no target "
+                         "(set known = true on at least one)")
+    q = belief.uncertainty(truth, step)
+    targets = tuple(dataclasses.replace(truth.targets[i], growth_rate=float(belief.rates[i]),
+                                        initial=float(q[i]), known=True,
+                                        believed_growth_rate=None) for i in index)
+    obstacles = tuple(dataclasses.replace(o, known=True)
+                      for o, k in zip(truth.obstacles, belief.known_obstacles, strict=True) if k)
+    remaining = m.steps - step
+    mission = dataclasses.replace(m, horizon=remaining * m.time_step)
+    agents = []
+    for n, agent in enumerate(truth.agents):
+        start = agent.start if starts is None else (float(starts[n, 0]), float(starts[n, 1]))
+        initial = agent.initial if warm is None else MappingProxyType(dict(warm[n]))
+        agents.append(dataclasses.replace(agent, start=start, initial=initial))
+    return (dataclasses.replace(truth, mission=mission, targets=targets, obstacles=obstacles,
+                                agents=tuple(agents)), index)
+
+
+def detections(positions: np.ndarray, points: np.ndarray, radius: np.ndarray,
+               sight: np.ndarray | None = None) -> np.ndarray:
+    """Whether any agent detects each point at each step: ``(S, P)`` bool for positions
+    ``(N, S, 2)`` and points ``(P, 2)``; ``sight`` obstacles ``(O, 3)`` block the view."""
+    d = positions[:, :, None, :] - points[None, None, :, :]  # (N, S, P, 2)
+    seen = np.einsum("nspa,nspa->nsp", d, d) < (radius * radius)[:, None, None]
+    if sight is not None and len(sight):
+        for o in sight:
+            # the segment agent -> point passes through the disc: blocked
+            a = positions[:, :, None, :]
+            u = points[None, None, :, :] - a
+            c = o[:2] - a
+            uu = np.einsum("nspa,nspa->nsp", u, u)
+            t = np.clip(np.einsum("nspa,nspa->nsp", c, u) / np.where(uu > 0, uu, 1.0), 0, 1)
+            gap = t[..., None] * u - c
+            seen &= np.einsum("nspa,nspa->nsp", gap, gap) >= o[2] * o[2]
+    return seen.any(axis=0)
+
+
+def edge_detections(positions: np.ndarray, obstacles: np.ndarray,
+                    radius: np.ndarray) -> np.ndarray:
+    """Whether an obstacle's edge is within an agent's sensing range: ``(S, O)`` bool."""
+    d = np.linalg.norm(positions[:, :, None, :] - obstacles[None, None, :, :2], axis=-1)
+    return ((d - obstacles[None, None, :, 2]) < radius[:, None, None]).any(axis=0)
+
+
+@dataclass
+class Simulation:
+    """A closed-loop mission: the flown paths, what was learned when, and the references."""
+
+    scenario: Scenario
+    positions: np.ndarray  # (N, K+1, 2) flown
+    cost: float  # realized J of the true world
+    first_plan: Result  # planned on the initial belief
+    first_plan_cost: float  # J of the true world, the first plan flown without re-planning
+    full_knowledge: Result | None  # planned knowing everything (None: not computed)
+    replans: list[dict[str, Any]]
+    discoveries: list[dict[str, Any]]
+    final_parameters: np.ndarray
+    parameter_names: list[str]
+    seconds: float
+    seed: int = 0
+    replan_every: float | None = None
+    feasibility: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def full_knowledge_cost(self) -> float | None:
+        return None if self.full_knowledge is None else self.full_knowledge.cost
+
+    @property
+    def recovered(self) -> float | None:
+        """The fraction of the gap between the first plan and the full-knowledge plan that
+        re-planning closes (1: all of it; None without the reference or without a gap)."""
+        ref = self.full_knowledge_cost
+        if ref is None or not self.first_plan_cost > ref:
+            return None
+        return (self.first_plan_cost - self.cost) / (self.first_plan_cost - ref)
+
+    def to_result(self) -> Result:
+        """The run in the ``persistmon-result/1`` form, the re-planning in ``events``."""
+        first = self.first_plan
+        return Result(
+            scenario=self.scenario, method="simulate", seed=self.seed, cost=self.cost,
+            initial_cost=self.first_plan_cost, parameters=self.final_parameters,
+            parameter_names=self.parameter_names, initial_parameters=first.parameters,
+            history=first.history, positions=self.positions,
+            time_step=self.scenario.mission.time_step, feasibility=self.feasibility,
+            seconds=self.seconds, evaluations=first.evaluations + sum(
+                r.get("evaluations", 0) for r in self.replans),
+            message=f"{len(self.replans)} re-plan(s), {len(self.discoveries)} discovery(ies)",
+            events={"replans": self.replans, "discoveries": self.discoveries},
+            extra={"references": {
+                "first_plan": self.first_plan_cost,
+                "full_knowledge": self.full_knowledge_cost,
+                "recovered": self.recovered},
+                "replan_every": self.replan_every,
+                "initial_parameters_are": "the first plan's"},
+        )
+
+
+def _warm_parameters(problem: Problem, z: np.ndarray, offset: int) -> list[dict[str, float]]:
+    """Each agent's current curve from where it is ``offset`` steps into its plan (public
+    parameters by name), to warm-start the next plan."""
+    motions = problem.fly(z)
+    out = []
+    for fam, part, motion in zip(problem.families, problem.split(z), motions, strict=True):
+        zs = shifted(fam, part, float(motion.rho[offset]))
+        out.append(dict(zip(fam.get_public_names(), map(float, fam.to_public(zs)), strict=True)))
+    return out
+
+
+def simulate(scenario: Scenario, *, replan_every: float | None = None,
+             min_interval: float | None = None, seed: int = 0, workers: int = 1,
+             iterations: int | None = None, starts: int | None = None,
+             replan_iterations: int = 60, reference: bool = True,
+             callback: Callable[[str], None] | None = None) -> Simulation:
+    """Fly ``scenario``'s mission in closed loop (see the module docstring).
+
+    Args:
+        replan_every: also re-plan every this many seconds (None: only when something new
+            is learned).
+        min_interval: at least this many seconds between two re-plans (default: 1% of the
+            horizon); a discovery within it is acted on when it ends.
+        seed, workers, iterations, starts: for the first plan and the full-knowledge plan
+            (:func:`persistmon.optimize`'s default method).
+        replan_iterations: L-BFGS-B iterations of a re-plan, from the warm start.
+        reference: also plan with full knowledge (the reference; one more optimization).
+        callback: called with a one-line message at every re-plan.
+    """
+    from .optimize import optimize
+
+    t0 = time.perf_counter()
+    truth = scenario
+    m = truth.mission
+    K, dt = m.steps, m.time_step
+    if replan_every is not None and not replan_every > 0:
+        raise ValueError(f"replan_every must be > 0 (got {replan_every!r})")
+    every = None if replan_every is None else max(1, int(round(replan_every / dt)))
+    gap = max(1, int(round((0.01 * m.horizon if min_interval is None else min_interval) / dt)))
+    world = Problem(full_knowledge(truth))
+    radius = world.radius
+    sight_all = world.obstacles if truth.line_of_sight and len(world.obstacles) else None
+    targets = truth.target_positions
+    obstacles = truth.obstacle_array
+
+    belief = initial_belief(truth)
+    plan_scn, _ = belief_scenario(truth, belief, 0)
+    first = optimize(plan_scn, seed=seed, workers=workers, iterations=iterations, starts=starts)
+    plan_problem = Problem(plan_scn)
+    plan_z = plan_problem.to_internal(first.parameters)
+    plan_pos = first.positions  # (N, K+1, 2) from step 0
+    plan_step = 0
+    first_cost = Coverage().evaluate(world, first.positions, False)[0]
+
+    flown = np.empty((len(truth.agents), K + 1, 2))
+    replans: list[dict[str, Any]] = []
+    discoveries: list[dict[str, Any]] = []
+    k = 0
+    last_replan = 0
+    flown[:, 0] = plan_pos[:, 0]
+    while k < K:
+        # fly the plan to the next event: something learned, the period, or the end
+        seg = plan_pos[:, k - plan_step:]  # steps k .. K
+        stop = K
+        if every is not None:
+            stop = min(stop, last_replan + every)
+        learned_at = _first_news(truth, belief, seg, k, targets, obstacles, radius, sight_all)
+        reason = "period"
+        if learned_at is not None and learned_at < stop:
+            stop, reason = max(learned_at, min(K, last_replan + gap)), "learned"
+            if stop >= K:
+                stop = K
+        flown[:, k:stop + 1] = plan_pos[:, k - plan_step:stop - plan_step + 1]
+        news = _update_belief(truth, belief, world, flown[:, :stop + 1], k, stop, targets,
+                              obstacles, radius, sight_all)
+        for item in news:
+            discoveries.append(item)
+        k = stop
+        if k >= K:
+            break
+        if reason == "learned" and not news:  # nothing after all (cannot happen): go on
+            reason = "period"
+        # re-plan from here, warm-started from the current plan
+        tr = time.perf_counter()
+        warm = _warm_parameters(plan_problem, plan_z, k - plan_step)
+        plan_scn, _ = belief_scenario(truth, belief, k, flown[:, k], warm)
+        res = optimize(plan_scn, "continuation", starts=1, seed=seed + len(replans) + 1,
+                       iterations=replan_iterations)
+        seconds = time.perf_counter() - tr
+        plan_problem = Problem(plan_scn)
+        plan_z = plan_problem.to_internal(res.parameters)
+        plan_pos = res.positions  # steps k .. K
+        plan_step = k
+        last_replan = k
+        what = ", ".join(f"{d['kind']} {d['index']}" for d in news) or "period"
+        replans.append({"time": k * dt, "step": k, "reason": what, "seconds": seconds,
+                        "belief_cost": res.cost, "warm_start_cost": res.initial_cost,
+                        "evaluations": res.evaluations, "feasible": res.feasible,
+                        "known_targets": int(belief.known_targets.sum()),
+                        "known_obstacles": int(belief.known_obstacles.sum())})
+        if callback is not None:
+            callback(f"t = {k * dt:g}: re-planned ({what}) in {seconds:.1f} s")
+    cost = Coverage().evaluate(world, flown, False)[0]
+    full = None
+    if reference:
+        full = optimize(full_knowledge(truth), seed=seed, workers=workers, iterations=iterations,
+                        starts=starts)
+    return Simulation(
+        scenario=truth, positions=flown, cost=float(cost), first_plan=first,
+        first_plan_cost=float(first_cost), full_knowledge=full, replans=replans,
+        discoveries=discoveries, final_parameters=plan_problem.to_public(plan_z),
+        parameter_names=plan_problem.public_names, seconds=time.perf_counter() - t0,
+        seed=seed, replan_every=replan_every, feasibility=feasibility(world, flown))
+
+
+def _first_news(truth, belief, seg, k, targets, obstacles, radius, sight) -> int | None:
+    """The first step after ``k`` at which flying ``seg`` (steps k..) teaches the planner
+    something: a hidden target or obstacle detected, or a growth rate other than believed."""
+    first = None
+    surprise = ~belief.known_targets | (
+        np.abs(truth.growth_rates - belief.rates) > RATE_TOLERANCE * truth.growth_rates)
+    surprise &= belief.last_seen < 0
+    if surprise.any():
+        hit = detections(seg[:, 1:], targets[surprise], radius, _known_sight(belief, sight))
+        rows = np.flatnonzero(hit.any(axis=1))
+        if rows.size:
+            first = k + 1 + int(rows[0])
+    hidden = ~belief.known_obstacles
+    if hidden.any():
+        rows = np.flatnonzero(edge_detections(seg[:, 1:], obstacles[hidden], radius).any(axis=1))
+        if rows.size:
+            step = k + 1 + int(rows[0])
+            first = step if first is None else min(first, step)
+    return first
+
+
+def _known_sight(belief, sight):
+    # line of sight is blocked by every obstacle, known or not: the world decides
+    return sight
+
+
+def _update_belief(truth, belief, world, flown, k, stop, targets, obstacles, radius,
+                   sight) -> list[dict[str, Any]]:
+    """Learn from the steps ``k+1 .. stop`` flown: detections reveal targets, their
+    uncertainty and growth rate; sensed edges reveal obstacles. Returns what was new."""
+    from .uncertainty import uncertainty_history
+
+    dt = truth.mission.time_step
+    news: list[dict[str, Any]] = []
+    seg = flown[:, k + 1:stop + 1]
+    if seg.shape[1] == 0:
+        return news
+    hit = detections(seg, targets, radius, sight)  # (S, M)
+    seen = hit.any(axis=0)
+    if seen.any():
+        args, kw = world.sensing()
+        Q = uncertainty_history(flown, *args, **kw)  # (stop+1, M) true uncertainty
+        for i in np.flatnonzero(seen):
+            steps = np.flatnonzero(hit[:, i])
+            first_step, last_step = k + 1 + int(steps[0]), k + 1 + int(steps[-1])
+            true_rate = float(truth.growth_rates[i])
+            if not belief.known_targets[i]:
+                news.append({"kind": "target", "index": int(i), "time": first_step * dt,
+                             "step": first_step})
+            elif belief.last_seen[i] < 0 and abs(true_rate - belief.rates[i]) > \
+                    RATE_TOLERANCE * true_rate:
+                news.append({"kind": "growth_rate", "index": int(i), "time": first_step * dt,
+                             "step": first_step, "believed": float(belief.rates[i]),
+                             "true": true_rate})
+            # observed one step after the last detection (its trapezoid step), when flown
+            after = min(last_step + 1, stop)
+            belief.known_targets[i] = True
+            belief.rates[i] = true_rate
+            belief.last_seen[i] = after
+            belief.observed[i] = Q[after, i]
+    hidden = np.flatnonzero(~belief.known_obstacles)
+    if hidden.size:
+        edge = edge_detections(seg, obstacles[hidden], radius)
+        for j, o in enumerate(hidden):
+            rows = np.flatnonzero(edge[:, j])
+            if rows.size:
+                step = k + 1 + int(rows[0])
+                news.append({"kind": "obstacle", "index": int(o), "time": step * dt,
+                             "step": step})
+                belief.known_obstacles[o] = True
+    return news
