@@ -211,6 +211,65 @@ class SeparationPenalty(CostTerm):
         return dt * value, (dt * G if gradient else None)
 
 
+def acceleration_limits(problem) -> Array | None:
+    """Every agent's ``max_acceleration`` (``inf`` where it has none), or None if no agent
+    has a limit."""
+    scenario = getattr(problem, "scenario", None)
+    limits = [getattr(a, "max_acceleration", None) for a in getattr(scenario, "agents", ())]
+    if not any(v is not None for v in limits):
+        return None
+    return np.array([np.inf if v is None else float(v) for v in limits], dtype=float)
+
+
+def discrete_acceleration(positions: Array, dt: float) -> Array:
+    """``a_k = (s_{k+1} - 2 s_k + s_{k-1}) / dt^2`` at the interior steps ``k = 1..K-1``,
+    shape ``(N, K-1, 2)``. At constant speed v along a curve of curvature kappa its norm is
+    ``v^2 kappa (1 + O(dt^2))``."""
+    return (positions[:, 2:] - 2.0 * positions[:, 1:-1] + positions[:, :-2]) / (dt * dt)
+
+
+def acceleration_ratio(problem, positions: Array) -> Array | None:
+    """``|a_k| / max_acceleration_n`` at every interior step, shape ``(N, K-1)`` (0 for an
+    agent without a limit), or None if no agent has a limit."""
+    limits = acceleration_limits(problem)
+    if limits is None:
+        return None
+    a = discrete_acceleration(positions, problem.time_step)
+    return np.hypot(a[..., 0], a[..., 1]) / limits[:, None]
+
+
+@dataclass(frozen=True)
+class AccelerationPenalty(CostTerm):
+    """Penalty ``dt sum_{n,k} max(0, |a_{n,k}| / a_max_n - (1 - margin))^2`` on the discrete
+    acceleration ``a_k = (s_{k+1} - 2 s_k + s_{k-1}) / dt^2`` (interior steps) of every agent
+    with a ``max_acceleration`` ``a_max_n``: zero on a plan whose acceleration stays within
+    ``(1 - margin) a_max`` at every step. Measured in units of each agent's limit, so agents
+    with different limits weigh the same. Exact derivative by the 3-point stencil."""
+
+    margin: float = 0.0
+    name: str = "acceleration"
+
+    def evaluate(self, problem, positions, gradient):
+        limits = acceleration_limits(problem)
+        if limits is None:
+            return 0.0, (np.zeros_like(positions) if gradient else None)
+        dt = problem.time_step
+        a = discrete_acceleration(positions, dt)
+        norm = np.hypot(a[..., 0], a[..., 1])
+        excess = np.maximum(0.0, norm / limits[:, None] - (1.0 - self.margin))
+        value = float(dt * np.sum(excess * excess))
+        if not gradient:
+            return value, None
+        # d value / d a_k = 2 dt excess_k / a_max * a_k / |a_k|, nonzero only where |a_k| > 0
+        safe = np.where(norm > 0, norm, 1.0)
+        ga = (2.0 * dt * excess / (limits[:, None] * safe))[..., None] * a / (dt * dt)
+        G = np.zeros_like(positions)
+        G[:, 2:] += ga
+        G[:, 1:-1] -= 2.0 * ga
+        G[:, :-2] += ga
+        return value, G
+
+
 @dataclass
 class ObjectiveValue:
     value: float
@@ -281,19 +340,38 @@ def min_agent_separation(positions: Array) -> float | None:
     return best
 
 
+#: how far above 1 the acceleration ratio may be and still count as feasible (round-off of
+#: the second difference, ~1e-16 / dt^2 relative)
+ACCELERATION_TOLERANCE = 1e-6
+
+
+def max_acceleration_ratio(problem, positions: Array) -> float | None:
+    """The largest ``|a_k| / max_acceleration_n`` over agents with a limit and interior
+    steps, or None if no agent has a limit."""
+    ratio = acceleration_ratio(problem, positions)
+    if ratio is None:
+        return None
+    return float(np.max(ratio)) if ratio.size else 0.0
+
+
 def feasibility(problem, positions: Array) -> dict:
     """What a returned plan must satisfy, checked on every simulation step: inside the
-    mission, outside every obstacle, agents apart by ``min_separation``."""
+    mission, outside every obstacle, agents apart by ``min_separation``, and (agents with a
+    ``max_acceleration``) the discrete acceleration within the limit at every interior step."""
     inside, worst = inside_mission(problem, positions)
     clearance = min_obstacle_clearance(problem, positions)
     separation = min_agent_separation(positions)
     clear = clearance is None or clearance >= 0.0
     need = problem.min_separation
     apart = need <= 0 or separation is None or separation >= need
+    ratio = max_acceleration_ratio(problem, positions)
+    flyable = ratio is None or ratio <= 1.0 + ACCELERATION_TOLERANCE
     violated = [name for name, ok in (("mission", inside), ("obstacles", clear),
-                                      ("separation", apart)) if not ok]
+                                      ("separation", apart), ("acceleration", flyable))
+                if not ok]
     return {"inside_mission": inside, "max_outside": worst,
             "min_obstacle_clearance": clearance, "obstacles_clear": clear,
             "min_separation": problem.min_separation or None,
             "min_agent_separation": separation, "separation_ok": apart,
+            "max_acceleration_ratio": ratio, "acceleration_ok": flyable,
             "violated": violated, "feasible": not violated}

@@ -62,16 +62,19 @@ class Agent:
     trajectory: str = "fourier"
     options: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
     initial: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
+    #: the largest acceleration the agent can make, ``v^2 kappa`` on its curve (None: no limit)
+    max_acceleration: float | None = None
 
     def __reduce__(self):
         # MappingProxyType does not pickle; worker processes need scenarios
         return (_make_agent, (self.sensing_radius, self.speed, self.trajectory,
-                              dict(self.options), dict(self.initial)))
+                              dict(self.options), dict(self.initial), self.max_acceleration))
 
 
-def _make_agent(sensing_radius, speed, trajectory, options, initial) -> Agent:
+def _make_agent(sensing_radius, speed, trajectory, options, initial,
+                max_acceleration=None) -> Agent:
     return Agent(sensing_radius, speed, trajectory, MappingProxyType(options),
-                 MappingProxyType(initial))
+                 MappingProxyType(initial), max_acceleration)
 
 
 @dataclass(frozen=True)
@@ -128,7 +131,7 @@ SENSING_KEYS = ("line_of_sight",)
 UNCERTAINTY_KEYS = ("growth_rate", "reduction_rate", "initial")
 TARGET_KEYS = ("x", "y", "growth_rate", "initial")
 GRID_KEYS = ("x", "y", "shape")
-AGENT_KEYS = ("sensing_radius", "speed", "trajectory", "initial")
+AGENT_KEYS = ("sensing_radius", "speed", "trajectory", "initial", "max_acceleration")
 OBSTACLE_KEYS = ("x", "y", "radius")
 
 DEFAULT_SCENARIO = "thesis-multi-agent.toml"
@@ -411,6 +414,10 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str) -> Agent:
     check.known(table, path, AGENT_KEYS + cls.option_names())
     radius = check.positive(check.number(table, path, "sensing_radius"), f"{path}.sensing_radius")
     speed = check.positive(check.number(table, path, "speed", 1.0), f"{path}.speed")
+    max_acc = None
+    if "max_acceleration" in table:
+        max_acc = check.positive(check.number(table, path, "max_acceleration"),
+                                 f"{path}.max_acceleration")
     options = {key: _frozen(value) for key, value in table.items() if key not in AGENT_KEYS}
     try:
         family = cls.from_options(options)
@@ -427,7 +434,8 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str) -> Agent:
                                  f"(parameters: {', '.join(names)})")
             initial[key] = check.as_number(value, full)
     return Agent(sensing_radius=radius, speed=speed, trajectory=kind,
-                 options=MappingProxyType(options), initial=MappingProxyType(initial))
+                 options=MappingProxyType(options), initial=MappingProxyType(initial),
+                 max_acceleration=max_acc)
 
 
 def _obstacle(check: _Checker, table: Mapping[str, Any], path: str,

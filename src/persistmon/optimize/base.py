@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from ..costs import (
+    AccelerationPenalty,
     Coverage,
     MissionBoundary,
     NearestPoint,
@@ -18,8 +19,13 @@ from ..costs import (
     ObstacleAvoidance,
     ObstaclePenalty,
     SeparationPenalty,
+    acceleration_limits,
     feasibility,
 )
+
+#: the acceleration penalty is zero below ``(1 - ACCELERATION_MARGIN) max_acceleration``:
+#: the optimizer aims a little inside the limit, which leaves a tracking controller room
+ACCELERATION_MARGIN = 0.05
 from ..problem import Problem
 from ..trajectories.base import Array
 
@@ -127,8 +133,9 @@ class Context:
     def objective(self, radius_scale: float = 1.0, boundary_weight: float | None = None,
                   z_scale: Array | None = None) -> Objective:
         """The cost (J with optionally widened sensing, or the nearest-point cost) plus the
-        penalties that keep a plan feasible: mission boundary, obstacles, separation. The
-        penalty weights scale with the problem and grow with ``options["penalty_scale"]``."""
+        penalties that keep a plan feasible: mission boundary, obstacles, separation,
+        acceleration. The penalty weights scale with the problem and grow with
+        ``options["penalty_scale"]``."""
         p = self.problem
         w = self.boundary_weight(z_scale) if boundary_weight is None else boundary_weight
         w *= float(self.options.get("penalty_scale", 1.0))
@@ -153,6 +160,11 @@ class Context:
                 terms.append((eta * ref, ObstacleAvoidance()))
         if p.min_separation > 0:
             terms.append((w, SeparationPenalty(p.min_separation, margin)))
+        if acceleration_limits(p) is not None:
+            # the boundary weight prices a length excess of 1% of the mission size; the
+            # acceleration term is in units of the limit: the same price for a 1% excess
+            scale = (0.01 * size) ** 2 / 0.01 ** 2
+            terms.append((w * scale, AccelerationPenalty(ACCELERATION_MARGIN)))
         return Objective(p, terms)
 
     def true_cost(self, ev, radius_scale: float = 1.0) -> float:
