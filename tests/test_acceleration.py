@@ -198,6 +198,30 @@ def test_objective_has_the_acceleration_term_only_with_a_limit():
     assert w > 0 and 0 < term.margin < 0.5
 
 
+def test_jax_objective_has_the_same_acceleration_penalty():
+    """lbfgsb-jax differentiates its own copy of the objective: same value and gradient."""
+    from persistmon.optimize import alternatives as alt
+    from persistmon.optimize.base import Context
+
+    if not alt.jax_available():
+        pytest.skip("jax not installed")
+    data = _data(horizon=8.0, trajectory="fourier", agents=2, order=2)
+    prob = Problem(parse_scenario(data))
+    z = prob.initial(3)
+    a = np.linalg.norm(discrete_acceleration(prob.positions(z), prob.time_step), axis=-1)
+    scn = prob.scenario
+    # agent 0 limited so the penalty is active, agent 1 unlimited
+    scn = dataclasses.replace(scn, agents=(dataclasses.replace(
+        scn.agents[0], max_acceleration=float(np.percentile(a[0], 60))), scn.agents[1]))
+    prob = Problem(scn)
+    obj = Context(prob).objective(z_scale=z)
+    ev = obj.evaluate(z)
+    assert ev.parts["acceleration"] > 0
+    value, grad, _, _ = alt.JaxObjective(prob, obj.terms, z).evaluate(z)
+    assert value == pytest.approx(ev.value, rel=1e-10)
+    assert np.linalg.norm(grad - ev.gradient) <= 1e-8 * np.linalg.norm(ev.gradient)
+
+
 # -- an optimized plan, and a double integrator that flies it ---------------------------------
 
 A_MAX = 1.0

@@ -180,6 +180,8 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     if feas.get("min_agent_separation") is not None and feas.get("min_separation"):
         details.append(f"min separation {feas['min_agent_separation']:.4g} "
                        f"(needs {feas['min_separation']:g})")
+    if feas.get("max_acceleration_ratio") is not None:
+        details.append(f"max acceleration {feas['max_acceleration_ratio']:.3g} x the limit")
     print(f"feasible    {'yes' if result.feasible else 'NO'}  ({'; '.join(details)})")
     print(f"time        {result.seconds:.1f} s, {result.evaluations} evaluations")
     print(f"wrote       {', '.join(str(p) for p in written)}")

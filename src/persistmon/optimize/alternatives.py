@@ -25,11 +25,13 @@ import numpy as np
 from scipy.optimize import minimize
 
 from ..costs import (
+    AccelerationPenalty,
     Coverage,
     MissionBoundary,
     Objective,
     ObstaclePenalty,
     SeparationPenalty,
+    acceleration_limits,
     feasibility,
 )
 from ..errors import DegenerateTrajectoryError
@@ -306,6 +308,13 @@ def _build_jax(config: tuple):
                         dist = safe_sqrt(jnp.sum(rel * rel, -1))
                         depth = jnp.maximum(0.0, data["min_separation"] + m - dist)
                         total = total + w * dt * jnp.sum(depth * depth)
+            elif kind == "acceleration":
+                m = data["margins"][i]
+                acc = (pos[:, 2:] - 2.0 * pos[:, 1:-1] + pos[:, :-2]) / (dt * dt)
+                inverse = data["inverse_max_acceleration"][:, None]
+                ratio = safe_sqrt(jnp.sum(acc * acc, -1)) * inverse
+                excess = jnp.maximum(0.0, ratio - (1.0 - m))
+                total = total + w * dt * jnp.sum(excess * excess)
         return total, (J, pos, lengths)
 
     return jax.jit(jax.value_and_grad(objective, has_aux=True))
@@ -313,7 +322,8 @@ def _build_jax(config: tuple):
 
 class JaxObjective:
     """``jax.value_and_grad`` of an :class:`~persistmon.costs.Objective` (coverage J,
-    mission boundary, obstacle and separation penalties) for all-Fourier problems.
+    mission boundary, obstacle, separation and acceleration penalties) for all-Fourier
+    problems.
 
     The panel count of each agent's arc-length table is static in JAX: it starts at the
     power of two (in units of rho) above 1.25 times what ``z0`` needs and doubles, with a
@@ -339,6 +349,8 @@ class JaxObjective:
                 kinds.append("obstacles")
             elif isinstance(term, SeparationPenalty):
                 kinds.append("separation")
+            elif isinstance(term, AccelerationPenalty):
+                kinds.append("acceleration")
             else:
                 raise ValueError(f"lbfgsb-jax does not implement the cost term {term.name!r}")
             weights.append(float(w))
@@ -347,6 +359,7 @@ class JaxObjective:
         self.kinds = tuple(kinds)
         p = problem
         f64 = lambda a: jnp.asarray(np.asarray(a, dtype=float))  # noqa: E731
+        limits = acceleration_limits(p)
         self.data = {
             "dt": f64(p.time_step), "speed": f64(p.speed), "targets": f64(p.targets),
             "radius": f64(p.radius), "growth": f64(p.growth), "reduction": f64(p.reduction),
@@ -356,6 +369,9 @@ class JaxObjective:
                                     (-1, 3))),
             "min_separation": f64(p.min_separation), "weights": f64(weights),
             "margins": f64(margins), "radius_scale": f64(scales),
+            # 0 for an agent without a limit (its ratio is then 0)
+            "inverse_max_acceleration": f64(np.zeros(len(p.families)) if limits is None
+                                            else 1.0 / limits),
         }
         self.s_end = p.speed * p.time_step * p.steps
         self.units = [self._units_for(len(m.node_speed) / f.panels_per_unit)

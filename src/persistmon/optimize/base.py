@@ -22,12 +22,12 @@ from ..costs import (
     acceleration_limits,
     feasibility,
 )
+from ..problem import Problem
+from ..trajectories.base import Array
 
 #: the acceleration penalty is zero below ``(1 - ACCELERATION_MARGIN) max_acceleration``:
 #: the optimizer aims a little inside the limit, which leaves a tracking controller room
 ACCELERATION_MARGIN = 0.05
-from ..problem import Problem
-from ..trajectories.base import Array
 
 #: name -> optimizer function ``f(context, z0) -> LocalResult`` (see :func:`register`)
 OPTIMIZERS: dict[str, Callable[..., LocalResult]] = {}
