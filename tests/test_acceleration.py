@@ -108,8 +108,9 @@ def test_an_agent_without_a_limit_is_not_checked():
     prob = Problem(scn)
     pos = prob.positions(prob.initial(0))
     ratio = acceleration_ratio(prob, pos)
-    assert ratio.shape == (2, prob.steps - 1)
-    assert ratio[0].max() > 1 and not ratio[1].any()
+    # column k is step k; step 0 counts only for an agent with a start_heading
+    assert ratio.shape == (2, prob.steps)
+    assert ratio[0].max() > 1 and not ratio[1].any() and not ratio[:, 0].any()
     f = feasibility(prob, pos)
     assert not f["acceleration_ok"] and "acceleration" in f["violated"] and not f["feasible"]
 
@@ -158,7 +159,7 @@ def test_penalty_gradient_in_positions_matches_central_differences():
     # moves a_k by h / dt^2, so h is small (the cubic term is ~h^2 / dt^6)
     h = 1e-9
     n, K = 0, pos.shape[1] - 1
-    k_active = int(np.argmax(acceleration_ratio(prob, pos)[n])) + 1
+    k_active = int(np.argmax(acceleration_ratio(prob, pos)[n]))  # column k is step k
     scale = np.abs(G).max()
     for k in (0, 1, k_active - 1, k_active, k_active + 1, K - 1, K):
         for c in (0, 1):

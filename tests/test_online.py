@@ -105,6 +105,9 @@ def sim(small):
     ("order = 2", "order = 2\nstart = [1.0]", "agents[0].start must be two numbers [x, y]"),
     ("order = 2", "order = 2\nstart = [7.0, 1.0]", "agents[0].start must lie in the mission"),
     ("order = 2", "order = 2\nstart = [1.0, \"a\"]", "agents[0].start must be a number"),
+    ("order = 2", "order = 2\nstart_heading = 90.0", "agents[0].start_heading needs start"),
+    ("order = 2", "order = 2\nstart = [1.0, 1.0]\nstart_heading = \"north\"",
+     "agents[0].start_heading must be a number"),
 ])
 def test_bad_online_fields_name_the_field(old, new, message):
     assert old in SMALL
@@ -299,3 +302,45 @@ def test_animate_an_optimize_result(tmp_path):
     res = optimize(scn, "lbfgsb", iterations=2)
     path = animate(res, tmp_path / "m.gif", frames=4)
     assert path.read_bytes()[:4] == GIF
+
+
+def test_heading_continues_with_an_acceleration_limit(small):
+    """With max_acceleration, the step where a new plan starts turns no faster than the
+    limit allows: the flown path's acceleration stays within it at every step, re-plans
+    included (and the start_heading term has an exact gradient)."""
+    limited = dataclasses.replace(small, agents=(dataclasses.replace(
+        small.agents[0], max_acceleration=1.0),))
+    sim = simulate(limited, iterations=15, starts=2, replan_iterations=15, reference=False)
+    assert sim.replans
+    from persistmon.costs import discrete_acceleration
+
+    a = np.linalg.norm(discrete_acceleration(sim.positions, small.mission.time_step), axis=-1)
+    at_replans = [a[0, r["step"] - 1] for r in sim.replans]
+    assert max(at_replans) <= 1.0 + 1e-6, at_replans
+    assert sim.feasibility["acceleration_ok"], sim.feasibility
+
+
+def test_start_heading_term_gradient(small):
+    from persistmon.costs import AccelerationPenalty
+
+    agent = dataclasses.replace(small.agents[0], start=(2.0, 1.0), start_heading=90.0,
+                                max_acceleration=0.5)
+    scn = dataclasses.replace(full_knowledge(small), agents=(agent,),
+                              mission=dataclasses.replace(small.mission, horizon=4.0))
+    P = Problem(scn)
+    z = P.initial(2)
+    term = AccelerationPenalty()
+
+    def value(z):
+        return term.evaluate(P, P.positions(z), False)[0]
+
+    motions = P.fly(z)
+    pos = np.stack([m.position for m in motions])
+    v, G = term.evaluate(P, pos, True)
+    # heading 90 degrees (north) against a curve that starts elsewhere: the first step counts
+    free = dataclasses.replace(agent, start_heading=None)
+    assert v > term.evaluate(Problem(dataclasses.replace(scn, agents=(free,))), pos, False)[0]
+    g = P.pullback(motions, G)
+    h = 1e-6
+    fd = np.array([(value(z + h * e) - value(z - h * e)) / (2 * h) for e in np.eye(z.size)])
+    assert np.linalg.norm(fd - g) <= 1e-5 * np.linalg.norm(g)

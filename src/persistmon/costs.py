@@ -228,14 +228,38 @@ def discrete_acceleration(positions: Array, dt: float) -> Array:
     return (positions[:, 2:] - 2.0 * positions[:, 1:-1] + positions[:, :-2]) / (dt * dt)
 
 
+def _with_heading(problem, positions: Array) -> tuple[Array, Array]:
+    """The positions with, for agents that have a ``start_heading``, the point one step
+    behind the start along that heading (``s_{-1} = s_0 - v dt (cos h, sin h)``), so the
+    first step's acceleration counts too: a new plan continues the flown heading. Returns
+    ``(N, K+2, 2)`` positions and the ``(N, K)`` mask of the accelerations that count."""
+    agents = getattr(getattr(problem, "scenario", None), "agents", ())
+    N, n_points, _ = positions.shape
+    ext = np.empty((N, n_points + 1, 2))
+    ext[:, 1:] = positions
+    mask = np.ones((N, n_points - 1), dtype=bool)
+    for n in range(N):
+        heading = getattr(agents[n], "start_heading", None) if n < len(agents) else None
+        if heading is None:
+            ext[n, 0] = 2.0 * positions[n, 0] - positions[n, 1]  # no acceleration: masked
+            mask[n, 0] = False
+        else:
+            step = agents[n].speed * problem.time_step
+            h = np.deg2rad(heading)
+            ext[n, 0] = positions[n, 0] - step * np.array([np.cos(h), np.sin(h)])
+    return ext, mask
+
+
 def acceleration_ratio(problem, positions: Array) -> Array | None:
     """``|a_k| / max_acceleration_n`` at every interior step, shape ``(N, K-1)`` (0 for an
-    agent without a limit), or None if no agent has a limit."""
+    agent without a limit), or None if no agent has a limit; for an agent with a
+    ``start_heading``, also at step 0 (first column; 0 without a heading)."""
     limits = acceleration_limits(problem)
     if limits is None:
         return None
-    a = discrete_acceleration(positions, problem.time_step)
-    return np.hypot(a[..., 0], a[..., 1]) / limits[:, None]
+    ext, mask = _with_heading(problem, positions)
+    a = discrete_acceleration(ext, problem.time_step)
+    return np.where(mask, np.hypot(a[..., 0], a[..., 1]), 0.0) / limits[:, None]
 
 
 @dataclass(frozen=True)
@@ -254,20 +278,22 @@ class AccelerationPenalty(CostTerm):
         if limits is None:
             return 0.0, (np.zeros_like(positions) if gradient else None)
         dt = problem.time_step
-        a = discrete_acceleration(positions, dt)
+        ext, mask = _with_heading(problem, positions)
+        a = discrete_acceleration(ext, dt)
         norm = np.hypot(a[..., 0], a[..., 1])
-        excess = np.maximum(0.0, norm / limits[:, None] - (1.0 - self.margin))
+        excess = np.where(mask, np.maximum(0.0, norm / limits[:, None] - (1.0 - self.margin)),
+                          0.0)
         value = float(dt * np.sum(excess * excess))
         if not gradient:
             return value, None
         # d value / d a_k = 2 dt excess_k / a_max * a_k / |a_k|, nonzero only where |a_k| > 0
         safe = np.where(norm > 0, norm, 1.0)
         ga = (2.0 * dt * excess / (limits[:, None] * safe))[..., None] * a / (dt * dt)
-        G = np.zeros_like(positions)
+        G = np.zeros_like(ext)
         G[:, 2:] += ga
         G[:, 1:-1] -= 2.0 * ga
         G[:, :-2] += ga
-        return value, G
+        return value, G[:, 1:]  # the point behind the start is fixed
 
 
 @dataclass

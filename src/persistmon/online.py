@@ -15,7 +15,9 @@ the belief on every detection, and re-optimize, warm-started from the current pl
 something new is learned (a discovery, or a growth rate other than believed) and every
 ``replan_every`` seconds. A new plan is a curve of the agent's family that begins where the
 agent is (:class:`~persistmon.trajectories.pinned.PinnedStart`), so the flown path is
-continuous in position; it covers the rest of the horizon, from the targets' current
+continuous in position, and for an agent with a ``max_acceleration`` it continues the flown
+heading (``start_heading``: the acceleration of the first step counts against the limit,
+:class:`~persistmon.costs.AccelerationPenalty`); it covers the rest of the horizon, from the targets' current
 uncertainty as the planner believes it.
 
 The realized J of the true world is reported next to two references: the plan made with
@@ -85,11 +87,13 @@ def full_knowledge(truth: Scenario) -> Scenario:
 
 def belief_scenario(truth: Scenario, belief: Belief, step: int,
                     starts: np.ndarray | None = None,
-                    warm: list[dict[str, float]] | None = None) -> tuple[Scenario, np.ndarray]:
+                    warm: list[dict[str, float]] | None = None,
+                    headings: np.ndarray | None = None) -> tuple[Scenario, np.ndarray]:
     """The planning problem at ``step``: the known targets with their believed rates and
     uncertainty, the known obstacles, the rest of the horizon, agents beginning at
     ``starts`` ``(N, 2)`` (None: free, as at the mission's start) with ``warm`` starting
-    parameters (public names). Returns it and the indices of its targets in ``truth``."""
+    parameters (public names); agents with a ``max_acceleration`` continue their flown
+    heading ``headings`` (degrees). Returns it and the indices of its targets in ``truth``."""
     m = truth.mission
     index = np.flatnonzero(belief.known_targets)
     if index.size == 0:
@@ -107,7 +111,11 @@ def belief_scenario(truth: Scenario, belief: Belief, step: int,
     for n, agent in enumerate(truth.agents):
         start = agent.start if starts is None else (float(starts[n, 0]), float(starts[n, 1]))
         initial = agent.initial if warm is None else MappingProxyType(dict(warm[n]))
-        agents.append(dataclasses.replace(agent, start=start, initial=initial))
+        heading = agent.start_heading
+        if headings is not None and agent.max_acceleration is not None:
+            heading = float(headings[n])
+        agents.append(dataclasses.replace(agent, start=start, initial=initial,
+                                          start_heading=heading))
     return (dataclasses.replace(truth, mission=mission, targets=targets, obstacles=obstacles,
                                 agents=tuple(agents)), index)
 
@@ -277,7 +285,9 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
         # re-plan from here, warm-started from the current plan
         tr = time.perf_counter()
         warm = _warm_parameters(plan_problem, plan_z, k - plan_step)
-        plan_scn, _ = belief_scenario(truth, belief, k, flown[:, k], warm)
+        last = flown[:, k] - flown[:, k - 1]
+        headings = np.degrees(np.arctan2(last[:, 1], last[:, 0]))
+        plan_scn, _ = belief_scenario(truth, belief, k, flown[:, k], warm, headings)
         res = optimize(plan_scn, "continuation", starts=1, seed=seed + len(replans) + 1,
                        iterations=replan_iterations)
         seconds = time.perf_counter() - tr

@@ -75,18 +75,21 @@ class Agent:
     max_acceleration: float | None = None
     #: where the agent is at t = 0: its curve is translated to begin there (None: free)
     start: tuple[float, float] | None = None
+    #: with ``start`` and ``max_acceleration``: the direction of flight just before t = 0 in
+    #: degrees; the first step then turns no faster than the limit allows
+    start_heading: float | None = None
 
     def __reduce__(self):
         # MappingProxyType does not pickle; worker processes need scenarios
         return (_make_agent, (self.sensing_radius, self.speed, self.trajectory,
                               dict(self.options), dict(self.initial), self.max_acceleration,
-                              self.start))
+                              self.start, self.start_heading))
 
 
 def _make_agent(sensing_radius, speed, trajectory, options, initial,
-                max_acceleration=None, start=None) -> Agent:
+                max_acceleration=None, start=None, start_heading=None) -> Agent:
     return Agent(sensing_radius, speed, trajectory, MappingProxyType(options),
-                 MappingProxyType(initial), max_acceleration, start)
+                 MappingProxyType(initial), max_acceleration, start, start_heading)
 
 
 @dataclass(frozen=True)
@@ -145,7 +148,8 @@ SENSING_KEYS = ("line_of_sight",)
 UNCERTAINTY_KEYS = ("growth_rate", "reduction_rate", "initial")
 TARGET_KEYS = ("x", "y", "growth_rate", "initial", "known", "believed_growth_rate")
 GRID_KEYS = ("x", "y", "shape")
-AGENT_KEYS = ("sensing_radius", "speed", "trajectory", "initial", "max_acceleration", "start")
+AGENT_KEYS = ("sensing_radius", "speed", "trajectory", "initial", "max_acceleration", "start",
+              "start_heading")
 OBSTACLE_KEYS = ("x", "y", "radius", "known")
 
 DEFAULT_SCENARIO = "thesis-multi-agent.toml"
@@ -473,9 +477,14 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Missio
             check.fail(full, f"must lie in the mission [0, {mission.width:g}] x "
                              f"[0, {mission.height:g}]", value)
         start = (sx, sy)
+    heading = None
+    if "start_heading" in table:
+        if start is None:
+            check.fail(f"{path}.start_heading", "needs start = [x, y]")
+        heading = check.number(table, path, "start_heading")
     return Agent(sensing_radius=radius, speed=speed, trajectory=kind,
                  options=MappingProxyType(options), initial=MappingProxyType(initial),
-                 max_acceleration=max_acc, start=start)
+                 max_acceleration=max_acc, start=start, start_heading=heading)
 
 
 def _obstacle(check: _Checker, table: Mapping[str, Any], path: str,

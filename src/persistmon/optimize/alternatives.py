@@ -337,6 +337,8 @@ class JaxObjective:
         self._jnp = jnp
         self.problem = problem
         bad = [f.kind for f in problem.families if f.kind != "fourier"]
+        bad += [f"agent {n} with a start" for n, a in enumerate(problem.scenario.agents)
+                if a.start is not None]
         if bad:
             raise ValueError(f"lbfgsb-jax supports Fourier agents only (got {', '.join(bad)})")
         kinds, weights, margins, scales = [], [], [], []
