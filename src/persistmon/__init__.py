@@ -20,7 +20,7 @@ from .api import (
 )
 from .errors import DegenerateTrajectoryError, ScenarioError
 from .problem import Problem
-from .scenario import Agent, Mission, Obstacle, Scenario, Target, load_scenario
+from .scenario import Agent, Mission, Obstacle, Scenario, Target, TargetMotion, load_scenario
 from .trajectories import FAMILIES, TrajectoryFamily
 
 __version__ = "0.1.0"
@@ -35,6 +35,7 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "Target",
+    "TargetMotion",
     "TrajectoryFamily",
     "__version__",
     "cost",

@@ -40,13 +40,55 @@ class Mission:
 
 
 @dataclass(frozen=True)
+class TargetMotion:
+    """How a target moves; its position at ``t = 0`` is the target's ``(x, y)``.
+
+    * ``kind="linear"``: at constant ``velocity`` ``(vx, vy)``, bouncing off the mission's
+      edges (each coordinate reflects like a billiard ball: a triangle wave in ``t``);
+    * ``kind="circle"``: around ``center`` ``(cx, cy)`` on the circle through ``(x, y)``,
+      once every ``|period|`` seconds, counter-clockwise for ``period > 0`` and clockwise for
+      ``period < 0``.
+
+    Positions are closed-form functions of time (:meth:`positions`), so the simulation, J and
+    its gradient in the agents' parameters account for the motion exactly.
+    """
+
+    kind: str
+    velocity: tuple[float, float] = (0.0, 0.0)
+    center: tuple[float, float] = (0.0, 0.0)
+    period: float = 0.0
+
+    def positions(self, x: float, y: float, times, width: float, height: float) -> np.ndarray:
+        """Positions ``(len(times), 2)`` of a target that is at ``(x, y)`` at ``t = 0``."""
+        t = np.asarray(times, dtype=float).reshape(-1)
+        if self.kind == "linear":
+            return np.stack([_bounce(x + self.velocity[0] * t, width),
+                             _bounce(y + self.velocity[1] * t, height)], axis=-1)
+        if self.kind == "circle":
+            cx, cy = self.center
+            radius = math.hypot(x - cx, y - cy)
+            angle = math.atan2(y - cy, x - cx) + (2.0 * math.pi / self.period) * t
+            return np.stack([cx + radius * np.cos(angle), cy + radius * np.sin(angle)], axis=-1)
+        raise ValueError(f"unknown target motion kind {self.kind!r}")
+
+
+def _bounce(u: np.ndarray, length: float) -> np.ndarray:
+    """An unbounded coordinate ``u`` folded into ``[0, length]`` by reflection at both ends
+    (the triangle wave of period ``2 length``); exactly ``u`` where it is inside already."""
+    folded = length - np.abs(np.mod(u, 2.0 * length) - length)
+    return np.where((u >= 0.0) & (u <= length), u, folded)
+
+
+@dataclass(frozen=True)
 class Target:
-    """A point of interest ``w_m = (x, y)`` with growth rate ``A_m`` and ``Q_m(0)``."""
+    """A point of interest ``w_m = (x, y)`` with growth rate ``A_m`` and ``Q_m(0)``; with a
+    ``motion``, ``(x, y)`` is where it is at ``t = 0``."""
 
     x: float
     y: float
     growth_rate: float
     initial: float
+    motion: TargetMotion | None = None
 
 
 @dataclass(frozen=True)
@@ -105,6 +147,24 @@ class Scenario:
         return np.array([[t.x, t.y] for t in self.targets], dtype=float).reshape(-1, 2)
 
     @property
+    def moving_targets(self) -> bool:
+        """Whether any target has a ``motion``."""
+        return any(t.motion is not None for t in self.targets)
+
+    def target_positions_at(self, times) -> np.ndarray:
+        """Target coordinates at ``times``, shape ``(len(times), M, 2)`` (a static target
+        stays at its ``(x, y)``)."""
+        t = np.asarray(times, dtype=float).reshape(-1)
+        out = np.empty((t.size, len(self.targets), 2))
+        m = self.mission
+        for i, target in enumerate(self.targets):
+            if target.motion is None:
+                out[:, i] = (target.x, target.y)
+            else:
+                out[:, i] = target.motion.positions(target.x, target.y, t, m.width, m.height)
+        return out
+
+    @property
     def obstacle_array(self) -> np.ndarray:
         """Obstacles as rows ``(x, y, radius)``, shape ``(O, 3)``."""
         return np.array([[o.x, o.y, o.radius] for o in self.obstacles], dtype=float).reshape(-1, 3)
@@ -126,7 +186,8 @@ TOP_KEYS = ("name", "description", "mission", "uncertainty", "sensing", "targets
 MISSION_KEYS = ("width", "height", "horizon", "time_step", "min_separation")
 SENSING_KEYS = ("line_of_sight",)
 UNCERTAINTY_KEYS = ("growth_rate", "reduction_rate", "initial")
-TARGET_KEYS = ("x", "y", "growth_rate", "initial")
+TARGET_KEYS = ("x", "y", "growth_rate", "initial", "motion")
+MOTION_KEYS = {"linear": ("kind", "velocity"), "circle": ("kind", "center", "period")}
 GRID_KEYS = ("x", "y", "shape")
 AGENT_KEYS = ("sensing_radius", "speed", "trajectory", "initial")
 OBSTACLE_KEYS = ("x", "y", "radius")
@@ -367,13 +428,61 @@ def _targets(check: _Checker, data: Mapping[str, Any], mission: Mission, growth:
         a = check.positive(check.number(table, path, "growth_rate", growth),
                            f"{path}.growth_rate")
         q0 = check.non_negative(check.number(table, path, "initial", initial), f"{path}.initial")
-        out.append((Target(x=x, y=y, growth_rate=a, initial=q0), "growth_rate" in table))
+        motion = (_motion(check, table["motion"], f"{path}.motion", x, y, mission)
+                  if "motion" in table else None)
+        out.append((Target(x=x, y=y, growth_rate=a, initial=q0, motion=motion),
+                    "growth_rate" in table))
     if "target_grid" in data:
         for x, y in _grid(check, check.table(data["target_grid"], "target_grid"), mission):
             out.append((Target(x=x, y=y, growth_rate=growth, initial=initial), False))
     if not out:
         check.fail("targets", "must have at least one target ([[targets]] or [target_grid])")
     return out
+
+
+def _motion(check: _Checker, value: Any, path: str, x: float, y: float,
+            mission: Mission) -> TargetMotion:
+    """A target's ``motion = { kind = "linear", velocity = [vx, vy] }`` or
+    ``{ kind = "circle", center = [cx, cy], period = P }`` (see :class:`TargetMotion`)."""
+    table = check.table(value, path)
+    if "kind" not in table:
+        check.fail(f"{path}.kind", 'is required ("linear" or "circle")')
+    kind = table["kind"]
+    if not isinstance(kind, str) or kind not in MOTION_KEYS:
+        check.fail(f"{path}.kind", 'must be "linear" or "circle"', _Raw(_quoted(kind)))
+    check.known(table, path, MOTION_KEYS[kind])
+    if kind == "linear":
+        vx, vy = _pair(check, table, path, "velocity")
+        return TargetMotion(kind="linear", velocity=(vx, vy))
+    cx, cy = _pair(check, table, path, "center")
+    period = check.number(table, path, "period")
+    if period == 0.0:
+        check.fail(f"{path}.period", "must not be 0 (> 0: counter-clockwise, < 0: clockwise)",
+                   period)
+    radius = math.hypot(x - cx, y - cy)
+    if (cx - radius < 0.0 or cx + radius > mission.width or cy - radius < 0.0
+            or cy + radius > mission.height):
+        check.fail(f"{path}.center", "must leave the whole circle (radius: the distance from "
+                   "the target's x, y) inside the mission",
+                   _Raw(f"center {[cx, cy]!r}, radius {radius:g}"))
+    return TargetMotion(kind="circle", center=(cx, cy), period=period)
+
+
+def _quoted(value: Any) -> str:
+    """A TOML-like rendering of a value for messages: strings in double quotes."""
+    return f'"{value}"' if isinstance(value, str) else _show(value)
+
+
+def _pair(check: _Checker, table: Mapping[str, Any], path: str,
+          key: str) -> tuple[float, float]:
+    full = f"{path}.{key}"
+    if key not in table:
+        check.fail(full, "is required")
+    value = table[key]
+    if not isinstance(value, list | tuple) or len(value) != 2:
+        check.fail(full, "must be two numbers [x, y]", value)
+    a, b = (check.as_number(v, full) for v in value)
+    return a, b
 
 
 def _grid(check: _Checker, table: Mapping[str, Any],
