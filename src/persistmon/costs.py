@@ -67,22 +67,20 @@ class MissionBoundary(CostTerm):
 
 
 @njit(cache=True)
-def _closest(pos, points, scale):
+def _closest(pos, points, stride, scale):
     """For every point m: the smallest ``||s_{n,k} - w_m|| / scale_n`` over agents and steps,
-    and where it is reached (n, k)."""
+    and where it is reached (n, k); ``points`` ``(S, M, 2)``, step k's row ``k * stride``."""
     n_agents, n_points, _ = pos.shape
-    M = points.shape[0]
+    M = points.shape[1]
     best = np.full(M, np.inf)
     arg_n = np.zeros(M, dtype=np.int64)
     arg_k = np.zeros(M, dtype=np.int64)
     for m in range(M):
-        px = points[m, 0]
-        py = points[m, 1]
         for n in range(n_agents):
             inv = 1.0 / (scale[n] * scale[n])
             for k in range(n_points):
-                dx = pos[n, k, 0] - px
-                dy = pos[n, k, 1] - py
+                dx = pos[n, k, 0] - points[k * stride, m, 0]
+                dy = pos[n, k, 1] - points[k * stride, m, 1]
                 d2 = (dx * dx + dy * dy) * inv
                 if d2 < best[m]:
                     best[m] = d2
@@ -92,10 +90,14 @@ def _closest(pos, points, scale):
 
 
 def closest_approach(positions: Array, points: Array, scale: Array | None = None):
-    """``min_{n,k} ||s_{n,k} - w_m|| / scale_n`` for every point, with the argmin ``(n, k)``."""
+    """``min_{n,k} ||s_{n,k} - w_m|| / scale_n`` for every point, with the argmin ``(n, k)``;
+    ``points`` ``(M, 2)``, or ``(K+1, M, 2)`` for points that move (``w_m(t_k)``)."""
     pos = np.ascontiguousarray(positions, dtype=float)
     scale = np.ones(pos.shape[0]) if scale is None else np.asarray(scale, dtype=float)
-    return _closest(pos, np.ascontiguousarray(np.reshape(points, (-1, 2)), dtype=float), scale)
+    pts = np.asarray(points, dtype=float)
+    stride = 1 if pts.ndim == 3 else 0
+    pts = np.ascontiguousarray(pts if stride else np.reshape(pts, (1, -1, 2)))
+    return _closest(pos, pts, stride, scale)
 
 
 @dataclass(frozen=True)
@@ -111,7 +113,8 @@ class NearestPoint(CostTerm):
     name: str = "nearest_point"
 
     def evaluate(self, problem, positions, gradient):
-        D, an, ak = closest_approach(positions, problem.targets, problem.radius)
+        tgt = problem.sensed_targets  # (M, 2), or (K+1, M, 2) for moving targets
+        D, an, ak = closest_approach(positions, tgt, problem.radius)
         u = np.maximum(0.0, D * D - 0.5)
         terms = u * u
         if self.aggregate == "worst":
@@ -127,7 +130,8 @@ class NearestPoint(CostTerm):
             if u[m] > 0.0:
                 n, k = an[m], ak[m]
                 r = problem.radius[n]
-                G[n, k] += 2.0 * u[m] * 2.0 * (positions[n, k] - problem.targets[m]) / (r * r)
+                w = tgt[k, m] if tgt.ndim == 3 else tgt[m]
+                G[n, k] += 2.0 * u[m] * 2.0 * (positions[n, k] - w) / (r * r)
         return value, G
 
 

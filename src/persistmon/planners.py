@@ -20,6 +20,10 @@ of its plan, and the search repeats until T.
 The positions at the scenario's ``t_k = k dt`` interpolate linearly along the edges, one
 edge per ``plan_dt`` (at most the agent's speed), so they never leave the mission or enter
 an obstacle, and :func:`persistmon.uncertainty.cost_from_positions` gives their J exactly.
+
+Moving targets: each search sees the targets where they are at its decision time, held
+still over its short look-ahead (a heuristic of the search only; the returned J is exact,
+with the targets moving).
 """
 
 from __future__ import annotations
@@ -324,7 +328,11 @@ def grid_plan(problem: Problem, spacing: float | None = None, horizon_steps: int
     visited = [cur.copy()]
     q = np.ascontiguousarray(p.initial_q, dtype=float).copy()
     L = H * sub
-    for _ in range(n_plan):
+    moving = getattr(p, "target_track", None) is not None
+    for step_index in range(n_plan):
+        if moving:  # the targets where they are now, held still over the look-ahead
+            targets = np.ascontiguousarray(
+                p.scenario.target_positions_at([step_index * plan_dt])[0])
         plans[:, 0] = cur
         samples = np.stack([_sample_path(nodes[plans[n]], frac) for n in range(N)])
         misses = np.stack([_miss(samples[n], targets, radius[n], obs) for n in range(N)])

@@ -205,8 +205,11 @@ def plot_trajectories(result: Result, path: str | Path, every: int = 10) -> Path
                               label=f"agent {n + 1} (start)"))
 
     tg = scn.target_positions
+    if _plot_target_paths(ax, scn, lw=0.6):
+        handles.insert(0, Line2D([], [], lw=0.6, color="black", label="target path"))
     ax.plot(tg[:, 0], tg[:, 1], ls="", marker="o", ms=4.5, color="black", zorder=7)
-    handles.insert(0, Line2D([], [], ls="", marker="o", ms=4.5, color="black", label="target"))
+    handles.insert(0, Line2D([], [], ls="", marker="o", ms=4.5, color="black",
+                             label="target (start)" if scn.moving_targets else "target"))
 
     margin = 0.05 * max(w, h)
     ax.set_xlim(-margin, w + margin)
@@ -218,6 +221,18 @@ def plot_trajectories(result: Result, path: str | Path, every: int = 10) -> Path
     fig.legend(handles=handles, loc="outside lower center", ncol=min(4, len(handles)),
                fontsize="small", frameon=False)
     return save_figure(fig, path)
+
+
+def _plot_target_paths(ax, scn, lw: float) -> bool:
+    """The moving targets' paths over the horizon as thin lines; whether there were any."""
+    if not scn.moving_targets:
+        return False
+    m = scn.mission
+    track = scn.target_positions_at(np.arange(m.steps + 1) * m.time_step)  # (K+1, M, 2)
+    for i, target in enumerate(scn.targets):
+        if target.motion is not None:
+            ax.plot(track[:, i, 0], track[:, i, 1], lw=lw, color="black", alpha=0.7, zorder=6.5)
+    return True
 
 
 def plot_cost(result: Result, path: str | Path) -> Path:
@@ -352,6 +367,7 @@ def plot_comparison_trajectories(results: dict[str, Result], path: str | Path) -
             path_k = _first_lap(pos, tol=0.6)
             ax.plot(path_k[:, 0], path_k[:, 1], lw=1.2, color=_agent_colour(k))
         tg = scn.target_positions
+        _plot_target_paths(ax, scn, lw=0.4)
         ax.plot(tg[:, 0], tg[:, 1], ls="", marker="o", ms=2.5, color="black")
         ax.set_xlim(-0.03 * w, 1.03 * w)
         ax.set_ylim(-0.03 * h, 1.03 * h)

@@ -56,7 +56,10 @@ class Problem:
         self.time_step = float(m.time_step)
         self.steps = m.steps
         self.times = np.arange(self.steps + 1) * self.time_step
-        self.targets = scenario.target_positions
+        self.targets = scenario.target_positions  # (M, 2): where the targets are at t = 0
+        #: moving targets: their positions at every step ``(K+1, M, 2)``; None if all static
+        self.target_track = (scenario.target_positions_at(self.times)
+                             if scenario.moving_targets else None)
         self.growth = scenario.growth_rates
         self.initial_q = scenario.initial_uncertainty
         self.reduction = float(scenario.reduction_rate)
@@ -69,9 +72,15 @@ class Problem:
 
     def sensing(self, radius_scale: float = 1.0) -> tuple:
         """The arguments of :mod:`persistmon.uncertainty`'s functions after the positions:
-        ``(targets, A, B, Q0, radii, dt)`` and the keyword ``obstacles`` (line of sight)."""
-        return (self.targets, self.growth, self.reduction, self.initial_q,
+        ``(targets, A, B, Q0, radii, dt)`` and the keyword ``obstacles`` (line of sight);
+        ``targets`` is :attr:`target_track` ``(K+1, M, 2)`` when targets move."""
+        return (self.sensed_targets, self.growth, self.reduction, self.initial_q,
                 self.radius * radius_scale, self.time_step), {"obstacles": self.sight}
+
+    @property
+    def sensed_targets(self) -> Array:
+        """The targets as the sensing sees them: ``(M, 2)``, or ``(K+1, M, 2)`` when they move."""
+        return self.targets if self.target_track is None else self.target_track
 
     # -- names, bounds, coordinates -----------------------------------------------------
     @property

@@ -16,6 +16,11 @@ into ``k`` and ``k+1``: ``dJ/dP_{m,k} = -B dt/2 (mu_{m,k} + mu_{m,k+1})`` with
 (target, agent) pairs within sensing range, which the forward pass records. The result is
 ``dJ/ds`` for every agent and step, which :mod:`persistmon.motion` pulls back to the
 trajectory parameters: ``grad J = sum_k dJ/ds_k . ds_k/dz`` (eq. 3.44 in discrete form).
+
+Targets are ``(M, 2)`` (static) or ``(K+1, M, 2)`` (moving: ``w_m(t_k)`` at every step). The
+kernels see both as ``(S, M, 2)`` and read step ``k``'s row ``k * stride`` (stride 0 or 1), so
+static targets cost nothing extra. Target paths do not depend on the agents' parameters, so
+``dJ/ds`` keeps its form with ``w_m`` replaced by ``w_m(t_k)``, and stays exact.
 """
 
 from __future__ import annotations
@@ -51,12 +56,13 @@ def _sight(obs):
 
 
 @njit(cache=True)
-def _detect_row(pos, k, targets, radius, r2, out, obs):
+def _detect_row(pos, k, targets, stride, radius, r2, out, obs):
     """Joint detection ``P_m`` of every target at step ``k`` into ``out``."""
     n_agents = pos.shape[0]
-    for m in range(targets.shape[0]):
-        tx = targets[m, 0]
-        ty = targets[m, 1]
+    row = k * stride
+    for m in range(targets.shape[1]):
+        tx = targets[row, m, 0]
+        ty = targets[row, m, 1]
         miss = 1.0
         for n in range(n_agents):
             dx = pos[n, k, 0] - tx
@@ -71,11 +77,11 @@ def _detect_row(pos, k, targets, radius, r2, out, obs):
 
 
 @njit(cache=True)
-def _simulate(pos, targets, growth, reduction, q0, radius, dt, history, obs):
+def _simulate(pos, targets, stride, growth, reduction, q0, radius, dt, history, obs):
     """J, and Q at every step if ``history`` (else an empty array)."""
     n_points = pos.shape[1]
     K = n_points - 1
-    M = targets.shape[0]
+    M = targets.shape[1]
     r2 = radius * radius
     q = q0.copy()
     Q = np.empty((n_points if history else 0, M))
@@ -83,10 +89,10 @@ def _simulate(pos, targets, growth, reduction, q0, radius, dt, history, obs):
         Q[0] = q
     p_now = np.empty(M)
     p_next = np.empty(M)
-    _detect_row(pos, 0, targets, radius, r2, p_now, obs)
+    _detect_row(pos, 0, targets, stride, radius, r2, p_now, obs)
     total = 0.5 * q.sum()
     for k in range(K):
-        _detect_row(pos, k + 1, targets, radius, r2, p_next, obs)
+        _detect_row(pos, k + 1, targets, stride, radius, r2, p_next, obs)
         for m in range(M):
             nq = q[m] + dt * (growth[m] - 0.5 * reduction * (p_now[m] + p_next[m]))
             q[m] = nq if nq > 0.0 else 0.0
@@ -142,11 +148,11 @@ def _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count, obs):
 
 
 @njit(cache=True)
-def _forward(pos, targets, growth, reduction, q0, radius, dt, pm, pn, pg, obs):
+def _forward(pos, targets, stride, growth, reduction, q0, radius, dt, pm, pn, pg, obs):
     """J, the clip flags, and the in-range pairs (offsets ``start`` by step)."""
     n_agents, n_points, _ = pos.shape
     K = n_points - 1
-    M = targets.shape[0]
+    M = targets.shape[1]
     r2 = radius * radius
     clipped = np.zeros((n_points, M), dtype=np.uint8)
     start = np.zeros(n_points + 1, dtype=np.int64)
@@ -156,9 +162,10 @@ def _forward(pos, targets, growth, reduction, q0, radius, dt, pm, pn, pg, obs):
     total = 0.5 * q.sum()
     for k in range(n_points):
         start[k] = count
+        row = k * stride
         for m in range(M):
-            tx = targets[m, 0]
-            ty = targets[m, 1]
+            tx = targets[row, m, 0]
+            ty = targets[row, m, 1]
             miss = 1.0
             hit = False
             for n in range(n_agents):
@@ -216,10 +223,22 @@ def _reverse(n_agents, n_points, reduction, dt, clipped, start, pm, pn, pg, weig
 
 
 
+def _targets(targets, n_points):
+    """Targets as ``(S, M, 2)`` and the row stride per step: ``(M, 2)`` static targets as one
+    row read at every step (stride 0), ``(K+1, M, 2)`` moving ones row by row (stride 1)."""
+    tgt = np.asarray(targets, dtype=np.float64)
+    if tgt.ndim == 3:
+        if tgt.shape[0] != n_points or tgt.shape[2] != 2:
+            raise ValueError(f"moving targets must have shape (K+1, M, 2) = ({n_points}, M, 2)"
+                             f" (got {tgt.shape})")
+        return np.ascontiguousarray(tgt), 1
+    return np.ascontiguousarray(np.reshape(tgt, (1, -1, 2))), 0
+
+
 def _prepare(positions, targets, growth, q0, radius, obstacles):
     obs = np.zeros((0, 3)) if obstacles is None else obstacles
-    return (np.ascontiguousarray(positions, dtype=np.float64),
-            np.ascontiguousarray(targets, dtype=np.float64),
+    pos = np.ascontiguousarray(positions, dtype=np.float64)
+    return (pos, _targets(targets, pos.shape[1]),
             np.ascontiguousarray(growth, dtype=np.float64),
             np.ascontiguousarray(q0, dtype=np.float64),
             np.ascontiguousarray(radius, dtype=np.float64),
@@ -228,11 +247,12 @@ def _prepare(positions, targets, growth, q0, radius, obstacles):
 
 def cost_from_positions(positions, targets, growth_rate, reduction_rate, initial, radius,
                         time_step, obstacles=None):
-    """J for agent ``positions`` ``(N, K+1, 2)`` at ``t_k = k dt``; ``obstacles`` ``(O, 3)``
-    block the line of sight (None: sensing sees through everything)."""
+    """J for agent ``positions`` ``(N, K+1, 2)`` at ``t_k = k dt`` and ``targets`` ``(M, 2)``
+    or, moving, ``(K+1, M, 2)``; ``obstacles`` ``(O, 3)`` block the line of sight (None:
+    sensing sees through everything)."""
     pos, tgt, growth, q0, rad, obs = _prepare(positions, targets, growth_rate, initial, radius,
                                               obstacles)
-    J, _ = _simulate(pos, tgt, growth, float(reduction_rate), q0, rad, float(time_step), False,
+    J, _ = _simulate(pos, *tgt, growth, float(reduction_rate), q0, rad, float(time_step), False,
                      _sight(obs))
     return float(J)
 
@@ -242,7 +262,7 @@ def uncertainty_history(positions, targets, growth_rate, reduction_rate, initial
     """Q of every target at every step, shape ``(K+1, M)``."""
     pos, tgt, growth, q0, rad, obs = _prepare(positions, targets, growth_rate, initial, radius,
                                               obstacles)
-    _, Q = _simulate(pos, tgt, growth, float(reduction_rate), q0, rad, float(time_step), True,
+    _, Q = _simulate(pos, *tgt, growth, float(reduction_rate), q0, rad, float(time_step), True,
                      _sight(obs))
     return Q
 
@@ -253,13 +273,13 @@ _capacity_hint: dict[tuple[int, int, int], int] = {}
 
 def _forward_records(pos, tgt, growth, reduction, q0, rad, dt, obs):
     n_agents, n_points, _ = pos.shape
-    key = (n_agents, n_points, tgt.shape[0])
+    key = (n_agents, n_points, tgt[0].shape[1])
     cap = max(2 * n_agents * n_points, _capacity_hint.get(key, 0))
     while True:
         pm = np.empty(cap, dtype=np.int32)
         pn = np.empty(cap, dtype=np.int32)
         pg = np.empty((cap, 2))
-        J, count, clipped, start = _forward(pos, tgt, growth, reduction, q0, rad, dt, pm, pn, pg,
+        J, count, clipped, start = _forward(pos, *tgt, growth, reduction, q0, rad, dt, pm, pn, pg,
                                             _sight(obs))
         if count <= cap:
             break
@@ -276,7 +296,7 @@ def cost_and_position_gradient(positions, targets, growth_rate, reduction_rate, 
     J, rec = _forward_records(pos, tgt, growth, float(reduction_rate), q0, rad, float(time_step),
                               obs)
     G = _reverse(pos.shape[0], pos.shape[1], float(reduction_rate), float(time_step), *rec,
-                 np.ones(tgt.shape[0]))
+                 np.ones(tgt[0].shape[1]))
     return float(J), G
 
 
@@ -288,9 +308,10 @@ def per_target_position_gradients(positions, targets, growth_rate, reduction_rat
                                               obstacles)
     _, rec = _forward_records(pos, tgt, growth, float(reduction_rate), q0, rad, float(time_step),
                               obs)
+    M = tgt[0].shape[1]
     out = []
-    for m in range(tgt.shape[0]):
-        onehot = np.zeros(tgt.shape[0])
+    for m in range(M):
+        onehot = np.zeros(M)
         onehot[m] = 1.0
         out.append(_reverse(pos.shape[0], pos.shape[1], float(reduction_rate), float(time_step),
                             *rec, onehot))

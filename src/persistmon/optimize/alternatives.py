@@ -238,7 +238,7 @@ def _build_jax(config: tuple):
 
     def visible(pos, tgt, obs):
         """(N, K+1, M) line of sight: the segment agent-target misses every disc."""
-        u = tgt[None, None, :, :] - pos[:, :, None, :]  # (N, K+1, M, 2)
+        u = tgt[None] - pos[:, :, None, :]  # (N, K+1, M, 2)
         uu = jnp.sum(u * u, -1)
         ok = jnp.ones(uu.shape, dtype=bool)
         for o in range(obs.shape[0]):
@@ -270,7 +270,7 @@ def _build_jax(config: tuple):
             w = data["weights"][i]
             if kind == "coverage":
                 tgt, r = data["targets"], data["radius"] * data["radius_scale"][i]
-                d2 = jnp.sum((pos[:, :, None, :] - tgt[None, None, :, :]) ** 2, -1)
+                d2 = jnp.sum((pos[:, :, None, :] - tgt[None]) ** 2, -1)  # tgt (1|K+1, M, 2)
                 near = d2 < (r * r)[:, None, None]
                 if sight:
                     near = near & lax.stop_gradient(visible(pos, tgt, data["sight"]))
@@ -348,7 +348,8 @@ class JaxObjective:
         p = problem
         f64 = lambda a: jnp.asarray(np.asarray(a, dtype=float))  # noqa: E731
         self.data = {
-            "dt": f64(p.time_step), "speed": f64(p.speed), "targets": f64(p.targets),
+            "dt": f64(p.time_step), "speed": f64(p.speed),
+            "targets": f64(p.targets[None] if p.target_track is None else p.target_track),
             "radius": f64(p.radius), "growth": f64(p.growth), "reduction": f64(p.reduction),
             "q0": f64(p.initial_q), "width": f64(p.width), "height": f64(p.height),
             "obstacles": f64(np.reshape(p.obstacles, (-1, 3))),
