@@ -91,7 +91,9 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     else:
         m = scn.mission
         print(f"scenario    {scn.name}  ({summary['path']})")
-        print(f"mission     {m.width:g} x {m.height:g}, {len(scn.targets)} targets, "
+        moving = sum(t.motion is not None for t in scn.targets)
+        print(f"mission     {m.width:g} x {m.height:g}, {len(scn.targets)} targets"
+              f"{f' ({moving} moving)' if moving else ''}, "
               f"{len(scn.agents)} agents, T = {T:g} s, dt = {m.time_step:g} s")
         print(f"parameters  {origin}")
         print(f"J           {J:.6f}")
