@@ -344,3 +344,52 @@ def test_start_heading_term_gradient(small):
     h = 1e-6
     fd = np.array([(value(z + h * e) - value(z - h * e)) / (2 * h) for e in np.eye(z.size)])
     assert np.linalg.norm(fd - g) <= 1e-5 * np.linalg.norm(g)
+
+
+@pytest.mark.parametrize("motion", [
+    {"kind": "linear", "velocity": (0.7, -1.3)},
+    {"kind": "circle", "center": (3.0, 3.0), "period": -7.0},
+])
+def test_advanced_target_continues_its_motion(motion):
+    from persistmon.scenario import Target, TargetMotion
+
+    m = TargetMotion(**motion)
+    target = Target(x=2.0, y=3.5, growth_rate=0.1, initial=1.0, motion=m)
+    times = np.linspace(0.0, 40.0, 801)
+    for t0 in (3.3, 17.77):
+        later = target.advanced(t0, 6.0, 5.0)
+        got = later.motion.positions(later.x, later.y, times, 6.0, 5.0)
+        assert np.allclose(got, m.positions(2.0, 3.5, times + t0, 6.0, 5.0), atol=1e-12)
+
+
+def test_simulation_with_a_hidden_moving_target(small):
+    from persistmon.scenario import TargetMotion
+
+    mover = dataclasses.replace(small.targets[4], motion=TargetMotion("circle", center=(3.0, 3.0),
+                                                                      period=12.0))
+    scn = dataclasses.replace(small, targets=small.targets[:4] + (mover,))
+    sim = simulate(scn, iterations=10, starts=1, replan_iterations=5, reference=False)
+    found = [d for d in sim.discoveries if d["kind"] == "target"]
+    assert found, sim.discoveries
+    # it was found where it was then, within sensing range of the agent
+    k = found[0]["step"]
+    where = scn.target_positions_at([k * scn.mission.time_step])[0, 4]
+    assert np.linalg.norm(sim.positions[0, k] - where) < scn.agents[0].sensing_radius
+    # the re-plan after it knows where the target is now
+    world = Problem(full_knowledge(scn))
+    args, kw = world.sensing()
+    from persistmon.uncertainty import cost_from_positions
+
+    assert sim.cost == pytest.approx(cost_from_positions(sim.positions, *args, **kw), rel=1e-12)
+
+
+def test_animation_of_moving_targets(tmp_path):
+    scn = pm.load_scenario(Path(__file__).resolve().parents[1] / "examples"
+                           / "moving-targets.toml")
+    scn = dataclasses.replace(scn, mission=dataclasses.replace(scn.mission, horizon=5.0))
+    from persistmon.compare import baseline
+    from persistmon.plotting import animate, plot_flown
+
+    res = baseline(scn, "tsp")
+    assert animate(res, tmp_path / "m.gif", frames=3).read_bytes()[:4] == GIF
+    assert plot_flown(res, tmp_path / "f.png").stat().st_size > 0

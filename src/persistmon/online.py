@@ -100,7 +100,9 @@ def belief_scenario(truth: Scenario, belief: Belief, step: int,
         raise ValueError(f"{truth.source or truth.name}: targets: the planner knows no target "
                          "(set known = true on at least one)")
     q = belief.uncertainty(truth, step)
-    targets = tuple(dataclasses.replace(truth.targets[i], growth_rate=float(belief.rates[i]),
+    now = step * m.time_step
+    targets = tuple(dataclasses.replace(truth.targets[i].advanced(now, m.width, m.height),
+                                        growth_rate=float(belief.rates[i]),
                                         initial=float(q[i]), known=True,
                                         believed_growth_rate=None) for i in index)
     obstacles = tuple(dataclasses.replace(o, known=True)
@@ -123,14 +125,16 @@ def belief_scenario(truth: Scenario, belief: Belief, step: int,
 def detections(positions: np.ndarray, points: np.ndarray, radius: np.ndarray,
                sight: np.ndarray | None = None) -> np.ndarray:
     """Whether any agent detects each point at each step: ``(S, P)`` bool for positions
-    ``(N, S, 2)`` and points ``(P, 2)``; ``sight`` obstacles ``(O, 3)`` block the view."""
-    d = positions[:, :, None, :] - points[None, None, :, :]  # (N, S, P, 2)
+    ``(N, S, 2)`` and points ``(P, 2)`` (or ``(S, P, 2)``, moving); ``sight`` obstacles
+    ``(O, 3)`` block the view."""
+    pts = points[None] if points.ndim == 2 else points  # (1 or S, P, 2)
+    d = positions[:, :, None, :] - pts[None]  # (N, S, P, 2)
     seen = np.einsum("nspa,nspa->nsp", d, d) < (radius * radius)[:, None, None]
     if sight is not None and len(sight):
         for o in sight:
             # the segment agent -> point passes through the disc: blocked
             a = positions[:, :, None, :]
-            u = points[None, None, :, :] - a
+            u = pts[None] - a
             c = o[:2] - a
             uu = np.einsum("nspa,nspa->nsp", u, u)
             t = np.clip(np.einsum("nspa,nspa->nsp", c, u) / np.where(uu > 0, uu, 1.0), 0, 1)
@@ -242,7 +246,9 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
     world = Problem(full_knowledge(truth))
     radius = world.radius
     sight_all = world.obstacles if truth.line_of_sight and len(world.obstacles) else None
-    targets = truth.target_positions
+    # target positions at every step (K+1, M, 2), moving or not
+    targets = (world.target_track if world.target_track is not None
+               else np.broadcast_to(world.targets, (K + 1, *world.targets.shape)))
     obstacles = truth.obstacle_array
 
     belief = initial_belief(truth)
@@ -325,7 +331,8 @@ def _first_news(truth, belief, seg, k, targets, obstacles, radius, sight) -> int
         np.abs(truth.growth_rates - belief.rates) > RATE_TOLERANCE * truth.growth_rates)
     surprise &= belief.last_seen < 0
     if surprise.any():
-        hit = detections(seg[:, 1:], targets[surprise], radius, _known_sight(belief, sight))
+        hit = detections(seg[:, 1:], targets[k + 1:k + seg.shape[1], surprise], radius,
+                         _known_sight(belief, sight))
         rows = np.flatnonzero(hit.any(axis=1))
         if rows.size:
             first = k + 1 + int(rows[0])
@@ -354,10 +361,12 @@ def _update_belief(truth, belief, world, flown, k, stop, targets, obstacles, rad
     seg = flown[:, k + 1:stop + 1]
     if seg.shape[1] == 0:
         return news
-    hit = detections(seg, targets, radius, sight)  # (S, M)
+    hit = detections(seg, targets[k + 1:stop + 1], radius, sight)  # (S, M)
     seen = hit.any(axis=0)
     if seen.any():
         args, kw = world.sensing()
+        if world.target_track is not None:  # moving: the track of the steps flown
+            args = (world.target_track[:flown.shape[1]], *args[1:])
         Q = uncertainty_history(flown, *args, **kw)  # (stop+1, M) true uncertainty
         for i in np.flatnonzero(seen):
             steps = np.flatnonzero(hit[:, i])

@@ -205,8 +205,11 @@ def plot_trajectories(result: Result, path: str | Path, every: int = 10) -> Path
                               label=f"agent {n + 1} (start)"))
 
     tg = scn.target_positions
+    if _plot_target_paths(ax, scn, lw=0.6):
+        handles.insert(0, Line2D([], [], lw=0.6, color="black", label="target path"))
     ax.plot(tg[:, 0], tg[:, 1], ls="", marker="o", ms=4.5, color="black", zorder=7)
-    handles.insert(0, Line2D([], [], ls="", marker="o", ms=4.5, color="black", label="target"))
+    handles.insert(0, Line2D([], [], ls="", marker="o", ms=4.5, color="black",
+                             label="target (start)" if scn.moving_targets else "target"))
 
     margin = 0.05 * max(w, h)
     ax.set_xlim(-margin, w + margin)
@@ -218,6 +221,18 @@ def plot_trajectories(result: Result, path: str | Path, every: int = 10) -> Path
     fig.legend(handles=handles, loc="outside lower center", ncol=min(4, len(handles)),
                fontsize="small", frameon=False)
     return save_figure(fig, path)
+
+
+def _plot_target_paths(ax, scn, lw: float) -> bool:
+    """The moving targets' paths over the horizon as thin lines; whether there were any."""
+    if not scn.moving_targets:
+        return False
+    m = scn.mission
+    track = scn.target_positions_at(np.arange(m.steps + 1) * m.time_step)  # (K+1, M, 2)
+    for i, target in enumerate(scn.targets):
+        if target.motion is not None:
+            ax.plot(track[:, i, 0], track[:, i, 1], lw=lw, color="black", alpha=0.7, zorder=6.5)
+    return True
 
 
 def plot_cost(result: Result, path: str | Path) -> Path:
@@ -352,6 +367,7 @@ def plot_comparison_trajectories(results: dict[str, Result], path: str | Path) -
             path_k = _first_lap(pos, tol=0.6)
             ax.plot(path_k[:, 0], path_k[:, 1], lw=1.2, color=_agent_colour(k))
         tg = scn.target_positions
+        _plot_target_paths(ax, scn, lw=0.4)
         ax.plot(tg[:, 0], tg[:, 1], ls="", marker="o", ms=2.5, color="black")
         ax.set_xlim(-0.03 * w, 1.03 * w)
         ax.set_ylim(-0.03 * h, 1.03 * h)
@@ -428,6 +444,11 @@ def plot_flown(result: Result, path: str | Path) -> Path:
     if replans:
         handles.append(Line2D([], [], ls="", marker="X", ms=8, mfc="white", mec="C3",
                               label=f"re-plan ({len(replans)})"))
+    if scn.moving_targets:
+        track = scn.target_positions_at(np.arange(pos.shape[1]) * dt)
+        for m, t in enumerate(scn.targets):
+            if t.motion is not None:
+                ax.plot(track[:, m, 0], track[:, m, 1], lw=0.6, color="0.45", zorder=3)
     for m, t in enumerate(scn.targets):
         if t.known:
             ax.plot(t.x, t.y, ls="", marker="o", ms=5, color="black", zorder=7)
@@ -474,6 +495,7 @@ def animate(result: Result, path: str | Path, frames: int = GIF_FRAMES,
     found_t, found_o = _discovery_steps(result)
     replan_steps = [int(r["step"]) for r in result.events.get("replans", [])]
     tg = scn.target_positions
+    track = scn.target_positions_at(np.arange(K + 1) * dt) if scn.moving_targets else None
     qmax = float(np.max(Q)) if Q.size and np.max(Q) > 0 else 1.0
 
     fig, ax = _new_figure((5.0, 5.0))
@@ -505,6 +527,8 @@ def animate(result: Result, path: str | Path, frames: int = GIF_FRAMES,
             seg = pos[n, max(0, k - trail):k + 1]
             trails[n].set_data(seg[:, 0], seg[:, 1])
             dots[n].set_data([pos[n, k, 0]], [pos[n, k, 1]])
+        if track is not None:
+            scat.set_offsets(track[k])
         scat.set_array(Q[k])
         faces = scat.to_rgba(Q[k])
         unseen = hidden & np.array([found_t.get(m, K + 1) > k for m in range(len(tg))])
