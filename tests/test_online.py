@@ -393,3 +393,14 @@ def test_animation_of_moving_targets(tmp_path):
     res = baseline(scn, "tsp")
     assert animate(res, tmp_path / "m.gif", frames=3).read_bytes()[:4] == GIF
     assert plot_flown(res, tmp_path / "f.png").stat().st_size > 0
+
+
+def test_default_method_with_pinned_starts(small):
+    """Tour starts fit the wrapped family, and the pinned curve begins at the start."""
+    from persistmon.optimize import optimize
+
+    agent = dataclasses.replace(small.agents[0], start=(0.5, 0.5))
+    scn = dataclasses.replace(full_knowledge(small), agents=(agent,))
+    res = optimize(scn, starts=3, iterations=5)
+    assert np.allclose(res.positions[0, 0], [0.5, 0.5], atol=1e-12)
+    assert any(s["label"] == "partitioned" for s in res.starts)

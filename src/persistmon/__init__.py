@@ -19,6 +19,7 @@ from .api import (
     simulate_uncertainty,
 )
 from .errors import DegenerateTrajectoryError, ScenarioError
+from .online import Simulation, simulate
 from .problem import Problem
 from .scenario import Agent, Mission, Obstacle, Scenario, Target, TargetMotion, load_scenario
 from .trajectories import FAMILIES, TrajectoryFamily
@@ -34,6 +35,7 @@ __all__ = [
     "Problem",
     "Scenario",
     "ScenarioError",
+    "Simulation",
     "Target",
     "TargetMotion",
     "TrajectoryFamily",
@@ -44,5 +46,6 @@ __all__ = [
     "load_scenario",
     "parameter_names",
     "positions",
+    "simulate",
     "simulate_uncertainty",
 ]

@@ -35,6 +35,7 @@ from .tours import (
 )
 from .trajectories import EllipseFamily, FourierFamily, LissajousFamily, SplineFamily
 from .trajectories.base import Array, TrajectoryFamily
+from .trajectories.pinned import PinnedStart
 
 if TYPE_CHECKING:
     from .problem import Problem
@@ -81,6 +82,10 @@ def fit_family(family: TrajectoryFamily, waypoints: Array, width: float, height:
     """
     del speed_hint  # the shape, not the timing, is fitted: motion flies at full speed
     verts = np.asarray(waypoints, dtype=float).reshape(-1, 2)
+    if isinstance(family, PinnedStart):
+        # the curve is translated to begin at the agent's start: begin the tour nearest it
+        offset = _fraction_of(verts, family.anchor)
+        family = family.base
     obs = obstacle_array(obstacles)
     if isinstance(family, SplineFamily):
         z = _spline_points(verts, family.K, offset, hit_targets, obs, clearance).ravel()
@@ -129,7 +134,8 @@ def tour_starts(problem: Problem, seed: int = 0,
     radius = np.asarray(problem.radius, dtype=float)
     paths = problem_paths(problem, clearance)
     dist = None if paths is None else paths.distances
-    sizes = [f.K for f in problem.families if isinstance(f, SplineFamily)]
+    sizes = [getattr(f, "base", f).K for f in problem.families
+             if isinstance(getattr(f, "base", f), SplineFamily)]
     candidates = partition_candidates(targets, N, seed=seed, weights=problem.growth,
                                       max_size=min(sizes) if sizes else None, distances=dist)
     partitioned: tuple[tuple[bool, float], Array] | None = None
@@ -181,6 +187,7 @@ def _best_fit(problem: Problem, loops: list[Array], offsets: list[float],
 
 def _hit_changes(family: TrajectoryFamily, loop: Array) -> bool:
     """Whether ``hit_targets`` changes the fit of ``family`` to ``loop``."""
+    family = getattr(family, "base", family)  # a PinnedStart fits its wrapped family
     if isinstance(family, SplineFamily):
         return len(loop) > family.K
     return isinstance(family, FourierFamily | EllipseFamily)
