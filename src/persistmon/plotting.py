@@ -142,7 +142,7 @@ def plot_trajectories(result: Result, path: str | Path, every: int = 10) -> Path
 
     Without usable parameters (baselines) only ``result.positions`` is drawn."""
     from matplotlib.lines import Line2D
-    from matplotlib.patches import Circle, Rectangle
+    from matplotlib.patches import Circle
 
     if every < 1:
         raise ValueError(f"every must be >= 1 (got {every})")
@@ -159,7 +159,7 @@ def plot_trajectories(result: Result, path: str | Path, every: int = 10) -> Path
 
     fig, ax = _new_figure()
     handles: list[Any] = []
-    ax.add_patch(Rectangle((0.0, 0.0), w, h, fill=False, edgecolor="black", lw=1.0, zorder=1))
+    _draw_world(ax, w, h)
     for ob in scn.obstacles:
         ax.add_patch(Circle((ob.x, ob.y), ob.radius, facecolor="0.55", edgecolor="0.3",
                             alpha=0.8, zorder=2))
@@ -210,13 +210,6 @@ def plot_trajectories(result: Result, path: str | Path, every: int = 10) -> Path
     ax.plot(tg[:, 0], tg[:, 1], ls="", marker="o", ms=4.5, color="black", zorder=7)
     handles.insert(0, Line2D([], [], ls="", marker="o", ms=4.5, color="black",
                              label="target (start)" if scn.moving_targets else "target"))
-
-    margin = 0.05 * max(w, h)
-    ax.set_xlim(-margin, w + margin)
-    ax.set_ylim(-margin, h + margin)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x")
-    ax.set_ylabel("y")
     ax.set_title(_title(result), fontsize=10)
     fig.legend(handles=handles, loc="outside lower center", ncol=min(4, len(handles)),
                fontsize="small", frameon=False)
@@ -392,7 +385,8 @@ def _discovery_steps(result: Result) -> tuple[dict[int, int], dict[int, int]]:
     return targets, obstacles
 
 
-def _draw_world(ax, scn, w: float, h: float) -> None:
+def _draw_world(ax, w: float, h: float) -> None:
+    """The mission's rectangle, with a margin around it, equal axes."""
     from matplotlib.patches import Rectangle
 
     ax.add_patch(Rectangle((0.0, 0.0), w, h, fill=False, edgecolor="black", lw=1.0, zorder=1))
@@ -417,7 +411,7 @@ def plot_flown(result: Result, path: str | Path) -> Path:
     dt = float(result.time_step)
     found_t, found_o = _discovery_steps(result)
     fig, ax = _new_figure()
-    _draw_world(ax, scn, w, h)
+    _draw_world(ax, w, h)
     handles: list[Any] = [Line2D([], [], ls="", marker="o", ms=5, color="black",
                                  label="target (known)")]
     for j, ob in enumerate(scn.obstacles):
@@ -499,7 +493,7 @@ def animate(result: Result, path: str | Path, frames: int = GIF_FRAMES,
     qmax = float(np.max(Q)) if Q.size and np.max(Q) > 0 else 1.0
 
     fig, ax = _new_figure((5.0, 5.0))
-    _draw_world(ax, scn, w, h)
+    _draw_world(ax, w, h)
     obstacle_patches = []
     for ob in scn.obstacles:
         patch = Circle((ob.x, ob.y), ob.radius, facecolor="0.55", edgecolor="0.3", alpha=0.85,

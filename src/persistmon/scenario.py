@@ -592,15 +592,10 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Missio
             initial[key] = check.as_number(value, full)
     start = None
     if "start" in table:
-        full = f"{path}.start"
-        value = table["start"]
-        if not isinstance(value, list | tuple) or len(value) != 2:
-            check.fail(full, "must be two numbers [x, y]", value)
-        sx, sy = (check.as_number(v, full) for v in value)
-        if not (0.0 <= sx <= mission.width and 0.0 <= sy <= mission.height):
-            check.fail(full, f"must lie in the mission [0, {mission.width:g}] x "
-                             f"[0, {mission.height:g}]", value)
-        start = (sx, sy)
+        start = _pair(check, table, path, "start")
+        if not (0.0 <= start[0] <= mission.width and 0.0 <= start[1] <= mission.height):
+            check.fail(f"{path}.start", f"must lie in the mission [0, {mission.width:g}] x "
+                                        f"[0, {mission.height:g}]", table["start"])
     heading = None
     if "start_heading" in table:
         if start is None:
