@@ -17,8 +17,8 @@ something new is learned (a discovery, or a growth rate other than believed) and
 agent is (:class:`~persistmon.trajectories.pinned.PinnedStart`), so the flown path is
 continuous in position, and for an agent with a ``max_acceleration`` it continues the flown
 heading (``start_heading``: the acceleration of the first step counts against the limit,
-:class:`~persistmon.costs.AccelerationPenalty`); it covers the rest of the horizon, from the targets' current
-uncertainty as the planner believes it.
+:class:`~persistmon.costs.AccelerationPenalty`); it covers the rest of the horizon, from the
+targets' current uncertainty as the planner believes it.
 
 The realized J of the true world is reported next to two references: the plan made with
 full knowledge from the start, and the first plan flown without re-planning.
@@ -67,10 +67,11 @@ class Belief:
 
 
 def initial_belief(truth: Scenario) -> Belief:
-    M, O = len(truth.targets), len(truth.obstacles)
+    M, n_obstacles = len(truth.targets), len(truth.obstacles)
     return Belief(
         known_targets=np.array([t.known for t in truth.targets], dtype=bool).reshape(M),
-        known_obstacles=np.array([o.known for o in truth.obstacles], dtype=bool).reshape(O),
+        known_obstacles=np.array([o.known for o in truth.obstacles],
+                                 dtype=bool).reshape(n_obstacles),
         rates=np.array([t.belief_growth_rate for t in truth.targets], dtype=float).reshape(M),
         last_seen=np.full(M, -1, dtype=np.int64),
         observed=np.zeros(M),
