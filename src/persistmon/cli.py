@@ -161,6 +161,12 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     written += list(write_run_plots(result, out).values())
     T = scn.mission.horizon
     print(f"scenario    {scn.name}  ({scn.source})")
+    hidden = (sum(not t.known for t in scn.targets) + sum(not o.known for o in scn.obstacles)
+              + sum(t.believed_growth_rate is not None for t in scn.targets))
+    if hidden:
+        print(f"note        planned with full knowledge ({hidden} hidden or mis-believed "
+              "target(s)/obstacle(s) taken as they are); `persistmon simulate` plans on the "
+              "belief")
     print(f"method      {result.method}  ({len(result.starts)} start(s), seed {result.seed}, "
           f"{workers} worker(s))")
     print(f"J           {result.cost:.6f}   (J/T {result.cost / T:.6f}; initial J "
