@@ -6,12 +6,13 @@ slower than they do, one or two hidden obstacles; two spline agents), run
 :func:`persistmon.online.simulate` and print, per world and re-planning setting:
 
 * J of the first plan flown without re-planning (planned on the initial belief),
-* J of the closed loop (re-planning on every discovery, and optionally every P seconds),
+* J of the closed loop (re-planning on every discovery, and every 25 seconds; and with
+  exploration: unexplored cells in the belief at the known targets' mean rate),
 * J of the plan made with full knowledge from the start,
 * the share of the gap (first plan - full knowledge) that re-planning recovers,
 * the re-plans and the mean wall time per re-plan.
 
-    python bench/online.py            # hidden-world + 3 random worlds, ~10-15 min on 2 cores
+    python bench/online.py            # hidden-world + 3 random worlds, ~20-30 min on 2 cores
     python bench/online.py --quick    # one random world, short runs (~2 min)
 
 J values are deterministic (seeded); times depend on the machine's load (printed).
@@ -63,28 +64,31 @@ def random_world(seed: int, *, targets: int = 15, size: float = 12.0, horizon: f
                     name=f"random-world-{seed}", source=None)
 
 
-def run(scn: Scenario, periods: list[float | None], workers: int, quick: bool) -> list[dict]:
+def run(scn: Scenario, settings: list[tuple[float | None, float | str]], workers: int,
+        quick: bool) -> list[dict]:
     kw = dict(workers=workers, iterations=40 if quick else None,
               starts=2 if quick else None, replan_iterations=20 if quick else 60)
     rows = []
-    full = None
-    for every in periods:
+    full = first = None
+    for every, explore in settings:
         t0 = time.perf_counter()
-        sim = simulate(scn, replan_every=every, reference=full is None, **kw)
+        sim = simulate(scn, replan_every=every, explore=explore, reference=full is None, **kw)
         if full is None:
             full = sim.full_knowledge_cost
+        if first is None:  # the first plan on the initial belief, without exploration
+            first = sim.first_plan_cost
         secs = [r["seconds"] for r in sim.replans]
-        gap = sim.first_plan_cost - full
+        gap = first - full
         rows.append({
-            "world": scn.name, "every": every, "first": sim.first_plan_cost,
+            "world": scn.name, "every": every, "explore": sim.explore, "first": first,
             "closed": sim.cost, "full": full,
-            "recovered": (sim.first_plan_cost - sim.cost) / gap if gap > 0 else float("nan"),
+            "recovered": (first - sim.cost) / gap if gap > 0 else float("nan"),
             "replans": len(sim.replans), "learned": len(sim.discoveries),
             "replan_s": float(np.mean(secs)) if secs else float("nan"),
             "total_s": time.perf_counter() - t0, "feasible": sim.feasibility["feasible"],
         })
-        print(f"  {scn.name} every={every}: closed {sim.cost:.1f} first "
-              f"{sim.first_plan_cost:.1f} full {full:.1f}", file=sys.stderr, flush=True)
+        print(f"  {scn.name} every={every} explore={explore}: closed {sim.cost:.1f} first "
+              f"{first:.1f} full {full:.1f}", file=sys.stderr, flush=True)
     return rows
 
 
@@ -98,17 +102,20 @@ def main(argv=None) -> int:
     worlds = [random_world(s) for s in range(1 if args.quick else args.seeds)]
     if not args.quick:
         worlds.insert(0, pm.load_scenario(ROOT / "examples" / "hidden-world.toml"))
-    periods: list[float | None] = [None] if args.quick else [None, 25.0]
+    settings: list[tuple[float | None, float | str]] = (
+        [(None, 0.0), (25.0, "auto")] if args.quick
+        else [(None, 0.0), (25.0, 0.0), (25.0, "auto")])
     rows = []
     for scn in worlds:
-        rows += run(scn, periods, args.workers, args.quick)
+        rows += run(scn, settings, args.workers, args.quick)
     print()
-    print("| world | re-plan | J first plan | J closed loop | J full knowledge | recovered "
-          "| re-plans | learned | s / re-plan | total s | feasible |")
-    print("|---|---|--:|--:|--:|--:|--:|--:|--:|--:|---|")
+    print("| world | re-plan | explore | J first plan | J closed loop | J full knowledge "
+          "| recovered | re-plans | learned | s / re-plan | total s | feasible |")
+    print("|---|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|---|")
     for r in rows:
         when = "on news" if r["every"] is None else f"on news + every {r['every']:g} s"
-        print(f"| {r['world']} | {when} | {r['first']:.1f} | {r['closed']:.1f} | "
+        print(f"| {r['world']} | {when} | {r['explore']:.3g} | {r['first']:.1f} | "
+              f"{r['closed']:.1f} | "
               f"{r['full']:.1f} | {100 * r['recovered']:.0f}% | {r['replans']} | "
               f"{r['learned']} | {r['replan_s']:.2f} | {r['total_s']:.0f} | "
               f"{'yes' if r['feasible'] else 'NO'} |")

@@ -282,6 +282,8 @@ def test_cli_bad_input_is_one_line(tmp_path, capsys):
     assert err.startswith("persistmon: error: ") and str(bad) in err and "\n" not in err
     assert main(["simulate", "--replan-every", "x"]) == 2
     assert "\n" not in capsys.readouterr().err.strip()
+    assert main(["simulate", "--explore", "lots"]) == 2
+    assert "--explore must be a number" in capsys.readouterr().err
     hidden = SMALL.replace("growth_rate = 0.3\nknown = false", "growth_rate = 0.3")
     hidden = hidden.replace("[[targets]]\n", "[[targets]]\nknown = false\n")
     path = tmp_path / "none.toml"
@@ -404,3 +406,35 @@ def test_default_method_with_pinned_starts(small):
     res = optimize(scn, starts=3, iterations=5)
     assert np.allclose(res.positions[0, 0], [0.5, 0.5], atol=1e-12)
     assert any(s["label"] == "partitioned" for s in res.starts)
+
+
+def test_exploration_finds_what_the_plan_would_miss():
+    """A hidden target far from every known one: without exploration no plan goes near it;
+    with unexplored cells in the belief the agent finds it (whether that pays depends on
+    the horizon and the rate: bench/online.py measures it)."""
+    text = SMALL.replace("x = 3.0\ny = 1.0\ngrowth_rate = 0.3\nknown = false",
+                         "x = 5.6\ny = 3.0\ngrowth_rate = 0.3\nknown = false")
+    text = text.replace("[[targets]]\nx = 4.5\ny = 1.5", "[[targets]]\nx = 3.0\ny = 1.5")
+    text = text.replace("[[targets]]\nx = 4.5\ny = 4.5", "[[targets]]\nx = 3.0\ny = 4.5")
+    text = text.replace("horizon = 24.0\ntime_step = 0.05", "horizon = 80.0\ntime_step = 0.1")
+    scn = _parse(text)
+    from persistmon.online import exploration_cells, exploration_rate
+
+    assert exploration_rate(scn) == pytest.approx(np.mean([0.1, 0.05, 0.1, 0.1]))
+    assert exploration_rate(full_knowledge(scn)) == 0.0
+    cells = exploration_cells(scn)
+    assert len(cells) == 36 and cells.min() > 0 and cells.max() < 6
+    kw = dict(iterations=15, starts=2, replan_iterations=10, reference=False, replan_every=10.0)
+    blind = simulate(scn, explore=0.0, **kw)
+    seeing = simulate(scn, explore="auto", **kw)
+    found = [{d["index"] for d in s.discoveries if d["kind"] == "target"}
+             for s in (blind, seeing)]
+    assert 4 not in found[0] and 4 in found[1]
+    assert blind.explore == 0.0 and seeing.explore == pytest.approx(0.0875)
+    # the unexplored cells are the planner's alone: J is of the true world
+    world = Problem(full_knowledge(scn))
+    args, kw2 = world.sensing()
+    from persistmon.uncertainty import cost_from_positions
+
+    assert seeing.cost == pytest.approx(cost_from_positions(seeing.positions, *args, **kw2),
+                                        rel=1e-12)

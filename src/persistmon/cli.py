@@ -254,14 +254,22 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("runs") / f"{scn.name}-simulate"
     if out.exists() and not out.is_dir():
         raise UsageError(f"{out}: --out must be a folder (it is a file)")
-    if not any(t.known for t in scn.targets):
+    if args.explore != "auto":
+        try:
+            args.explore = float(args.explore)
+        except ValueError:
+            raise UsageError(f"--explore must be a number >= 0 or auto (got {args.explore!r})"
+                             ) from None
+        if not args.explore >= 0:
+            raise UsageError(f"--explore must be a number >= 0 or auto (got {args.explore:g})")
+    if not any(t.known for t in scn.targets) and args.explore == 0:
         raise UsageError(f"{scn.source or scn.name}: targets: the planner knows no target "
-                         "(set known = true on at least one)")
+                         "(set known = true on at least one, or --explore)")
     show = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
     sim = simulate(scn, replan_every=args.replan_every, seed=args.seed, workers=args.workers,
                    iterations=args.iterations, starts=args.starts,
                    replan_iterations=args.replan_iterations, reference=not args.no_reference,
-                   callback=show)
+                   explore=args.explore, callback=show)
     result = sim.to_result()
     written = [result.write_json(out / "result.json"),
                plot_flown(result, out / "trajectories.png"),
@@ -413,6 +421,12 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--replan-every", type=float, metavar="SECONDS",
                     help="also re-plan every SECONDS of mission time (default: only when "
                          "something is learned)")
+    sm.add_argument("--explore", default="0", metavar="RATE",
+                    help="growth rate the planner gives every cell of the mission no agent "
+                         "has sensed yet, so the plans go where hidden targets may be, at "
+                         "the price of time away from the known targets (default 0: no "
+                         "exploration; auto: the known targets' mean believed rate when the "
+                         "scenario hides targets); use with --replan-every")
     sm.add_argument("--out", metavar="DIR", help="output folder (default runs/<name>-simulate)")
     sm.add_argument("--iterations", type=_positive_int(0), metavar="N",
                     help="iterations per local search of the first and full-knowledge plans")

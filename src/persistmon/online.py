@@ -38,7 +38,7 @@ import numpy as np
 from .costs import Coverage, feasibility
 from .problem import Problem
 from .results import Result
-from .scenario import Scenario
+from .scenario import Scenario, Target
 from .trajectories.pinned import shifted
 
 #: a growth rate counts as learned (a surprise worth a re-plan) when it differs from the
@@ -56,6 +56,11 @@ class Belief:
     rates: np.ndarray  # (M,) believed growth rates
     last_seen: np.ndarray  # (M,) step of the last detection, -1: never
     observed: np.ndarray  # (M,) Q at the last detection
+    #: exploration: centres of the cells ``(C, 2)`` and whether an agent has sensed each
+    cells: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    explored: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    #: growth rate the planner gives an unexplored cell (0: no exploration)
+    explore_rate: float = 0.0
 
     def uncertainty(self, truth: Scenario, step: int) -> np.ndarray:
         """The believed Q of every target at ``step``."""
@@ -66,8 +71,34 @@ class Belief:
         return np.maximum(q, 0.0)
 
 
-def initial_belief(truth: Scenario) -> Belief:
+def exploration_cells(truth: Scenario) -> np.ndarray:
+    """Centres ``(C, 2)`` of a grid of cells over the mission, spaced by the smallest
+    sensing radius: an agent that flies over a centre senses all of its cell."""
+    m = truth.mission
+    r = min(a.sensing_radius for a in truth.agents)
+    nx, ny = max(1, int(np.ceil(m.width / r))), max(1, int(np.ceil(m.height / r)))
+    xs = (np.arange(nx) + 0.5) * m.width / nx
+    ys = (np.arange(ny) + 0.5) * m.height / ny
+    return np.array([(x, y) for y in ys for x in xs], dtype=float).reshape(-1, 2)
+
+
+def exploration_rate(truth: Scenario, explore: float | str = "auto") -> float:
+    """The growth rate of unexplored cells :func:`simulate` uses for ``explore``."""
+    if explore == "auto":
+        if all(t.known for t in truth.targets):
+            return 0.0
+        known = [t.belief_growth_rate for t in truth.targets if t.known]
+        return float(np.mean(known)) if known else float(np.mean(truth.growth_rates))
+    if isinstance(explore, str) or not float(explore) >= 0:
+        raise ValueError(f"explore must be >= 0 or 'auto' (got {explore!r})")
+    return float(explore)
+
+
+def initial_belief(truth: Scenario, explore: float = 0.0) -> Belief:
+    """What the planner knows at the start; ``explore > 0`` adds an unexplored cell of that
+    growth rate wherever no agent has sensed yet (:func:`exploration_cells`)."""
     M, n_obstacles = len(truth.targets), len(truth.obstacles)
+    cells = exploration_cells(truth) if explore > 0 else np.zeros((0, 2))
     return Belief(
         known_targets=np.array([t.known for t in truth.targets], dtype=bool).reshape(M),
         known_obstacles=np.array([o.known for o in truth.obstacles],
@@ -75,6 +106,7 @@ def initial_belief(truth: Scenario) -> Belief:
         rates=np.array([t.belief_growth_rate for t in truth.targets], dtype=float).reshape(M),
         last_seen=np.full(M, -1, dtype=np.int64),
         observed=np.zeros(M),
+        cells=cells, explored=np.zeros(len(cells), dtype=bool), explore_rate=float(explore),
     )
 
 
@@ -91,21 +123,29 @@ def belief_scenario(truth: Scenario, belief: Belief, step: int,
                     warm: list[dict[str, float]] | None = None,
                     headings: np.ndarray | None = None) -> tuple[Scenario, np.ndarray]:
     """The planning problem at ``step``: the known targets with their believed rates and
-    uncertainty, the known obstacles, the rest of the horizon, agents beginning at
+    uncertainty, the unexplored cells (exploration), the known obstacles, the rest of the
+    horizon, agents beginning at
     ``starts`` ``(N, 2)`` (None: free, as at the mission's start) with ``warm`` starting
     parameters (public names); agents with a ``max_acceleration`` continue their flown
-    heading ``headings`` (degrees). Returns it and the indices of its targets in ``truth``."""
+    heading ``headings`` (degrees). Returns it and the indices of its targets in ``truth``
+    (-1 for an unexplored cell)."""
     m = truth.mission
     index = np.flatnonzero(belief.known_targets)
-    if index.size == 0:
+    if index.size == 0 and not (belief.explore_rate > 0 and not belief.explored.all()):
         raise ValueError(f"{truth.source or truth.name}: targets: the planner knows no target "
-                         "(set known = true on at least one)")
+                         "(set known = true on at least one, or explore)")
     q = belief.uncertainty(truth, step)
     now = step * m.time_step
     targets = tuple(dataclasses.replace(truth.targets[i].advanced(now, m.width, m.height),
                                         growth_rate=float(belief.rates[i]),
                                         initial=float(q[i]), known=True,
                                         believed_growth_rate=None) for i in index)
+    # unexplored cells: what might be there grows at the exploration rate since t = 0
+    a = belief.explore_rate
+    cells = belief.cells[~belief.explored] if a > 0 else np.zeros((0, 2))
+    targets += tuple(Target(x=float(x), y=float(y), growth_rate=a, initial=a * now)
+                     for x, y in cells)
+    index = np.concatenate([index, np.full(len(cells), -1)])
     obstacles = tuple(dataclasses.replace(o, known=True)
                       for o, k in zip(truth.obstacles, belief.known_obstacles, strict=True) if k)
     remaining = m.steps - step
@@ -169,6 +209,7 @@ class Simulation:
     seed: int = 0
     replan_every: float | None = None
     feasibility: dict[str, Any] = field(default_factory=dict)
+    explore: float = 0.0
 
     @property
     def full_knowledge_cost(self) -> float | None:
@@ -200,7 +241,7 @@ class Simulation:
                 "first_plan": self.first_plan_cost,
                 "full_knowledge": self.full_knowledge_cost,
                 "recovered": self.recovered},
-                "replan_every": self.replan_every,
+                "replan_every": self.replan_every, "explore": self.explore,
                 "initial_parameters_are": "the first plan's"},
         )
 
@@ -220,6 +261,7 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
              min_interval: float | None = None, seed: int = 0, workers: int = 1,
              iterations: int | None = None, starts: int | None = None,
              replan_iterations: int = 60, reference: bool = True,
+             explore: float | str = 0.0,
              callback: Callable[[str], None] | None = None) -> Simulation:
     """Fly ``scenario``'s mission in closed loop (see the module docstring).
 
@@ -232,6 +274,13 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
             (:func:`persistmon.optimize`'s default method).
         replan_iterations: L-BFGS-B iterations of a re-plan, from the warm start.
         reference: also plan with full knowledge (the reference; one more optimization).
+        explore: growth rate the planner gives each cell of the mission no agent has sensed
+            yet (a prior that something may be hidden there; 0: none). Unexplored cells are
+            targets of the belief only, dropped at the next re-plan once sensed; they draw
+            the agents to where hidden targets and obstacles can be found, at the price of
+            time away from the known targets: it pays on long horizons (bench/online.py),
+            not always. ``"auto"``: the mean believed growth rate of the known targets when
+            the scenario hides targets (it says the world has unknowns, not where), else 0.
         callback: called with a one-line message at every re-plan.
     """
     from .optimize import optimize
@@ -252,7 +301,8 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
                else np.broadcast_to(world.targets, (K + 1, *world.targets.shape)))
     obstacles = truth.obstacle_array
 
-    belief = initial_belief(truth)
+    explore = exploration_rate(truth, explore)
+    belief = initial_belief(truth, explore)
     plan_scn, _ = belief_scenario(truth, belief, 0)
     first = optimize(plan_scn, seed=seed, workers=workers, iterations=iterations, starts=starts)
     plan_problem = Problem(plan_scn)
@@ -321,7 +371,8 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
         first_plan_cost=float(first_cost), full_knowledge=full, replans=replans,
         discoveries=discoveries, final_parameters=plan_problem.to_public(plan_z),
         parameter_names=plan_problem.public_names, seconds=time.perf_counter() - t0,
-        seed=seed, replan_every=replan_every, feasibility=feasibility(world, flown))
+        seed=seed, replan_every=replan_every, feasibility=feasibility(world, flown),
+        explore=explore)
 
 
 def _first_news(truth, belief, seg, k, targets, obstacles, radius, sight) -> int | None:
@@ -387,6 +438,8 @@ def _update_belief(truth, belief, world, flown, k, stop, targets, obstacles, rad
             belief.rates[i] = true_rate
             belief.last_seen[i] = after
             belief.observed[i] = Q[after, i]
+    if len(belief.cells):
+        belief.explored |= detections(seg, belief.cells, radius).any(axis=0)
     hidden = np.flatnonzero(~belief.known_obstacles)
     if hidden.size:
         edge = edge_detections(seg, obstacles[hidden], radius)
