@@ -324,11 +324,9 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
         if every is not None:
             stop = min(stop, last_replan + every)
         learned_at = _first_news(truth, belief, seg, k, targets, obstacles, radius, sight_all)
-        reason = "period"
         if learned_at is not None and learned_at < stop:
-            stop, reason = max(learned_at, min(K, last_replan + gap)), "learned"
-            if stop >= K:
-                stop = K
+            # act on it, but not sooner than min_interval after the last re-plan
+            stop = min(K, max(learned_at, last_replan + gap))
         flown[:, k:stop + 1] = plan_pos[:, k - plan_step:stop - plan_step + 1]
         news = _update_belief(truth, belief, world, flown[:, :stop + 1], k, stop, targets,
                               obstacles, radius, sight_all)
@@ -337,8 +335,6 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
         k = stop
         if k >= K:
             break
-        if reason == "learned" and not news:  # nothing after all (cannot happen): go on
-            reason = "period"
         # re-plan from here, warm-started from the current plan
         tr = time.perf_counter()
         warm = _warm_parameters(plan_problem, plan_z, k - plan_step)
