@@ -46,72 +46,100 @@ for _p in range(N_NODES):
 MAX_PANELS = 400_000
 
 
+@njit(cache=True, inline="always")
+def _horner2(c, j, v):
+    """``F_j(v)``, ``F_j'(v)`` and ``F_j''(v)`` of ``F_j(v) = sum_q c[j, q] v^q``."""
+    deg = c.shape[1]
+    val = c[j, deg - 1]
+    d1 = 0.0
+    d2 = 0.0
+    for q in range(deg - 2, -1, -1):
+        d2 = d2 * v + 2.0 * d1
+        d1 = d1 * v + val
+        val = val * v + c[j, q]
+    return val, d1, d2
+
+
 @njit(cache=True)
 def _invert(cum, coef, rem, h):
     """For each arc length ``rem[k]`` find the panel ``j`` and ``v`` in [-1, 1] with
-    ``cum[j] + F_j(v) = rem[k]``, ``F_j(v) = sum_q coef[j, q] v^q`` increasing (safeguarded
-    Newton from the previous step's root; bisection where Newton leaves the bracket).
-    Also returns ``dL/drho = (2/h) F_j'(v)`` there."""
+    ``cum[j] + F_j(v) = rem[k]``, ``F_j(v) = sum_q coef[j, q] v^q`` increasing.
+
+    Safeguarded Halley iteration (bisection where it leaves the bracket), started from the
+    second-order inverse Taylor step off the previous root (or off the panel's start): the
+    error of that guess is third order in the step, so two Halley steps reach round-off.
+    Stops once the step is below 1e-8 (and small against the curvature of ``F``): the next
+    error is then ~1e-24. Also returns ``dL/drho = (2/h) F_j'(v)`` at the root (the
+    derivative at the last iterate moved along ``F''`` by the last step, exact to round-off).
+    """
     n_panels = coef.shape[0]
-    deg = coef.shape[1]
     n = rem.shape[0]
     panel = np.empty(n, dtype=np.int64)
     local = np.empty(n)
     rate = np.empty(n)
-    j = 0
-    v = -1.0
+    j = -1
+    v0 = -1.0  # the last root, its arc length and F', F'' there
+    r0 = 0.0
+    f1 = 0.0
+    f2 = 0.0
     for k in range(n):
         r = rem[k]
-        if r < cum[j]:  # a new lap: search again from the start
-            j = 0
-            v = -1.0
         jn = j
+        if jn < 0 or r < cum[jn]:  # the first step, or a new lap: search from the start
+            jn = 0
         while jn < n_panels - 1 and cum[jn + 1] <= r:
             jn += 1
-        if jn != j:
+        target = r - cum[jn]
+        if jn != j:  # a new panel: predict off its start
             j = jn
-            v = -1.0
-        elif k > 0 and v != -1.0:
-            # predictor: the previous root moved by the arc-length step over dL/dv
-            dv = (r - rem[k - 1]) * 2.0 / (h * rate[k - 1]) if rate[k - 1] > 0.0 else 0.0
-            v = min(1.0, max(-1.0, v + dv))
-        target = r - cum[j]
-        length = cum[j + 1] - cum[j]
-        if v == -1.0 and length > 0.0:
-            v = min(1.0, max(-1.0, 2.0 * target / length - 1.0))
+            val, f1, f2 = _horner2(coef, j, -1.0)
+            v0 = -1.0
+            r0 = cum[j] + val
+        # predictor: v(r) = v0 + dv - (F''/2F') dv^2 + O(dv^3), dv = (r - r0) / F'
+        if f1 > 0.0:
+            dv = (r - r0) / f1
+            v = v0 + dv - 0.5 * (f2 / f1) * dv * dv
+        else:
+            length = cum[j + 1] - cum[j]
+            v = 2.0 * target / length - 1.0 if length > 0.0 else 0.0
+        v = min(1.0, max(-1.0, v))
         lo = -1.0
         hi = 1.0
-        done = False
+        exact = False
         for _ in range(100):
-            val = coef[j, deg - 1]
-            der = 0.0
-            for q in range(deg - 2, -1, -1):
-                der = der * v + val
-                val = val * v + coef[j, q]
+            val, d1, d2 = _horner2(coef, j, v)
             val -= target
             if val > 0.0:
                 hi = v
-            else:
+            elif val < 0.0:
                 lo = v
-            nv = v - val / der if der > 0.0 else 0.5 * (lo + hi)
+            else:
+                f1 = d1
+                f2 = d2
+                exact = True
+                break
+            den = 2.0 * d1 * d1 - val * d2
+            halley = d1 > 0.0 and den > 0.0
+            nv = v - 2.0 * val * d1 / den if halley else 0.5 * (lo + hi)
             if not (lo <= nv <= hi):  # also catches nan
                 nv = 0.5 * (lo + hi)
-            step = abs(nv - v)
+                halley = False
+            step = nv - v
             v = nv
-            if step <= 1e-9:
-                if step <= 1e-15 or done:
-                    break
-                done = True  # one more Newton step: quadratic convergence to round-off
+            if halley and abs(step) <= 1e-8 and abs(step * d2) <= 1e-8 * d1:
+                f1 = d1 + d2 * step
+                f2 = d2
+                exact = True
+                break
             if hi - lo <= 4e-16:
                 break
-        der = 0.0
-        val = coef[j, deg - 1]
-        for q in range(deg - 2, -1, -1):
-            der = der * v + val
-            val = val * v + coef[j, q]
+        if not exact:
+            val, f1, f2 = _horner2(coef, j, v)
         panel[k] = j
         local[k] = v
-        rate[k] = 2.0 * der / h
+        rate[k] = 2.0 * f1 / h
+        v0 = v
+        r0 = r
     return panel, local, rate
 
 
