@@ -21,7 +21,6 @@ for jumps in ``dL/drho`` at panel ends of the size of the quadrature error (~1e-
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 from numba import njit
@@ -144,31 +143,63 @@ def _invert(cum, coef, rem, h):
 
 
 @njit(cache=True)
-def _panel_weights(n_panels, panel, local, beta, lap, h, weights, lam_coef):
-    """W[j, i] with ``sum_k beta_k dL(rho_k)/dz = sum_{j,i} W[j, i] d||c'(node_ji)||/dz``:
-    whole panels (and periods) flown before step k, and the partial panel it is in."""
-    n_nodes = weights.shape[0]
+def _pullback_steps(G, velocity, rate, panel, local, lap, h, weights, lam_coef, node_velocity,
+                    node_speed):
+    """The steps' part of the pullback of ``G`` (``(K+1, 2)``) in one pass.
+
+    Returns the active steps (``G_k != 0``), their ``G_k``, and the cotangent of ``c'`` at the
+    panel nodes, ``W[j, i] T_hat(node_ji)``, where ``W[j, i]`` is the weight with
+    ``sum_k beta_k dL(rho_k)/dz = sum_{j,i} W[j, i] d||c'(node_ji)||/dz``,
+    ``beta_k = G_k . c'(rho_k) / L'(rho_k)``: whole panels (and periods) flown before step k,
+    and the partial panel it is in, ``h sum_k beta_k Lambda_i(v_k)``, gathered as moments
+    ``sum_k beta_k v_k^q`` per panel. Only the panels up to the last one with a nonzero
+    weight are returned."""
+    n = G.shape[0]
+    n_panels, n_nodes = node_speed.shape
     deg = lam_coef.shape[0]
+    act = np.empty(n, dtype=np.int64)
+    Ga = np.empty((n, 2))
+    mom = np.zeros((n_panels, deg))
     per_panel = np.zeros(n_panels)
     laps = 0.0
-    W = np.zeros((n_panels, n_nodes))
-    for a in range(panel.shape[0]):
-        j = panel[a]
-        b = beta[a]
+    count = 0
+    last = -1
+    for k in range(n):
+        gx = G[k, 0]
+        gy = G[k, 1]
+        if gx == 0.0 and gy == 0.0:
+            continue
+        act[count] = k
+        Ga[count, 0] = gx
+        Ga[count, 1] = gy
+        count += 1
+        b = (gx * velocity[k, 0] + gy * velocity[k, 1]) / rate[k]
+        j = panel[k]
         per_panel[j] += b
-        laps += b * lap[a]
-        v = local[a]
-        for i in range(n_nodes):  # Lambda_i(v) = int_0^u ell_i
-            acc = lam_coef[deg - 1, i]
-            for q in range(deg - 2, -1, -1):
-                acc = acc * v + lam_coef[q, i]
-            W[j, i] += h * b * acc
+        laps += b * lap[k]
+        v = local[k]
+        p = b
+        for q in range(deg):
+            mom[j, q] += p
+            p *= v
+        if j > last:
+            last = j
+    if laps != 0.0:
+        last = n_panels - 1
+    cot = np.zeros((last + 1, n_nodes, 2))
     after = laps
     for j in range(n_panels - 1, -1, -1):
-        for i in range(n_nodes):
-            W[j, i] += h * weights[i] * after
+        if j <= last:
+            for i in range(n_nodes):
+                w = h * weights[i] * after
+                for q in range(deg):
+                    w += h * lam_coef[q, i] * mom[j, q]
+                sp = node_speed[j, i]
+                if w != 0.0 and sp > 0.0:
+                    cot[j, i, 0] = w * node_velocity[j, i, 0] / sp
+                    cot[j, i, 1] = w * node_velocity[j, i, 1] / sp
         after += per_panel[j]
-    return W
+    return act[:count], Ga[:count], cot
 
 
 @dataclass
@@ -179,6 +210,7 @@ class Motion:
     z: Array
     rho: Array  # (K+1,) curve parameter at t_k
     position: Array  # (K+1, 2)
+    velocity: Array  # (K+1, 2) c'(rho_k), the curve's tangent (not d/dt)
     arc_rate: Array  # (K+1,) dL/drho at rho_k as computed (= ||c'|| to ~1e-12)
     panel: Array  # (K+1,) panel index within the panel table
     local: Array  # (K+1,) v in [-1, 1] inside the panel
@@ -188,36 +220,21 @@ class Motion:
     node_velocity: Array  # (P, 8, 2) c' at the nodes
     node_speed: Array  # (P, 8) ||c'|| at the nodes
 
-    @cached_property
-    def velocity(self) -> Array:
-        """``c'(rho_k)``, shape ``(K+1, 2)`` (the curve's tangent, not d/dt)."""
-        return self.family.curve(self.z, self.rho, 1)
-
     def sensitivity_pullback(self, G: Array) -> Array:
         """``sum_k G_k . ds_k/dz`` for ``G`` of shape ``(K+1, 2)``: the gradient of a cost
-        whose derivative in the positions is ``G``."""
+        whose derivative in the positions is ``G``.
+
+        ``ds_k/dz = dc/dz(rho_k) - c'(rho_k) / L'(rho_k) dL(rho_k)/dz``, and ``dL/dz`` is a
+        weighted sum of ``d||c'||/dz = T_hat . dc'/dz`` at the panel nodes."""
         fam, z = self.family, self.z
-        act = np.flatnonzero(np.any(G != 0.0, axis=1))
-        grad = np.zeros(fam.size)
+        act, Ga, cot = _pullback_steps(
+            np.ascontiguousarray(G, dtype=float), self.velocity, self.arc_rate, self.panel,
+            self.local, self.lap, self.h, WEIGHTS, _LAM, self.node_velocity, self.node_speed)
         if act.size == 0:
-            return grad
-        Ga = G[act]
-        grad += fam.vjp(z, self.rho[act], Ga, 0)
-        # - beta_k dL(rho_k)/dz, beta_k = G_k . c'(rho_k) / L'(rho_k)
-        vel = self.family.curve(z, self.rho[act], 1)
-        beta = np.einsum("ka,ka->k", Ga, vel) / self.arc_rate[act]
-        W = _panel_weights(self.node_speed.shape[0], self.panel[act], self.local[act], beta,
-                           self.lap[act], self.h, WEIGHTS, _LAM)
-        used = np.flatnonzero(np.any(W != 0.0, axis=1))
-        if used.size:
-            last = used[-1] + 1
-            nodes = self.node_rho[:last].ravel()
-            tang = (self.node_velocity[:last] / np.where(self.node_speed[:last] > 0,
-                                                         self.node_speed[:last], np.inf)[..., None])
-            tang = tang.reshape(-1, 2)
-            w_flat = W[:last].ravel()
-            # d||c'||/dz = T_hat . dc'/dz at the nodes, weighted by W
-            grad -= fam.vjp(z, nodes, tang * w_flat[:, None], 1)
+            return np.zeros(fam.size)
+        grad = fam.vjp(z, self.rho[act], Ga, 0)
+        if cot.shape[0]:
+            grad -= fam.vjp(z, self.node_rho[: cot.shape[0]].ravel(), cot.reshape(-1, 2), 1)
         return grad
 
 
@@ -273,9 +290,9 @@ def fly(family: TrajectoryFamily, z: Array, speed: float, time_step: float, step
     coef = h * node_speed @ _LAM.T  # (panels, 9): int over [a_j, rho] in powers of v
     j, v, arc_rate = _invert(cum, coef, rem, h)
     rho = offset + (j + (v + 1.0) / 2.0) * h
+    position, velocity = family.curve_and_tangent(z, rho)
     return Motion(
-        family=family, z=z, rho=rho,
-        position=family.curve(z, rho, 0),
+        family=family, z=z, rho=rho, position=position, velocity=velocity,
         arc_rate=arc_rate, panel=j, local=v, lap=lap, h=h,
         node_rho=node_rho, node_velocity=node_vel, node_speed=node_speed,
     )

@@ -73,6 +73,12 @@ class TrajectoryFamily(ABC):
     def curve(self, z: Array, rho: Array, d: int = 0) -> Array:
         """The ``d``-th derivative in ``rho`` (``d`` in 0, 1, 2), shape ``(len(rho), 2)``."""
 
+    def curve_and_tangent(self, z: Array, rho: Array) -> tuple[Array, Array]:
+        """``(c(rho), c'(rho))``, each of shape ``(len(rho), 2)``: what motion needs at every
+        step. The default calls :meth:`curve` twice; families override it where one pass
+        computing both is cheaper."""
+        return self.curve(z, rho, 0), self.curve(z, rho, 1)
+
     @abstractmethod
     def jacobian(self, z: Array, rho: Array, d: int = 0) -> Array:
         """``d/dz`` of the ``d``-th ``rho``-derivative (``d`` in 0, 1), shape

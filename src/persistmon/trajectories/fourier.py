@@ -55,6 +55,37 @@ def _eval(x0, y0, xs, xc, ys, yc, fx, rho, d):
 
 
 @njit(cache=True)
+def _eval_pair(x0, y0, xs, xc, ys, yc, fx, rho):
+    """Position and first rho-derivative at every rho in one pass (shared harmonics)."""
+    G = xs.shape[0]
+    pos = np.empty((rho.shape[0], 2))
+    vel = np.empty((rho.shape[0], 2))
+    for k in range(rho.shape[0]):
+        ax = 2.0 * np.pi * fx * rho[k]
+        ay = 2.0 * np.pi * rho[k]
+        s1x, c1x, s1y, c1y = np.sin(ax), np.cos(ax), np.sin(ay), np.cos(ay)
+        sx, cx, sy, cy = s1x, c1x, s1y, c1y
+        px = x0
+        py = y0
+        vx = 0.0
+        vy = 0.0
+        for g in range(G):
+            wx = 2.0 * np.pi * (g + 1) * fx
+            wy = 2.0 * np.pi * (g + 1)
+            px += xs[g] * sx + xc[g] * cx
+            py += ys[g] * sy + yc[g] * cy
+            vx += wx * (xs[g] * cx - xc[g] * sx)
+            vy += wy * (ys[g] * cy - yc[g] * sy)
+            sx, cx = sx * c1x + cx * s1x, cx * c1x - sx * s1x
+            sy, cy = sy * c1y + cy * s1y, cy * c1y - sy * s1y
+        pos[k, 0] = px
+        pos[k, 1] = py
+        vel[k, 0] = vx
+        vel[k, 1] = vy
+    return pos, vel
+
+
+@njit(cache=True)
 def _vjp(xs, xc, ys, yc, fx, rho, cot, d):
     """sum_k cot_k . d c^(d)(rho_k)/dz in the internal layout."""
     G = xs.shape[0]
@@ -153,6 +184,15 @@ class FourierFamily(TrajectoryFamily):
                     np.ascontiguousarray(ys), np.ascontiguousarray(yc), float(fx),
                     np.ascontiguousarray(rho.ravel()), d)
         return out.reshape(rho.shape + (2,))
+
+    def curve_and_tangent(self, z: Array, rho: Array) -> tuple[Array, Array]:
+        x0, y0, xs, xc, ys, yc, fx = self._split(z)
+        rho = np.asarray(rho, dtype=float)
+        pos, vel = _eval_pair(float(x0), float(y0), np.ascontiguousarray(xs),
+                              np.ascontiguousarray(xc), np.ascontiguousarray(ys),
+                              np.ascontiguousarray(yc), float(fx),
+                              np.ascontiguousarray(rho.ravel()))
+        return pos.reshape(rho.shape + (2,)), vel.reshape(rho.shape + (2,))
 
     def jacobian(self, z: Array, rho: Array, d: int = 0) -> Array:
         G = self.order
