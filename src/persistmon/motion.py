@@ -219,6 +219,8 @@ class Motion:
     node_rho: Array  # (P, 8) nodes
     node_velocity: Array  # (P, 8, 2) c' at the nodes
     node_speed: Array  # (P, 8) ||c'|| at the nodes
+    aux: Array | None = None  # the family's data at the steps for its vjp (or None)
+    node_aux: Array | None = None  # the same at the nodes, leading axes (P, 8)
 
     def sensitivity_pullback(self, G: Array) -> Array:
         """``sum_k G_k . ds_k/dz`` for ``G`` of shape ``(K+1, 2)``: the gradient of a cost
@@ -232,17 +234,21 @@ class Motion:
             self.local, self.lap, self.h, WEIGHTS, _LAM, self.node_velocity, self.node_speed)
         if act.size == 0:
             return np.zeros(fam.size)
-        grad = fam.vjp(z, self.rho[act], Ga, 0)
-        if cot.shape[0]:
-            grad -= fam.vjp(z, self.node_rho[: cot.shape[0]].ravel(), cot.reshape(-1, 2), 1)
+        aux = None if self.aux is None else self.aux[act]
+        grad = fam.vjp(z, self.rho[act], Ga, 0, aux=aux)
+        last = cot.shape[0]
+        if last:
+            aux = None if self.node_aux is None else self.node_aux[:last].reshape(
+                last * N_NODES, *self.node_aux.shape[2:])
+            grad -= fam.vjp(z, self.node_rho[:last].ravel(), cot.reshape(-1, 2), 1, aux=aux)
         return grad
 
 
 def _panel_table(family: TrajectoryFamily, z: Array, first: int, count: int, h: float):
     rho = (np.arange(first, first + count)[:, None] + NODES[None, :]) * h
-    vel = family.curve(z, rho.ravel(), 1).reshape(count, N_NODES, 2)
+    vel, aux = family.tangent_on_panels(z, first, count, h, NODES)
     speed = np.hypot(vel[..., 0], vel[..., 1])
-    return rho, vel, speed
+    return rho, vel, speed, aux
 
 
 def fly(family: TrajectoryFamily, z: Array, speed: float, time_step: float, steps: int) -> Motion:
@@ -253,7 +259,7 @@ def fly(family: TrajectoryFamily, z: Array, speed: float, time_step: float, step
     s_end = s[-1]
     if family.period is not None:
         n_panels = int(round(family.period / h))
-        node_rho, node_vel, node_speed = _panel_table(family, z, 0, n_panels, h)
+        node_rho, node_vel, node_speed, node_aux = _panel_table(family, z, 0, n_panels, h)
         lengths = h * node_speed @ WEIGHTS
         cum = np.concatenate([[0.0], np.cumsum(lengths)])
         period_length = cum[-1]
@@ -264,7 +270,8 @@ def fly(family: TrajectoryFamily, z: Array, speed: float, time_step: float, step
         rem = s - lap * period_length
         offset = lap * family.period
     else:
-        node_rho, node_vel, node_speed = _panel_table(family, z, 0, family.panels_per_unit, h)
+        node_rho, node_vel, node_speed, node_aux = _panel_table(family, z, 0,
+                                                                family.panels_per_unit, h)
         lengths = h * node_speed @ WEIGHTS
         # extend panel by panel-block until the flown arc length is covered
         while lengths.sum() < s_end:
@@ -276,10 +283,11 @@ def fly(family: TrajectoryFamily, z: Array, speed: float, time_step: float, step
                 raise DegenerateTrajectoryError(
                     f"the {family.kind} curve is too short to fly {s_end:g} length units "
                     f"(about {lengths.sum():.3g} per unit of rho)")
-            r2, v2, sp2 = _panel_table(family, z, len(lengths), int(more), h)
+            r2, v2, sp2, a2 = _panel_table(family, z, len(lengths), int(more), h)
             node_rho = np.concatenate([node_rho, r2])
             node_vel = np.concatenate([node_vel, v2])
             node_speed = np.concatenate([node_speed, sp2])
+            node_aux = None if node_aux is None or a2 is None else np.concatenate([node_aux, a2])
             lengths = h * node_speed @ WEIGHTS
         cum = np.concatenate([[0.0], np.cumsum(lengths)])
         lap = np.zeros_like(s)
@@ -290,9 +298,10 @@ def fly(family: TrajectoryFamily, z: Array, speed: float, time_step: float, step
     coef = h * node_speed @ _LAM.T  # (panels, 9): int over [a_j, rho] in powers of v
     j, v, arc_rate = _invert(cum, coef, rem, h)
     rho = offset + (j + (v + 1.0) / 2.0) * h
-    position, velocity = family.curve_and_tangent(z, rho)
+    position, velocity, aux = family.curve_and_tangent(z, rho)
     return Motion(
-        family=family, z=z, rho=rho, position=position, velocity=velocity,
+        family=family, z=z, rho=rho, position=position, velocity=velocity, aux=aux,
+        node_aux=node_aux,
         arc_rate=arc_rate, panel=j, local=v, lap=lap, h=h,
         node_rho=node_rho, node_velocity=node_vel, node_speed=node_speed,
     )

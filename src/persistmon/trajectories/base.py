@@ -73,22 +73,34 @@ class TrajectoryFamily(ABC):
     def curve(self, z: Array, rho: Array, d: int = 0) -> Array:
         """The ``d``-th derivative in ``rho`` (``d`` in 0, 1, 2), shape ``(len(rho), 2)``."""
 
-    def curve_and_tangent(self, z: Array, rho: Array) -> tuple[Array, Array]:
-        """``(c(rho), c'(rho))``, each of shape ``(len(rho), 2)``: what motion needs at every
-        step. The default calls :meth:`curve` twice; families override it where one pass
-        computing both is cheaper."""
-        return self.curve(z, rho, 0), self.curve(z, rho, 1)
+    def curve_and_tangent(self, z: Array, rho: Array) -> tuple[Array, Array, Array | None]:
+        """``(c(rho), c'(rho), aux)``, ``c`` and ``c'`` of shape ``(len(rho), 2)``: what motion
+        needs at every step. ``aux`` is ``None`` or an array whose first axis indexes the
+        points, which :meth:`vjp` at (a subset of) the same points may reuse. The default
+        calls :meth:`curve` twice; families override it where one pass is cheaper."""
+        return self.curve(z, rho, 0), self.curve(z, rho, 1), None
+
+    def tangent_on_panels(self, z: Array, first: int, count: int, h: float,
+                          nodes: Array) -> tuple[Array, Array | None]:
+        """``(c'(rho), aux)`` at ``rho = (j + nodes[i]) h`` for panels ``j = first ..
+        first + count - 1``: ``c'`` of shape ``(count, len(nodes), 2)``, ``aux`` as in
+        :meth:`curve_and_tangent` with leading axes ``(count, len(nodes))``."""
+        rho = (np.arange(first, first + count)[:, None] + np.asarray(nodes)[None, :]) * h
+        return self.curve(z, rho.ravel(), 1).reshape(count, len(nodes), 2), None
 
     @abstractmethod
     def jacobian(self, z: Array, rho: Array, d: int = 0) -> Array:
         """``d/dz`` of the ``d``-th ``rho``-derivative (``d`` in 0, 1), shape
         ``(len(rho), 2, P)``."""
 
-    def vjp(self, z: Array, rho: Array, cotangent: Array, d: int = 0) -> Array:
+    def vjp(self, z: Array, rho: Array, cotangent: Array, d: int = 0,
+            aux: Array | None = None) -> Array:
         """``sum_k cotangent[k] . d c^(d)(rho_k) / dz``, shape ``(P,)``.
 
         The default contracts :meth:`jacobian` in chunks; families override it where a
-        direct formula is cheaper (it is the inner product of the gradient).
+        direct formula is cheaper (it is the inner product of the gradient). ``aux``, if
+        given, is what :meth:`curve_and_tangent` or :meth:`tangent_on_panels` returned for
+        these points (flattened to one row per point).
         """
         rho = np.asarray(rho, dtype=float).ravel()
         cot = np.asarray(cotangent, dtype=float).reshape(-1, 2)

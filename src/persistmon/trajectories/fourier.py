@@ -56,14 +56,20 @@ def _eval(x0, y0, xs, xc, ys, yc, fx, rho, d):
 
 @njit(cache=True)
 def _eval_pair(x0, y0, xs, xc, ys, yc, fx, rho):
-    """Position and first rho-derivative at every rho in one pass (shared harmonics)."""
+    """Position and first rho-derivative at every rho in one pass (shared harmonics), and the
+    fundamental's ``sin, cos`` of both axes, ``trig[k] = (s1x, c1x, s1y, c1y)``."""
     G = xs.shape[0]
     pos = np.empty((rho.shape[0], 2))
     vel = np.empty((rho.shape[0], 2))
+    trig = np.empty((rho.shape[0], 4))
     for k in range(rho.shape[0]):
         ax = 2.0 * np.pi * fx * rho[k]
         ay = 2.0 * np.pi * rho[k]
         s1x, c1x, s1y, c1y = np.sin(ax), np.cos(ax), np.sin(ay), np.cos(ay)
+        trig[k, 0] = s1x
+        trig[k, 1] = c1x
+        trig[k, 2] = s1y
+        trig[k, 3] = c1y
         sx, cx, sy, cy = s1x, c1x, s1y, c1y
         px = x0
         py = y0
@@ -82,22 +88,75 @@ def _eval_pair(x0, y0, xs, xc, ys, yc, fx, rho):
         pos[k, 1] = py
         vel[k, 0] = vx
         vel[k, 1] = vy
-    return pos, vel
+    return pos, vel, trig
 
 
 @njit(cache=True)
-def _vjp(xs, xc, ys, yc, fx, rho, cot, d):
-    """sum_k cot_k . d c^(d)(rho_k)/dz in the internal layout."""
+def _tangent_panels(xs, xc, ys, yc, fx, first, count, h, nodes):
+    """c' at ``rho = (j + nodes[i]) h``, ``j = first .. first + count - 1``, and the
+    fundamental's ``sin, cos`` there (as :func:`_eval_pair`). The angles are the panel's
+    start plus the node's offset, added with the angle-addition formulas: four sines and
+    cosines per panel and per node offset instead of four per node."""
+    G = xs.shape[0]
+    n_nodes = nodes.shape[0]
+    osx = np.empty(n_nodes)
+    ocx = np.empty(n_nodes)
+    osy = np.empty(n_nodes)
+    ocy = np.empty(n_nodes)
+    for i in range(n_nodes):
+        osx[i] = np.sin(2.0 * np.pi * fx * (nodes[i] * h))
+        ocx[i] = np.cos(2.0 * np.pi * fx * (nodes[i] * h))
+        osy[i] = np.sin(2.0 * np.pi * (nodes[i] * h))
+        ocy[i] = np.cos(2.0 * np.pi * (nodes[i] * h))
+    vel = np.empty((count, n_nodes, 2))
+    trig = np.empty((count, n_nodes, 4))
+    for p in range(count):
+        start = (first + p) * h
+        ax = 2.0 * np.pi * fx * start
+        ay = 2.0 * np.pi * start
+        sbx, cbx, sby, cby = np.sin(ax), np.cos(ax), np.sin(ay), np.cos(ay)
+        for i in range(n_nodes):
+            s1x = sbx * ocx[i] + cbx * osx[i]
+            c1x = cbx * ocx[i] - sbx * osx[i]
+            s1y = sby * ocy[i] + cby * osy[i]
+            c1y = cby * ocy[i] - sby * osy[i]
+            trig[p, i, 0] = s1x
+            trig[p, i, 1] = c1x
+            trig[p, i, 2] = s1y
+            trig[p, i, 3] = c1y
+            sx, cx, sy, cy = s1x, c1x, s1y, c1y
+            vx = 0.0
+            vy = 0.0
+            for g in range(G):
+                wx = 2.0 * np.pi * (g + 1) * fx
+                wy = 2.0 * np.pi * (g + 1)
+                vx += wx * (xs[g] * cx - xc[g] * sx)
+                vy += wy * (ys[g] * cy - yc[g] * sy)
+                sx, cx = sx * c1x + cx * s1x, cx * c1x - sx * s1x
+                sy, cy = sy * c1y + cy * s1y, cy * c1y - sy * s1y
+            vel[p, i, 0] = vx
+            vel[p, i, 1] = vy
+    return vel, trig
+
+
+@njit(cache=True)
+def _vjp(xs, xc, ys, yc, fx, rho, cot, d, trig):
+    """sum_k cot_k . d c^(d)(rho_k)/dz in the internal layout; ``trig`` the fundamental's
+    ``sin, cos`` at the points (as :func:`_eval_pair`), or empty (computed here)."""
     G = xs.shape[0]
     out = np.zeros(2 + 4 * G + 1)
+    cached = trig.shape[0] > 0
     for k in range(rho.shape[0]):
         gx = cot[k, 0]
         gy = cot[k, 1]
         if gx == 0.0 and gy == 0.0:
             continue
-        ax = 2.0 * np.pi * fx * rho[k]
-        ay = 2.0 * np.pi * rho[k]
-        s1x, c1x, s1y, c1y = np.sin(ax), np.cos(ax), np.sin(ay), np.cos(ay)
+        if cached:
+            s1x, c1x, s1y, c1y = trig[k, 0], trig[k, 1], trig[k, 2], trig[k, 3]
+        else:
+            ax = 2.0 * np.pi * fx * rho[k]
+            ay = 2.0 * np.pi * rho[k]
+            s1x, c1x, s1y, c1y = np.sin(ax), np.cos(ax), np.sin(ay), np.cos(ay)
         sx, cx, sy, cy = s1x, c1x, s1y, c1y
         dfx = 0.0
         if d == 0:
@@ -123,6 +182,9 @@ def _vjp(xs, xc, ys, yc, fx, rho, cot, d):
             sy, cy = sy * c1y + cy * s1y, cy * c1y - sy * s1y
         out[-1] += gx * dfx
     return out
+
+
+_NO_TRIG = np.zeros((0, 4))
 
 
 class FourierFamily(TrajectoryFamily):
@@ -185,14 +247,21 @@ class FourierFamily(TrajectoryFamily):
                     np.ascontiguousarray(rho.ravel()), d)
         return out.reshape(rho.shape + (2,))
 
-    def curve_and_tangent(self, z: Array, rho: Array) -> tuple[Array, Array]:
+    def _coefficients(self, z: Array):
         x0, y0, xs, xc, ys, yc, fx = self._split(z)
+        return (float(x0), float(y0), np.ascontiguousarray(xs), np.ascontiguousarray(xc),
+                np.ascontiguousarray(ys), np.ascontiguousarray(yc), float(fx))
+
+    def curve_and_tangent(self, z: Array, rho: Array) -> tuple[Array, Array, Array]:
         rho = np.asarray(rho, dtype=float)
-        pos, vel = _eval_pair(float(x0), float(y0), np.ascontiguousarray(xs),
-                              np.ascontiguousarray(xc), np.ascontiguousarray(ys),
-                              np.ascontiguousarray(yc), float(fx),
-                              np.ascontiguousarray(rho.ravel()))
-        return pos.reshape(rho.shape + (2,)), vel.reshape(rho.shape + (2,))
+        pos, vel, trig = _eval_pair(*self._coefficients(z), np.ascontiguousarray(rho.ravel()))
+        return pos.reshape(rho.shape + (2,)), vel.reshape(rho.shape + (2,)), trig
+
+    def tangent_on_panels(self, z: Array, first: int, count: int, h: float,
+                          nodes: Array) -> tuple[Array, Array]:
+        _, _, xs, xc, ys, yc, fx = self._coefficients(z)
+        return _tangent_panels(xs, xc, ys, yc, fx, int(first), int(count), float(h),
+                               np.ascontiguousarray(nodes, dtype=float))
 
     def jacobian(self, z: Array, rho: Array, d: int = 0) -> Array:
         G = self.order
@@ -228,14 +297,17 @@ class FourierFamily(TrajectoryFamily):
             raise ValueError("d must be 0 or 1")
         return jac
 
-    def vjp(self, z: Array, rho: Array, cotangent: Array, d: int = 0) -> Array:
+    def vjp(self, z: Array, rho: Array, cotangent: Array, d: int = 0,
+            aux: Array | None = None) -> Array:
         if d not in (0, 1):
             raise ValueError("d must be 0 or 1")
-        _, _, xs, xc, ys, yc, fx = self._split(z)
+        _, _, xs, xc, ys, yc, fx = self._coefficients(z)
         rho = np.ascontiguousarray(np.asarray(rho, dtype=float).ravel())
         cot = np.ascontiguousarray(np.asarray(cotangent, dtype=float).reshape(-1, 2))
-        return _vjp(np.ascontiguousarray(xs), np.ascontiguousarray(xc), np.ascontiguousarray(ys),
-                    np.ascontiguousarray(yc), float(fx), rho, cot, d)
+        trig = _NO_TRIG if aux is None else np.ascontiguousarray(aux, dtype=float).reshape(-1, 4)
+        if trig.shape[0] not in (0, rho.shape[0]):
+            raise ValueError("aux must have one row per point")
+        return _vjp(xs, xc, ys, yc, fx, rho, cot, d, trig)
 
     def bounds(self, width: float, height: float) -> tuple[Array, Array]:
         G = self.order

@@ -90,7 +90,8 @@ class SplineFamily(TrajectoryFamily):
         jac[:, 1, 1::2] = w
         return jac.reshape(np.shape(rho) + (2, 2 * self.K))
 
-    def vjp(self, z: Array, rho: Array, cotangent: Array, d: int = 0) -> Array:
+    def vjp(self, z: Array, rho: Array, cotangent: Array, d: int = 0,
+            aux: Array | None = None) -> Array:
         if d not in (0, 1):
             raise ValueError("d must be 0 or 1")
         rho = np.asarray(rho, dtype=float).ravel()
