@@ -60,7 +60,7 @@ def _horner2(c, j, v):
 
 
 @njit(cache=True)
-def _invert(cum, coef, rem, h):
+def _invert(cum, coef, rem, h, offset):
     """For each arc length ``rem[k]`` find the panel ``j`` and ``v`` in [-1, 1] with
     ``cum[j] + F_j(v) = rem[k]``, ``F_j(v) = sum_q coef[j, q] v^q`` increasing.
 
@@ -69,13 +69,15 @@ def _invert(cum, coef, rem, h):
     error of that guess is third order in the step, so two Halley steps reach round-off.
     Stops once the step is below 1e-8 (and small against the curvature of ``F``): the next
     error is then ~1e-24. Also returns ``dL/drho = (2/h) F_j'(v)`` at the root (the
-    derivative at the last iterate moved along ``F''`` by the last step, exact to round-off).
+    derivative at the last iterate moved along ``F''`` by the last step, exact to round-off),
+    and ``rho = offset + (j + (v + 1) / 2) h``.
     """
     n_panels = coef.shape[0]
     n = rem.shape[0]
     panel = np.empty(n, dtype=np.int64)
     local = np.empty(n)
     rate = np.empty(n)
+    rho = np.empty(n)
     j = -1
     v0 = -1.0  # the last root, its arc length and F', F'' there
     r0 = 0.0
@@ -137,9 +139,10 @@ def _invert(cum, coef, rem, h):
         panel[k] = j
         local[k] = v
         rate[k] = 2.0 * f1 / h
+        rho[k] = offset[k] + (j + (v + 1.0) / 2.0) * h
         v0 = v
         r0 = r
-    return panel, local, rate
+    return panel, local, rate, rho
 
 
 @njit(cache=True)
@@ -244,11 +247,52 @@ class Motion:
         return grad
 
 
+@njit(cache=True)
+def _speeds(vel, h, weights):
+    """``||c'||`` at the nodes ``(P, 8)`` and the panels' lengths ``h sum_i w_i ||c'_i||``."""
+    n_panels, n_nodes, _ = vel.shape
+    speed = np.empty((n_panels, n_nodes))
+    lengths = np.empty(n_panels)
+    for j in range(n_panels):
+        acc = 0.0
+        for i in range(n_nodes):
+            sp = np.hypot(vel[j, i, 0], vel[j, i, 1])
+            speed[j, i] = sp
+            acc += h * sp * weights[i]
+        lengths[j] = acc
+    return speed, lengths
+
+
+@njit(cache=True)
+def _polynomials(speed, lengths, h, lam_coef):
+    """Cumulative lengths ``cum`` ``(P+1,)`` and the panel polynomials ``coef[j, q]``, the
+    integral of the interpolant of ``||c'||`` over ``[a_j, rho]`` in powers of v."""
+    n_panels, n_nodes = speed.shape
+    deg = lam_coef.shape[0]
+    cum = np.empty(n_panels + 1)
+    cum[0] = 0.0
+    coef = np.empty((n_panels, deg))
+    for j in range(n_panels):
+        cum[j + 1] = cum[j] + lengths[j]
+        for q in range(deg):
+            acc = 0.0
+            for i in range(n_nodes):
+                acc += h * speed[j, i] * lam_coef[q, i]
+            coef[j, q] = acc
+    return cum, coef
+
+
 def _panel_table(family: TrajectoryFamily, z: Array, first: int, count: int, h: float):
     rho = (np.arange(first, first + count)[:, None] + NODES[None, :]) * h
     vel, aux = family.tangent_on_panels(z, first, count, h, NODES)
-    speed = np.hypot(vel[..., 0], vel[..., 1])
-    return rho, vel, speed, aux
+    speed, lengths = _speeds(vel, h, WEIGHTS)
+    return rho, vel, speed, lengths, aux
+
+
+def _too_short(family: TrajectoryFamily, s_end: float, total: float) -> DegenerateTrajectoryError:
+    return DegenerateTrajectoryError(
+        f"the {family.kind} curve is too short to fly {s_end:g} length units "
+        f"(about {total:.3g} per unit of rho)")
 
 
 def fly(family: TrajectoryFamily, z: Array, speed: float, time_step: float, steps: int) -> Motion:
@@ -259,9 +303,9 @@ def fly(family: TrajectoryFamily, z: Array, speed: float, time_step: float, step
     s_end = s[-1]
     if family.period is not None:
         n_panels = int(round(family.period / h))
-        node_rho, node_vel, node_speed, node_aux = _panel_table(family, z, 0, n_panels, h)
-        lengths = h * node_speed @ WEIGHTS
-        cum = np.concatenate([[0.0], np.cumsum(lengths)])
+        node_rho, node_vel, node_speed, lengths, node_aux = _panel_table(family, z, 0, n_panels,
+                                                                         h)
+        cum, coef = _polynomials(node_speed, lengths, h, _LAM)
         period_length = cum[-1]
         if not period_length > 1e-9 * max(1.0, s_end):
             raise DegenerateTrajectoryError(
@@ -270,34 +314,47 @@ def fly(family: TrajectoryFamily, z: Array, speed: float, time_step: float, step
         rem = s - lap * period_length
         offset = lap * family.period
     else:
-        node_rho, node_vel, node_speed, node_aux = _panel_table(family, z, 0,
-                                                                family.panels_per_unit, h)
-        lengths = h * node_speed @ WEIGHTS
-        # extend panel by panel-block until the flown arc length is covered
-        while lengths.sum() < s_end:
-            per_unit = lengths[-family.panels_per_unit:].sum()
-            missing = s_end - lengths.sum()
+        # the panels (blocks of whole units of rho) until the flown arc length is covered: a
+        # first unit, then an estimate from its length; tabulated in one go (the first unit
+        # twice: its nodes are the same in either call), extended if that falls short
+        ppu = family.panels_per_unit
+        count = ppu
+        _, _, _, lengths, _ = _panel_table(family, z, 0, ppu, h)
+        total = lengths.sum()
+        if total < s_end:
+            per_unit = total
+            if not per_unit > 0:
+                raise _too_short(family, s_end, total)
+            count += (int(np.ceil(1.1 * (s_end - total) / per_unit)) + 1) * ppu
+            if count > MAX_PANELS:
+                raise _too_short(family, s_end, total)
+        blocks = [_panel_table(family, z, 0, count, h)]
+        lengths = blocks[0][3]
+        total = lengths.sum()
+        while total < s_end:  # the estimate fell short: extend as before
+            per_unit = lengths[-ppu:].sum()
+            missing = s_end - total
             units = int(np.ceil(1.1 * missing / per_unit)) + 1 if per_unit > 0 else np.inf
-            more = units * family.panels_per_unit
-            if not np.isfinite(more) or len(lengths) + more > MAX_PANELS:
-                raise DegenerateTrajectoryError(
-                    f"the {family.kind} curve is too short to fly {s_end:g} length units "
-                    f"(about {lengths.sum():.3g} per unit of rho)")
-            r2, v2, sp2, a2 = _panel_table(family, z, len(lengths), int(more), h)
-            node_rho = np.concatenate([node_rho, r2])
-            node_vel = np.concatenate([node_vel, v2])
-            node_speed = np.concatenate([node_speed, sp2])
-            node_aux = None if node_aux is None or a2 is None else np.concatenate([node_aux, a2])
-            lengths = h * node_speed @ WEIGHTS
-        cum = np.concatenate([[0.0], np.cumsum(lengths)])
+            more = units * ppu
+            if not np.isfinite(more) or count + more > MAX_PANELS:
+                raise _too_short(family, s_end, total)
+            blocks.append(_panel_table(family, z, count, int(more), h))
+            count += int(more)
+            lengths = np.concatenate([b[3] for b in blocks])
+            total = lengths.sum()
+        if len(blocks) == 1:
+            node_rho, node_vel, node_speed, lengths, node_aux = blocks[0]
+        else:
+            node_rho, node_vel, node_speed, lengths = (
+                np.concatenate([b[i] for b in blocks]) for i in range(4))
+            node_aux = (None if any(b[4] is None for b in blocks)
+                        else np.concatenate([b[4] for b in blocks]))
+        cum, coef = _polynomials(node_speed, lengths, h, _LAM)
         lap = np.zeros_like(s)
         rem = s
-        offset = np.zeros_like(s)
-        n_panels = len(lengths)
+        offset = lap
 
-    coef = h * node_speed @ _LAM.T  # (panels, 9): int over [a_j, rho] in powers of v
-    j, v, arc_rate = _invert(cum, coef, rem, h)
-    rho = offset + (j + (v + 1.0) / 2.0) * h
+    j, v, arc_rate, rho = _invert(cum, coef, rem, h, offset)
     position, velocity, aux = family.curve_and_tangent(z, rho)
     return Motion(
         family=family, z=z, rho=rho, position=position, velocity=velocity, aux=aux,
