@@ -60,17 +60,60 @@ def _horner2(c, j, v):
 
 
 @njit(cache=True)
+def _safe_root(coef, j, target, length, v):
+    """The root of ``F_j(v) = target`` by safeguarded Halley steps from the guess ``v``
+    (bisection where a step leaves the bracket), and ``F'``, ``F''`` there. Stops once the
+    step is below 1e-8 and small against the curvature of ``F`` (the next error is then
+    ~1e-24), or when the bracket is down to round-off."""
+    if not (-1.0 <= v <= 1.0):  # also catches nan
+        v = min(1.0, max(-1.0, 2.0 * target / length - 1.0)) if length > 0.0 else 0.0
+    lo = -1.0
+    hi = 1.0
+    for _ in range(100):
+        val, d1, d2 = _horner2(coef, j, v)
+        val -= target
+        if val > 0.0:
+            hi = v
+        elif val < 0.0:
+            lo = v
+        else:
+            return v, d1, d2
+        den = 2.0 * d1 * d1 - val * d2
+        halley = d1 > 0.0 and den > 0.0
+        nv = v - 2.0 * val * d1 / den if halley else 0.5 * (lo + hi)
+        if not (lo <= nv <= hi):  # also catches nan
+            nv = 0.5 * (lo + hi)
+            halley = False
+        step = nv - v
+        v = nv
+        if halley and abs(step) <= 1e-8 and abs(step * d2) <= 1e-8 * d1:
+            return v, d1 + d2 * step, d2
+        if hi - lo <= 4e-16:
+            break
+    val, d1, d2 = _horner2(coef, j, v)
+    return v, d1, d2
+
+
+#: independent runs of steps :func:`_invert` solves side by side
+LANES = 4
+
+
+@njit(cache=True, error_model="numpy")  # a zero F' gives inf / nan guesses, caught below
 def _invert(cum, coef, rem, h, offset):
     """For each arc length ``rem[k]`` find the panel ``j`` and ``v`` in [-1, 1] with
-    ``cum[j] + F_j(v) = rem[k]``, ``F_j(v) = sum_q coef[j, q] v^q`` increasing.
+    ``cum[j] + F_j(v) = rem[k]``, ``F_j(v) = sum_q coef[j, q] v^q`` increasing; also
+    ``dL/drho = (2/h) F_j'(v)`` at the root and ``rho = offset + (j + (v + 1) / 2) h``.
 
-    Safeguarded Halley iteration (bisection where it leaves the bracket), started from the
-    second-order inverse Taylor step off the previous root (or off the panel's start): the
-    error of that guess is third order in the step, so two Halley steps reach round-off.
-    Stops once the step is below 1e-8 (and small against the curvature of ``F``): the next
-    error is then ~1e-24. Also returns ``dL/drho = (2/h) F_j'(v)`` at the root (the
-    derivative at the last iterate moved along ``F''`` by the last step, exact to round-off),
-    and ``rho = offset + (j + (v + 1) / 2) h``.
+    The guess is the second-order inverse Taylor step off the previous root (or off the
+    panel's start), ``v0 + dv - (F''/2F') dv^2``, ``dv = (r - r0) / F'``: its error is third
+    order in the step, so two Halley steps reach round-off. Those two steps are taken
+    unguarded and accepted if the last one is below 1e-8 and small against the curvature of
+    ``F`` (the next error is then ~1e-24; ``F'`` at the root is the last iterate's moved along
+    ``F''``, exact to round-off); otherwise :func:`_safe_root` solves that step.
+
+    Each root depends on the previous one (the guess), a chain of dependent arithmetic; the
+    steps are cut into ``LANES`` contiguous runs whose Halley steps are taken side by side,
+    so the processor overlaps the chains.
     """
     n_panels = coef.shape[0]
     n = rem.shape[0]
@@ -78,70 +121,73 @@ def _invert(cum, coef, rem, h, offset):
     local = np.empty(n)
     rate = np.empty(n)
     rho = np.empty(n)
-    j = -1
-    v0 = -1.0  # the last root, its arc length and F', F'' there
-    r0 = 0.0
-    f1 = 0.0
-    f2 = 0.0
-    for k in range(n):
-        r = rem[k]
-        jn = j
-        if jn < 0 or r < cum[jn]:  # the first step, or a new lap: search from the start
-            jn = 0
-        while jn < n_panels - 1 and cum[jn + 1] <= r:
-            jn += 1
-        target = r - cum[jn]
-        if jn != j:  # a new panel: predict off its start
-            j = jn
-            val, f1, f2 = _horner2(coef, j, -1.0)
-            v0 = -1.0
-            r0 = cum[j] + val
-        # predictor: v(r) = v0 + dv - (F''/2F') dv^2 + O(dv^3), dv = (r - r0) / F'
-        if f1 > 0.0:
-            dv = (r - r0) / f1
-            v = v0 + dv - 0.5 * (f2 / f1) * dv * dv
-        else:
-            length = cum[j + 1] - cum[j]
-            v = 2.0 * target / length - 1.0 if length > 0.0 else 0.0
-        v = min(1.0, max(-1.0, v))
-        lo = -1.0
-        hi = 1.0
-        exact = False
-        for _ in range(100):
-            val, d1, d2 = _horner2(coef, j, v)
-            val -= target
-            if val > 0.0:
-                hi = v
-            elif val < 0.0:
-                lo = v
+    lanes = LANES
+    size = (n + lanes - 1) // lanes
+    # per run: the panel, the last root, its arc length and F', F'' there
+    js = np.full(lanes, -1, dtype=np.int64)
+    v0 = np.full(lanes, -1.0)
+    r0 = np.zeros(lanes)
+    f1 = np.zeros(lanes)
+    f2 = np.zeros(lanes)
+    guess = np.zeros(lanes)
+    v = np.zeros(lanes)
+    target = np.zeros(lanes)
+    last = np.zeros(lanes)
+    d1s = np.zeros(lanes)
+    d2s = np.zeros(lanes)
+    for i in range(size):
+        for lane in range(lanes):
+            k = min(lane * size + i, n - 1)  # past the end: repeat the last step, discarded
+            r = rem[k]
+            j = js[lane]
+            jn = j
+            if jn < 0 or r < cum[jn]:  # the run's first step, or a new lap: from the start
+                jn = 0
+            while jn < n_panels - 1 and cum[jn + 1] <= r:
+                jn += 1
+            if jn != j:  # a new panel: predict off its start
+                js[lane] = jn
+                val, f1[lane], f2[lane] = _horner2(coef, jn, -1.0)
+                v0[lane] = -1.0
+                r0[lane] = cum[jn] + val
+            target[lane] = r - cum[jn]
+            inv = 1.0 / f1[lane]
+            dv = (r - r0[lane]) * inv
+            guess[lane] = v0[lane] + dv - 0.5 * (f2[lane] * inv) * dv * dv
+            v[lane] = guess[lane]
+        for _ in range(2):
+            for lane in range(lanes):
+                val, d1, d2 = _horner2(coef, js[lane], v[lane])
+                val -= target[lane]
+                step = -2.0 * val * d1 / (2.0 * d1 * d1 - val * d2)
+                v[lane] += step
+                last[lane] = step
+                d1s[lane] = d1
+                d2s[lane] = d2
+        for lane in range(lanes):
+            k = lane * size + i
+            if k >= n:
+                continue
+            j = js[lane]
+            step = last[lane]
+            d1 = d1s[lane]
+            d2 = d2s[lane]
+            root = v[lane]
+            if (d1 > 0.0 and abs(step) <= 1e-8 and abs(step * d2) <= 1e-8 * d1
+                    and -1.0 <= root <= 1.0):
+                a1 = d1 + d2 * step
+                a2 = d2
             else:
-                f1 = d1
-                f2 = d2
-                exact = True
-                break
-            den = 2.0 * d1 * d1 - val * d2
-            halley = d1 > 0.0 and den > 0.0
-            nv = v - 2.0 * val * d1 / den if halley else 0.5 * (lo + hi)
-            if not (lo <= nv <= hi):  # also catches nan
-                nv = 0.5 * (lo + hi)
-                halley = False
-            step = nv - v
-            v = nv
-            if halley and abs(step) <= 1e-8 and abs(step * d2) <= 1e-8 * d1:
-                f1 = d1 + d2 * step
-                f2 = d2
-                exact = True
-                break
-            if hi - lo <= 4e-16:
-                break
-        if not exact:
-            val, f1, f2 = _horner2(coef, j, v)
-        panel[k] = j
-        local[k] = v
-        rate[k] = 2.0 * f1 / h
-        rho[k] = offset[k] + (j + (v + 1.0) / 2.0) * h
-        v0 = v
-        r0 = r
+                root, a1, a2 = _safe_root(coef, j, target[lane], cum[j + 1] - cum[j],
+                                          guess[lane])
+            v0[lane] = root
+            r0[lane] = rem[k]
+            f1[lane] = a1
+            f2[lane] = a2
+            panel[k] = j
+            local[k] = root
+            rate[k] = 2.0 * a1 / h
+            rho[k] = offset[k] + (j + (root + 1.0) / 2.0) * h
     return panel, local, rate, rho
 
 
