@@ -193,10 +193,11 @@ def _invert(cum, coef, rem, h, offset):
 
 @njit(cache=True)
 def _pullback_steps(G, velocity, rate, panel, local, lap, h, weights, lam_coef, node_velocity,
-                    node_speed):
+                    node_speed, rho, aux):
     """The steps' part of the pullback of ``G`` (``(K+1, 2)``) in one pass.
 
-    Returns the active steps (``G_k != 0``), their ``G_k``, and the cotangent of ``c'`` at the
+    Returns ``rho``, ``G_k`` and the rows of ``aux`` (2-D, or no columns) at the active steps
+    (``G_k != 0``), and the cotangent of ``c'`` at the
     panel nodes, ``W[j, i] T_hat(node_ji)``, where ``W[j, i]`` is the weight with
     ``sum_k beta_k dL(rho_k)/dz = sum_{j,i} W[j, i] d||c'(node_ji)||/dz``,
     ``beta_k = G_k . c'(rho_k) / L'(rho_k)``: whole panels (and periods) flown before step k,
@@ -206,8 +207,10 @@ def _pullback_steps(G, velocity, rate, panel, local, lap, h, weights, lam_coef, 
     n = G.shape[0]
     n_panels, n_nodes = node_speed.shape
     deg = lam_coef.shape[0]
-    act = np.empty(n, dtype=np.int64)
+    width = aux.shape[1]
+    rho_a = np.empty(n)
     Ga = np.empty((n, 2))
+    aux_a = np.empty((n if aux.shape[0] else 0, width))
     mom = np.zeros((n_panels, deg))
     per_panel = np.zeros(n_panels)
     laps = 0.0
@@ -218,7 +221,10 @@ def _pullback_steps(G, velocity, rate, panel, local, lap, h, weights, lam_coef, 
         gy = G[k, 1]
         if gx == 0.0 and gy == 0.0:
             continue
-        act[count] = k
+        rho_a[count] = rho[k]
+        if aux.shape[0]:
+            for c in range(width):
+                aux_a[count, c] = aux[k, c]
         Ga[count, 0] = gx
         Ga[count, 1] = gy
         count += 1
@@ -248,7 +254,10 @@ def _pullback_steps(G, velocity, rate, panel, local, lap, h, weights, lam_coef, 
                     cot[j, i, 0] = w * node_velocity[j, i, 0] / sp
                     cot[j, i, 1] = w * node_velocity[j, i, 1] / sp
         after += per_panel[j]
-    return act[:count], Ga[:count], cot
+    return rho_a[:count], Ga[:count], aux_a[:count], cot
+
+
+_NO_AUX = np.zeros((0, 0))
 
 
 @dataclass
@@ -269,7 +278,7 @@ class Motion:
     node_velocity: Array  # (P, 8, 2) c' at the nodes
     node_speed: Array  # (P, 8) ||c'|| at the nodes
     aux: Array | None = None  # the family's data at the steps for its vjp (or None)
-    node_aux: Array | None = None  # the same at the nodes, leading axes (P, 8)
+    node_aux: Array | None = None  # the same at the nodes, a row per node (P * 8 rows)
 
     def sensitivity_pullback(self, G: Array) -> Array:
         """``sum_k G_k . ds_k/dz`` for ``G`` of shape ``(K+1, 2)``: the gradient of a cost
@@ -278,17 +287,16 @@ class Motion:
         ``ds_k/dz = dc/dz(rho_k) - c'(rho_k) / L'(rho_k) dL(rho_k)/dz``, and ``dL/dz`` is a
         weighted sum of ``d||c'||/dz = T_hat . dc'/dz`` at the panel nodes."""
         fam, z = self.family, self.z
-        act, Ga, cot = _pullback_steps(
+        rho, Ga, aux, cot = _pullback_steps(
             np.ascontiguousarray(G, dtype=float), self.velocity, self.arc_rate, self.panel,
-            self.local, self.lap, self.h, WEIGHTS, _LAM, self.node_velocity, self.node_speed)
-        if act.size == 0:
+            self.local, self.lap, self.h, WEIGHTS, _LAM, self.node_velocity, self.node_speed,
+            self.rho, _NO_AUX if self.aux is None else self.aux)
+        if rho.size == 0:
             return np.zeros(fam.size)
-        aux = None if self.aux is None else self.aux[act]
-        grad = fam.vjp(z, self.rho[act], Ga, 0, aux=aux)
+        grad = fam.vjp(z, rho, Ga, 0, aux=None if self.aux is None else aux)
         last = cot.shape[0]
         if last:
-            aux = None if self.node_aux is None else self.node_aux[:last].reshape(
-                last * N_NODES, *self.node_aux.shape[2:])
+            aux = None if self.node_aux is None else self.node_aux[: last * N_NODES]
             grad -= fam.vjp(z, self.node_rho[:last].ravel(), cot.reshape(-1, 2), 1, aux=aux)
         return grad
 

@@ -75,8 +75,8 @@ class TrajectoryFamily(ABC):
 
     def curve_and_tangent(self, z: Array, rho: Array) -> tuple[Array, Array, Array | None]:
         """``(c(rho), c'(rho), aux)``, ``c`` and ``c'`` of shape ``(len(rho), 2)``: what motion
-        needs at every step. ``aux`` is ``None`` or an array whose first axis indexes the
-        points, which :meth:`vjp` at (a subset of) the same points may reuse. The default
+        needs at every step. ``aux`` is ``None`` or a 2-D float array with a row per point,
+        which :meth:`vjp` at (a subset of) the same points may reuse. The default
         calls :meth:`curve` twice; families override it where one pass is cheaper."""
         return self.curve(z, rho, 0), self.curve(z, rho, 1), None
 
@@ -84,7 +84,7 @@ class TrajectoryFamily(ABC):
                           nodes: Array) -> tuple[Array, Array | None]:
         """``(c'(rho), aux)`` at ``rho = (j + nodes[i]) h`` for panels ``j = first ..
         first + count - 1``: ``c'`` of shape ``(count, len(nodes), 2)``, ``aux`` as in
-        :meth:`curve_and_tangent` with leading axes ``(count, len(nodes))``."""
+        :meth:`curve_and_tangent`, a row per node (panel by panel)."""
         rho = (np.arange(first, first + count)[:, None] + np.asarray(nodes)[None, :]) * h
         return self.curve(z, rho.ravel(), 1).reshape(count, len(nodes), 2), None
 
@@ -100,7 +100,7 @@ class TrajectoryFamily(ABC):
         The default contracts :meth:`jacobian` in chunks; families override it where a
         direct formula is cheaper (it is the inner product of the gradient). ``aux``, if
         given, is what :meth:`curve_and_tangent` or :meth:`tangent_on_panels` returned for
-        these points (flattened to one row per point).
+        these points (their rows).
         """
         rho = np.asarray(rho, dtype=float).ravel()
         cot = np.asarray(cotangent, dtype=float).reshape(-1, 2)

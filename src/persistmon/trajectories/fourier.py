@@ -136,7 +136,7 @@ def _tangent_panels(xs, xc, ys, yc, fx, first, count, h, nodes):
                 sy, cy = sy * c1y + cy * s1y, cy * c1y - sy * s1y
             vel[p, i, 0] = vx
             vel[p, i, 1] = vy
-    return vel, trig
+    return vel, trig.reshape(count * n_nodes, 4)
 
 
 @njit(cache=True)
