@@ -147,3 +147,43 @@ def test_positions_shape_and_start(horizon, time_step):
     for n, (fam, part) in enumerate(zip(prob.families, prob.split(z), strict=True)):
         np.testing.assert_allclose(pos[n, 0], fam.curve(part, np.array([0.0]))[0], atol=1e-12)
     assert pm.simulate_uncertainty(scn, x).shape == (K + 1, 2)
+
+
+# -- the arc-length inversion --------------------------------------------------------------------
+
+def check_roots(cum, coef, rem, h, panel, local, rate, rho, offset):
+    assert np.all((local >= -1.0) & (local <= 1.0))
+    for k in range(rem.size):
+        F = np.polynomial.Polynomial(coef[panel[k]])
+        assert cum[panel[k]] + F(local[k]) == pytest.approx(rem[k], abs=1e-13 * max(1, rem[k]))
+        assert rate[k] == pytest.approx(2.0 * F.deriv()(local[k]) / h, rel=1e-13, abs=1e-300)
+    np.testing.assert_array_equal(rho, offset + (panel + (local + 1.0) / 2.0) * h)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 5, 17, 64, 1001])
+def test_inversion_roots_for_any_number_of_steps(n):
+    """The steps are solved in interleaved runs: every count of steps, laps included."""
+    from persistmon.motion import _invert
+
+    motion = fly(make_family("ellipse"), np.array([3.0, 3.0, 2.0, -1.0, 0.3, 0.2]), 1.0, 0.01, 10)
+    sp = motion.node_speed
+    cum = np.concatenate([[0.0], np.cumsum(motion.h * sp @ pm.motion.WEIGHTS)])
+    coef = motion.h * sp @ pm.motion._LAM.T
+    s = np.linspace(0.0, 2.5 * cum[-1], n)  # two and a half laps
+    lap = np.floor(s / cum[-1])
+    rem = s - lap * cum[-1]
+    panel, local, rate, rho = _invert(cum, coef, rem, motion.h, lap)
+    check_roots(cum, coef, rem, motion.h, panel, local, rate, rho, lap)
+
+
+def test_inversion_where_the_speed_vanishes():
+    """F'(-1) = 0 (a cusp at a panel's start): the guess is not finite, the safeguarded
+    solver takes over."""
+    from persistmon.motion import _invert
+
+    coef = np.array([[1.0, 3.0, 3.0, 1.0], [1.0, 3.0, 3.0, 1.0]])  # (v + 1)^3 on both panels
+    cum = np.array([0.0, 8.0, 16.0])
+    rem = np.concatenate([np.linspace(0.0, 16.0, 41), [0.0, 8.0, 1e-3, 8.0 + 1e-3]])
+    h = 0.5
+    panel, local, rate, rho = _invert(cum, coef, rem, h, np.zeros_like(rem))
+    check_roots(cum, coef, rem, h, panel, local, rate, rho, np.zeros_like(rem))

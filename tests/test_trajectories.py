@@ -100,6 +100,48 @@ def test_vjp_is_the_jacobian_contracted(family, d):
     np.testing.assert_allclose(got, expected, rtol=1e-10, atol=1e-10 * scale(expected))
 
 
+def test_curve_and_tangent_are_the_curve_and_its_derivative(family):
+    z = params(family)
+    rho = rhos(family, 200)
+    pos, vel, aux = family.curve_and_tangent(z, rho)
+    np.testing.assert_array_equal(pos, family.curve(z, rho, 0))
+    np.testing.assert_array_equal(vel, family.curve(z, rho, 1))
+    assert aux is None or (aux.ndim == 2 and aux.shape[0] == rho.size)
+
+
+def test_tangent_on_panels_is_the_derivative_at_the_nodes(family):
+    z = params(family)
+    nodes = np.array([0.1, 0.5, 0.93])
+    h = 1.0 / family.panels_per_unit
+    first, count = 3, 2 * family.panels_per_unit + 5  # beyond one unit (period) of rho
+    vel, aux = family.tangent_on_panels(z, first, count, h, nodes)
+    rho = (np.arange(first, first + count)[:, None] + nodes[None, :]) * h
+    assert vel.shape == (count, nodes.size, 2)
+    exact = family.curve(z, rho.ravel(), 1).reshape(vel.shape)
+    np.testing.assert_allclose(vel, exact, rtol=0, atol=1e-12 * scale(exact))
+    assert aux is None or (aux.ndim == 2 and aux.shape[0] == rho.size)
+
+
+@pytest.mark.parametrize("d", [0, 1])
+def test_vjp_with_the_aux_of_the_same_points(family, d):
+    """What curve_and_tangent / tangent_on_panels hand the vjp changes nothing but speed."""
+    z = params(family)
+    rng = np.random.default_rng(3)
+    rho = rhos(family, 200)
+    _, _, aux = family.curve_and_tangent(z, rho)
+    h = 1.0 / family.panels_per_unit
+    nodes = np.array([0.2, 0.7])
+    _, node_aux = family.tangent_on_panels(z, 0, 40, h, nodes)
+    node_rho = ((np.arange(40)[:, None] + nodes[None, :]) * h).ravel()
+    for r, a in ((rho, aux), (node_rho, node_aux)):
+        cot = rng.normal(size=(r.size, 2))
+        cot[::5] = 0.0
+        keep = np.arange(r.size) % 3 != 1  # a subset of the rows, as the pullback passes
+        got = family.vjp(z, r[keep], cot[keep], d, aux=None if a is None else a[keep])
+        expected = family.vjp(z, r[keep], cot[keep], d)
+        np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12 * scale(expected))
+
+
 # -- coordinates -------------------------------------------------------------------------------
 
 def test_public_internal_round_trip(family):
