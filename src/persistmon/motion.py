@@ -9,7 +9,8 @@ not smooth in ``z``), we invert the arc length:
   ``||c'||`` is sampled at the 8 Gauss-Legendre nodes, and ``L`` inside the panel is the
   integral of the degree-7 interpolant through those samples (a degree-8 polynomial, exact
   for the Gauss rule at the panel's end, so ``L`` is continuous and smooth in ``z``);
-* ``rho_k`` solves ``L(rho_k) = v t_k`` to machine precision (safeguarded Newton);
+* ``rho_k`` solves ``L(rho_k) = v t_k`` to machine precision (Halley steps from a
+  second-order Taylor guess off the previous root, safeguarded by bisection);
 * the position sensitivity is ``ds/dz = dc/dz - c'(rho) / L'(rho) * dL/dz`` (MODEL.md), with
   ``L'`` and ``dL/dz`` the exact derivatives of the ``L`` computed here, so the gradient is the
   exact derivative of the positions the code returns.
