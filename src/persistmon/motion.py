@@ -311,7 +311,9 @@ def _speeds(vel, h, weights):
     for j in range(n_panels):
         acc = 0.0
         for i in range(n_nodes):
-            sp = np.hypot(vel[j, i, 0], vel[j, i, 1])
+            vx = vel[j, i, 0]
+            vy = vel[j, i, 1]
+            sp = np.sqrt(vx * vx + vy * vy)  # np.hypot is 7x slower
             speed[j, i] = sp
             acc += h * sp * weights[i]
         lengths[j] = acc
