@@ -192,7 +192,7 @@ def _invert(cum, coef, rem, h, offset):
     return panel, local, rate, rho
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")  # L' = 0 gives inf / nan, as numpy did before
 def _pullback_steps(G, velocity, rate, panel, local, lap, h, weights, lam_coef, node_velocity,
                     node_speed, rho, aux):
     """The steps' part of the pullback of ``G`` (``(K+1, 2)``) in one pass.
