@@ -45,9 +45,7 @@ class PinnedStart(TrajectoryFamily):
 
     def curve(self, z: Array, rho: Array, d: int = 0) -> Array:
         out = self.base.curve(z, rho, d)
-        if d == 0:
-            out = out + (self.anchor - self.base.curve(z, np.zeros(1), 0)[0])
-        return out
+        return out + self._offset(z) if d == 0 else out
 
     def jacobian(self, z: Array, rho: Array, d: int = 0) -> Array:
         jac = self.base.jacobian(z, rho, d)
@@ -55,8 +53,20 @@ class PinnedStart(TrajectoryFamily):
             jac = jac - self.base.jacobian(z, np.zeros(1), 0)[0]
         return jac
 
-    def vjp(self, z: Array, rho: Array, cotangent: Array, d: int = 0) -> Array:
-        out = self.base.vjp(z, rho, cotangent, d)
+    def _offset(self, z: Array) -> Array:
+        return self.anchor - self.base.curve(z, np.zeros(1), 0)[0]
+
+    def curve_and_tangent(self, z: Array, rho: Array) -> tuple[Array, Array, Array | None]:
+        position, tangent, aux = self.base.curve_and_tangent(z, rho)
+        return position + self._offset(z), tangent, aux
+
+    def tangent_on_panels(self, z: Array, first: int, count: int, h: float,
+                          nodes: Array) -> tuple[Array, Array | None]:
+        return self.base.tangent_on_panels(z, first, count, h, nodes)
+
+    def vjp(self, z: Array, rho: Array, cotangent: Array, d: int = 0,
+            aux: Array | None = None) -> Array:
+        out = self.base.vjp(z, rho, cotangent, d, aux=aux)
         if d == 0:
             total = np.asarray(cotangent, dtype=float).reshape(-1, 2).sum(axis=0)
             out = out - self.base.vjp(z, np.zeros(1), total[None, :], 0)
