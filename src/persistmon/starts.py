@@ -4,8 +4,10 @@ problem, section 3.6 / chapter 4).
 Split the targets among the agents, build a short tour for each, and fit each agent's
 trajectory family to its tour: for the spline its control points on the tour (every target
 one of them when there are enough), for Fourier a least-squares fit of the harmonics, for the
-ellipse the first harmonic's ellipse, for Lissajous its box and best phases. These go besides
-the seeded random starts of :meth:`Problem.initial`.
+ellipse the first harmonic's ellipse, for Lissajous its box and best phases. Fourier agents
+are also fitted to the targets they serve, for a model of the cost rather than for the
+tour's shape (:func:`fit_fourier_to_targets`). These go besides the seeded random starts of
+:meth:`Problem.initial`.
 
 With obstacles the tours are the shortest by the obstacle-aware distances and are flown along
 their detours around the obstacles (:func:`~persistmon.tours.obstacle_distances`), and of the
@@ -48,6 +50,15 @@ FIT_SAMPLES = 256
 VERTEX_WEIGHT = 10.0
 #: candidate partitions whose fitted starts :func:`tour_starts` evaluates
 PARTITION_TRIALS = 4
+#: Fourier fits to the targets (:func:`fit_fourier_to_targets`): rounds of parameter
+#: correction, weight of the vertices against the polyline's, and the smoothing weight (of
+#: the mean squared rho-derivative against the squared misfits; scale-free)
+CORRECTION_ROUNDS = 50
+CORRECTION_VERTEX_WEIGHT = 10.0
+CORRECTION_SMOOTHING = 1e-3
+#: samples of the curve and descent iterations of the steady-state patrol cost
+PATROL_SAMPLES = 512
+PATROL_ITERATIONS = 300
 
 
 def fit_family(family: TrajectoryFamily, waypoints: Array, width: float, height: float,
@@ -116,7 +127,9 @@ def tour_starts(problem: Problem, seed: int = 0,
     * ``"shared"`` (only with two or more agents): one shortest tour through all targets, agent
       ``n`` starting at fraction ``n / N`` of it, so the agents fly it evenly spaced.
 
-    Each is the lower-J of the plain fit and the ``hit_targets`` fit (:func:`fit_family`).
+    Each is the lower-J of the plain fit and the ``hit_targets`` fit (:func:`fit_family`),
+    and, for Fourier agents, the fit to the targets each agent serves
+    (:func:`fit_fourier_to_targets`; for the partitioned start, on the chosen partition).
 
     With obstacles, tours, partitions and workloads use the shortest paths around the
     obstacles inflated by ``clearance`` (``None``: :func:`~persistmon.tours.default_clearance`
@@ -133,6 +146,7 @@ def tour_starts(problem: Problem, seed: int = 0,
     candidates = partition_candidates(targets, N, seed=seed, weights=problem.growth,
                                       max_size=min(sizes) if sizes else None, distances=dist)
     partitioned: tuple[tuple[bool, float], Array] | None = None
+    chosen = None
     for groups in candidates[:PARTITION_TRIALS]:
         groups = assign_groups(groups, targets, problem.speed, weights=problem.growth,
                                distances=dist)
@@ -140,33 +154,62 @@ def tour_starts(problem: Problem, seed: int = 0,
                  for n in range(N)]
         trial = _best_fit(problem, loops, [0.0] * N, paths)
         if partitioned is None or trial[0] < partitioned[0]:
-            partitioned = trial
-    assert partitioned is not None
+            partitioned, chosen = trial, (loops, groups)
+    assert partitioned is not None and chosen is not None
+    # the Fourier fits to the targets, for the chosen partition only (they cost more)
+    if any(isinstance(fam, FourierFamily) for fam in problem.families):
+        tuned = _best_fit(problem, chosen[0], [0.0] * N, paths, modes=("targets",),
+                          served=chosen[1], share=1)
+        partitioned = min(partitioned, tuned, key=lambda fit: fit[0])
     starts = [("partitioned", partitioned[1])]
     if N > 1:
         loop = group_loop(targets, np.arange(len(targets)), 0.5 * radius.min(), W, H,
                           paths=paths)
+        every = [np.arange(len(targets))] * N
         starts.append(("shared", _best_fit(problem, [loop] * N, [n / N for n in range(N)],
-                                           paths)[1]))
+                                           paths, modes=("plain", "hit", "targets"),
+                                           served=every, share=N)[1]))
     return starts
 
 
 def _best_fit(problem: Problem, loops: list[Array], offsets: list[float],
-              paths: ObstaclePaths | None = None) -> tuple[tuple[bool, float], Array]:
-    """``((enters, J), z)`` of the best fit of every agent to its loop: following the loops,
-    or favouring their vertices (``hit_targets``, tried only where it changes a fit). Best:
-    the lower J, of those that keep out of the obstacles (``enters`` false) if any do."""
+              paths: ObstaclePaths | None = None, modes: tuple[str, ...] = ("plain", "hit"),
+              served: list[Array] | None = None, share: int = 1
+              ) -> tuple[tuple[bool, float], Array]:
+    """``((enters, J), z)`` of the best fit of every agent to its loop, of the ``modes``:
+    following the loops (``"plain"``), favouring their vertices (``"hit"``, tried only where
+    it changes a fit), or (``"targets"``, tried only with a Fourier agent) Fourier agents
+    fitted to the targets they serve (``served``: indices per agent, each shared by
+    ``share`` agents; :func:`fit_fourier_to_targets`), the others favouring the vertices.
+    Best: the lower J, of those that keep out of the obstacles (``enters`` false) if any do."""
     best: tuple[tuple[bool, float], Array] | None = None
     agents = list(zip(problem.families, loops, offsets, problem.speed, strict=True))
     obs = None if paths is None else paths.obstacles
     clearance = 0.0 if paths is None else paths.clearance
-    for hit in (False, True):
-        if hit and not any(_hit_changes(fam, loop) for fam, loop, _, _ in agents):
+    targets = np.asarray(problem.targets, dtype=float)
+    growth = np.broadcast_to(np.asarray(problem.growth, dtype=float), (len(targets),))
+    horizon = float(problem.times[-1])
+    cache: dict[tuple, tuple[Array, float]] = {}
+    for mode in modes:
+        if mode == "hit" and not any(_hit_changes(fam, loop) for fam, loop, _, _ in agents):
             continue
-        z = np.concatenate([fit_family(fam, loop, problem.width, problem.height, offset=off,
-                                       speed_hint=v, hit_targets=hit, obstacles=obs,
-                                       clearance=clearance)
-                            for fam, loop, off, v in agents])
+        if mode == "targets" and (served is None or not any(
+                isinstance(fam, FourierFamily) for fam in problem.families)):
+            continue
+        parts = []
+        for n, (fam, loop, off, v) in enumerate(agents):
+            if mode == "targets" and isinstance(fam, FourierFamily):
+                assert served is not None
+                group = np.asarray(served[n], dtype=np.int64)
+                parts.append(fit_fourier_to_targets(
+                    fam, loop, problem.width, problem.height, targets[group], growth[group],
+                    problem.reduction, float(problem.radius[n]), horizon, float(v), share,
+                    offset=off, cache=cache))
+            else:
+                parts.append(fit_family(fam, loop, problem.width, problem.height, offset=off,
+                                        speed_hint=v, hit_targets=mode != "plain",
+                                        obstacles=obs, clearance=clearance))
+        z = np.concatenate(parts)
         try:
             J = problem.cost(z)
             enters = obs is not None and obstacle_gap(problem.positions(z), obs) < 0.0
@@ -406,6 +449,245 @@ def _fit_lissajous(verts: Array, frequencies: tuple[int, int], offset: float) ->
         err = ((curve - pts[None, :, axis]) ** 2).sum(axis=1)
         best.append(phases[int(np.argmin(err))])
     return np.array([centre[0], centre[1], amp[0], amp[1], best[0], best[1]])
+
+
+# -- Fourier curves fitted to the targets they serve -----------------------------------------
+
+def fit_fourier_to_targets(family: FourierFamily, waypoints: Array, width: float, height: float,
+                           targets: Array, growth: Array, reduction: float, radius: float,
+                           horizon: float, speed: float = 1.0, share: int = 1,
+                           offset: float = 0.0, cache: dict | None = None) -> Array:
+    """Internal ``z`` of a Fourier curve (``fx = 1``) that patrols ``targets`` along the closed
+    polyline ``waypoints`` (their tour), fitted for what the cost sees rather than for the
+    shape.
+
+    A least-squares fit by arc length (:func:`fit_family`) rounds a tour's corners off and so
+    misses its targets by a good part of the sensing radius, where every tenth of it costs
+    much sensing; it is also flown at constant speed, so only the curve's shape counts, not
+    its parametrization. Two steps:
+
+    1. *parameter correction* (:func:`_corrected_harmonics`): the harmonics fitted to the
+       vertices (weight :data:`CORRECTION_VERTEX_WEIGHT`) and the polyline, each point's
+       parameter moved to its nearest point on the curve, :data:`CORRECTION_ROUNDS` times, with
+       a little smoothing against wiggles; the curve then passes (nearly) through the targets;
+    2. *steady-state patrol cost* (:func:`_patrol_cost`): L-BFGS on a smooth model of J
+       for ``share`` agents evenly spaced on the curve: each pass of a target reduces its
+       uncertainty by ``B`` times its sensing dose, each revisit period lets it grow by ``A``
+       times the period; this trades the curve's length against the dose of each target by
+       its growth rate.
+
+    The curve starts (``rho = 0``) at fraction ``offset`` of its own arc length from the
+    point fitted to ``waypoints[0]``, so ``share`` agents with offsets ``n / share`` fly it
+    evenly spaced. Kept inside the mission and within ``family.bounds`` as
+    :func:`fit_family` does. ``cache`` (a dict) keeps the fitted harmonics for further calls
+    that differ only in ``offset``.
+    """
+    verts = np.asarray(waypoints, dtype=float).reshape(-1, 2)
+    G = family.order
+    tgt = np.asarray(targets, dtype=float).reshape(-1, 2)
+    rates = np.asarray(growth, dtype=float).reshape(-1)
+    key = (verts.tobytes(), G, tgt.tobytes(), rates.tobytes(), float(reduction),
+           float(radius), float(horizon), float(speed), int(share))
+    if cache is not None and key in cache:
+        coef, u0 = cache[key]
+    else:
+        coef, u0 = _corrected_harmonics(verts, G)
+        if len(tgt):
+            coef = _patrol_polish(coef, G, tgt, rates, float(reduction), float(radius),
+                                  float(horizon), float(speed), int(share))
+        if cache is not None:
+            cache[key] = (coef, u0)
+    z = _z_of_harmonics(coef, G, _arc_parameter(coef, G, u0, offset))
+    z = _keep_inside(family, z, width, height)
+    lo, hi = family.bounds(width, height)
+    return np.clip(z, lo, hi)
+
+
+def _design(u: Array, order: int, d: int = 0) -> Array:
+    """Rows ``[1, sin(2 pi g u), cos(2 pi g u)]`` (g = 1..order) or their ``d``-th
+    u-derivative (``d`` 0, 1 or 2), the layout of :func:`_harmonics`' coefficients."""
+    w = TWO_PI * np.arange(1, order + 1)
+    arg = np.outer(u, w)
+    sin, cos = np.sin(arg), np.cos(arg)
+    if d == 0:
+        return np.column_stack([np.ones(u.size), sin, cos])
+    if d == 1:
+        return np.column_stack([np.zeros(u.size), w * cos, -w * sin])
+    return np.column_stack([np.zeros(u.size), -w * w * sin, -w * w * cos])
+
+
+def _corrected_harmonics(verts: Array, order: int) -> tuple[Array, float]:
+    """Harmonics ``(1 + 2G, 2)`` fitted to the closed polyline by parameter correction, and
+    the parameter of the point fitted to its first vertex.
+
+    Points: the vertices (weight :data:`CORRECTION_VERTEX_WEIGHT` in all) and
+    :data:`FIT_SAMPLES` points by arc length (weight 1 in all), first parametrized by their
+    arc-length fraction. Each round solves the weighted least squares with the smoothing
+    :data:`CORRECTION_SMOOTHING` times the mean of ``||c'||^2`` (scale-free: both sides
+    grow as the square of the tour's size), then moves each parameter by one Newton step
+    towards its point's nearest point on the curve (at most half a vertex spacing).
+    """
+    V = len(verts)
+    cum = closed_cumulative(verts)
+    count = max(FIT_SAMPLES, 32 * order)
+    if cum[-1] <= 0.0:
+        u = np.arange(count) / count
+        pts = np.repeat(verts[:1], count, axis=0)
+    else:
+        u = np.concatenate([cum[:-1] / cum[-1], np.arange(count) / count])
+        pts = np.concatenate([verts, closed_polyline_resample(verts, count, 0.0)])
+    weight = np.concatenate([np.full(len(u) - count, CORRECTION_VERTEX_WEIGHT / V),
+                             np.full(count, 1.0 / count)])
+    w2 = (TWO_PI * np.arange(1, order + 1)) ** 2 / 2.0  # mean ||c'||^2 per squared coefficient
+    smooth = CORRECTION_SMOOTHING * np.diag(np.concatenate([[0.0], w2, w2]))
+    step = 0.5 / max(V, 1)
+    coef = np.zeros((1 + 2 * order, 2))
+    for rnd in range(CORRECTION_ROUNDS + 1):
+        A = _design(u, order)
+        coef = np.linalg.solve(A.T @ (A * weight[:, None]) + smooth,
+                               A.T @ (pts * weight[:, None]))
+        if rnd == CORRECTION_ROUNDS:
+            break
+        r = A @ coef - pts
+        c1 = _design(u, order, 1) @ coef
+        c2 = _design(u, order, 2) @ coef
+        slope = np.einsum("ij,ij->i", r, c1)
+        speed2 = np.einsum("ij,ij->i", c1, c1)
+        curv = speed2 + np.einsum("ij,ij->i", r, c2)
+        curv = np.where(curv > 1e-12, curv, speed2 + 1e-12)
+        u = u + np.clip(-slope / curv, -step, step)
+    return coef, float(u[0])
+
+
+def _patrol_cost(coef: Array, order: int, targets: Array, growth: Array, reduction: float,
+                 radius: float, horizon: float, speed: float, share: int,
+                 samples: int = PATROL_SAMPLES) -> tuple[float, Array]:
+    """A smooth model of J for ``share`` agents evenly spaced on the curve, and its gradient
+    in the harmonics (flattened).
+
+    With ``L`` the curve's length, the revisit period is ``P = L / (share v)``; a pass gives
+    target m the dose ``D_m = integral of max(0, 1 - ||c - w_m|| / r)`` over the flight
+    time. A target whose growth ``A_m P`` beats its reduction ``B D_m`` per period
+    accumulates uncertainty at the rate ``A_m - B D_m / P``; every target's uncertainty also
+    saws up to about ``A_m P`` between visits. Over the horizon ``T``:
+    ``sum_m T (A_m P / 2 + max(0, A_m - B D_m / P) T / 2)``.
+    """
+    K = samples
+    u = np.arange(K) / K
+    x = coef.reshape(1 + 2 * order, 2)
+    D0, D1 = _design(u, order), _design(u, order, 1)
+    c, c1 = D0 @ x, D1 @ x
+    sp = np.maximum(np.hypot(c1[:, 0], c1[:, 1]), 1e-12)
+    L = sp.mean()
+    P = L / (share * speed)
+    rel = c[None] - targets[:, None, :]  # (M, K, 2)
+    dist = np.maximum(np.hypot(rel[..., 0], rel[..., 1]), 1e-12)
+    h = np.maximum(0.0, 1.0 - dist / radius)
+    dose = (h * sp[None]).mean(axis=1) / speed
+    over = growth - reduction * dose / P
+    active = over > 0
+    T = horizon
+    value = float(np.sum(T * (growth * P / 2 + np.where(active, over, 0.0) * T / 2)))
+    d_P = np.sum(T * growth / 2) + np.sum(np.where(active, T * T / 2 * reduction * dose / P**2,
+                                                    0.0))
+    d_dose = np.where(active, -T * T / 2 * reduction / P, 0.0)  # (M,)
+    inside = dist < radius
+    wgt = d_dose[:, None] * inside * (-1.0 / radius) * sp[None] / (K * speed)
+    g_c = np.einsum("mk,mkj->kj", wgt, rel / dist[..., None])
+    g_sp = (d_dose[:, None] * h).sum(axis=0) / (K * speed) + d_P / (share * speed * K)
+    g_c1 = g_sp[:, None] * c1 / sp[:, None]
+    return value, (D0.T @ g_c + D1.T @ g_c1).ravel()
+
+
+def _patrol_polish(coef: Array, order: int, targets: Array, growth: Array, reduction: float,
+                   radius: float, horizon: float, speed: float, share: int) -> Array:
+    """The harmonics after :data:`PATROL_ITERATIONS` of :func:`_descend` on
+    :func:`_patrol_cost` from ``coef``."""
+    args = (order, targets, growth, reduction, radius, horizon, speed, share)
+    # first steps of about a hundredth of the sensing radius
+    x = _descend(lambda v: _patrol_cost(v, *args), np.asarray(coef, dtype=float).ravel(),
+                 PATROL_ITERATIONS, first_step=0.01 * radius)
+    return x.reshape(np.shape(coef))
+
+
+def _descend(fun, x0: Array, iterations: int, first_step: float, memory: int = 10) -> Array:
+    """A small L-BFGS with a backtracking (Armijo) line search: never a higher value than
+    ``x0``'s. (In numpy on purpose: for a few dozen variables scipy's L-BFGS-B spends its time
+    in multithreaded BLAS calls, several times longer than the evaluations on a busy
+    machine.)"""
+    x = np.array(x0, dtype=float)
+    f, g = fun(x)
+    pairs: list[tuple[Array, Array, float]] = []
+    for _ in range(int(iterations)):
+        gnorm = float(np.sqrt(g @ g))
+        if not np.isfinite(f) or gnorm == 0.0:
+            break
+        q = g.copy()
+        alphas = []
+        for s, y, rho in reversed(pairs):
+            a = rho * (s @ q)
+            q -= a * y
+            alphas.append(a)
+        if pairs:
+            s, y, _ = pairs[-1]
+            q *= (s @ y) / (y @ y)
+        else:
+            q *= first_step / gnorm
+        for (s, y, rho), a in zip(pairs, reversed(alphas), strict=True):
+            q += s * (a - rho * (y @ q))
+        d = -q
+        slope = float(g @ d)
+        if slope >= 0.0:  # not a descent direction: restart from the gradient
+            pairs.clear()
+            d = -g * (first_step / gnorm)
+            slope = float(g @ d)
+        t = 1.0
+        while True:
+            xn = x + t * d
+            fn, gn = fun(xn)
+            if np.isfinite(fn) and fn <= f + 1e-4 * t * slope:
+                break
+            t *= 0.5
+            if t < 1e-8:
+                return x
+        s, y = xn - x, gn - g
+        sy = float(s @ y)
+        if sy > 1e-12 * float(np.sqrt((s @ s) * (y @ y))):
+            pairs.append((s, y, 1.0 / sy))
+            if len(pairs) > memory:
+                pairs.pop(0)
+        done = f - fn <= 1e-10 * max(abs(f), 1.0)
+        x, f, g = xn, fn, gn
+        if done:
+            break
+    return x
+
+
+def _arc_parameter(coef: Array, order: int, u0: float, fraction: float,
+                   samples: int = 4096) -> float:
+    """The parameter where the curve's arc length from ``u0`` is ``fraction`` of its length."""
+    fraction = fraction % 1.0
+    if fraction == 0.0:
+        return u0
+    u = u0 + np.arange(samples + 1) / samples
+    sp = np.hypot(*(_design(u, order, 1) @ coef).T)
+    arc = np.concatenate([[0.0], np.cumsum((sp[1:] + sp[:-1]) / (2 * samples))])
+    if arc[-1] <= 0.0:
+        return u0 + fraction
+    return float(np.interp(fraction * arc[-1], arc, u))
+
+
+def _z_of_harmonics(coef: Array, order: int, shift: float = 0.0) -> Array:
+    """Internal Fourier parameters (``fx = 1``) of ``rho -> c(rho + shift)``, ``c`` the curve
+    of the harmonics ``coef`` (:func:`_harmonics`' layout)."""
+    ph = TWO_PI * np.arange(1, order + 1) * shift
+    cos, sin = np.cos(ph), np.sin(ph)
+    out = [coef[0, 0], coef[0, 1]]
+    parts = []
+    for axis in range(2):
+        s, c = coef[1 : 1 + order, axis], coef[1 + order :, axis]
+        parts += [s * cos - c * sin, s * sin + c * cos]
+    return np.concatenate([out, *parts, [1.0]])
 
 
 # -- keeping the curve inside ----------------------------------------------------------------
