@@ -16,6 +16,7 @@ fits those whose flown positions keep out of every obstacle are preferred.
 
 from __future__ import annotations
 
+import functools
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -58,7 +59,7 @@ CORRECTION_VERTEX_WEIGHT = 10.0
 CORRECTION_SMOOTHING = 1e-3
 #: samples of the curve and descent iterations of the steady-state patrol cost
 PATROL_SAMPLES = 512
-PATROL_ITERATIONS = 300
+PATROL_ITERATIONS = 200
 
 
 def fit_family(family: TrajectoryFamily, waypoints: Array, width: float, height: float,
@@ -129,7 +130,7 @@ def tour_starts(problem: Problem, seed: int = 0,
 
     Each is the lower-J of the plain fit and the ``hit_targets`` fit (:func:`fit_family`),
     and, for Fourier agents, the fit to the targets each agent serves
-    (:func:`fit_fourier_to_targets`; for the partitioned start, on the chosen partition).
+    (:func:`fit_fourier_to_targets`).
 
     With obstacles, tours, partitions and workloads use the shortest paths around the
     obstacles inflated by ``clearance`` (``None``: :func:`~persistmon.tours.default_clearance`
@@ -146,21 +147,16 @@ def tour_starts(problem: Problem, seed: int = 0,
     candidates = partition_candidates(targets, N, seed=seed, weights=problem.growth,
                                       max_size=min(sizes) if sizes else None, distances=dist)
     partitioned: tuple[tuple[bool, float], Array] | None = None
-    chosen = None
     for groups in candidates[:PARTITION_TRIALS]:
         groups = assign_groups(groups, targets, problem.speed, weights=problem.growth,
                                distances=dist)
         loops = [group_loop(targets, groups[n], 0.5 * radius[n], W, H, paths=paths)
                  for n in range(N)]
-        trial = _best_fit(problem, loops, [0.0] * N, paths)
+        trial = _best_fit(problem, loops, [0.0] * N, paths, modes=("plain", "hit", "targets"),
+                          served=groups, share=1)
         if partitioned is None or trial[0] < partitioned[0]:
-            partitioned, chosen = trial, (loops, groups)
-    assert partitioned is not None and chosen is not None
-    # the Fourier fits to the targets, for the chosen partition only (they cost more)
-    if any(isinstance(fam, FourierFamily) for fam in problem.families):
-        tuned = _best_fit(problem, chosen[0], [0.0] * N, paths, modes=("targets",),
-                          served=chosen[1], share=1)
-        partitioned = min(partitioned, tuned, key=lambda fit: fit[0])
+            partitioned = trial
+    assert partitioned is not None
     starts = [("partitioned", partitioned[1])]
     if N > 1:
         loop = group_loop(targets, np.arange(len(targets)), 0.5 * radius.min(), W, H,
@@ -573,9 +569,8 @@ def _patrol_cost(coef: Array, order: int, targets: Array, growth: Array, reducti
     ``sum_m T (A_m P / 2 + max(0, A_m - B D_m / P) T / 2)``.
     """
     K = samples
-    u = np.arange(K) / K
     x = coef.reshape(1 + 2 * order, 2)
-    D0, D1 = _design(u, order), _design(u, order, 1)
+    D0, D1 = _sample_designs(order, K)
     c, c1 = D0 @ x, D1 @ x
     sp = np.maximum(np.hypot(c1[:, 0], c1[:, 1]), 1e-12)
     L = sp.mean()
@@ -597,6 +592,17 @@ def _patrol_cost(coef: Array, order: int, targets: Array, growth: Array, reducti
     g_sp = (d_dose[:, None] * h).sum(axis=0) / (K * speed) + d_P / (share * speed * K)
     g_c1 = g_sp[:, None] * c1 / sp[:, None]
     return value, (D0.T @ g_c + D1.T @ g_c1).ravel()
+
+
+@functools.lru_cache(maxsize=16)
+def _sample_designs(order: int, samples: int) -> tuple[Array, Array]:
+    """:func:`_design` and its derivative at ``samples`` equally spaced parameters (read-only,
+    kept for the next call)."""
+    u = np.arange(samples) / samples
+    out = (_design(u, order), _design(u, order, 1))
+    for a in out:
+        a.flags.writeable = False
+    return out
 
 
 def _patrol_polish(coef: Array, order: int, targets: Array, growth: Array, reduction: float,
