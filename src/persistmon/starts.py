@@ -465,12 +465,14 @@ def fit_fourier_to_targets(family: FourierFamily, waypoints: Array, width: float
     1. *parameter correction* (:func:`_corrected_harmonics`): the harmonics fitted to the
        vertices (weight :data:`CORRECTION_VERTEX_WEIGHT`) and the polyline, each point's
        parameter moved to its nearest point on the curve, :data:`CORRECTION_ROUNDS` times, with
-       a little smoothing against wiggles; the curve then passes (nearly) through the targets;
+       a little smoothing against wiggles; the curve passes nearer the vertices than a fit by
+       arc length (but a Fourier curve of a few harmonics cannot turn every corner of a long
+       tour: this is only the start of step 2);
     2. *steady-state patrol cost* (:func:`_patrol_cost`): L-BFGS on a smooth model of J
        for ``share`` agents evenly spaced on the curve: each pass of a target reduces its
        uncertainty by ``B`` times its sensing dose, each revisit period lets it grow by ``A``
        times the period; this trades the curve's length against the dose of each target by
-       its growth rate.
+       its growth rate (and may give up a slow-growing target to pass nearer fast ones).
 
     The curve starts (``rho = 0``) at fraction ``offset`` of its own arc length from the
     point fitted to ``waypoints[0]``, so ``share`` agents with offsets ``n / share`` fly it
