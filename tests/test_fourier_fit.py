@@ -83,10 +83,15 @@ def test_descend_minimizes_and_never_goes_up():
         return f, np.array([-2 * (1 - a) - 400 * a * (b - a * a), 200 * (b - a * a)])
 
     x0 = np.array([-1.2, 1.0])
-    x = _descend(rosenbrock, x0, 500, first_step=0.1)
+    x = _descend(rosenbrock, x0, 500)
     np.testing.assert_allclose(x, [1.0, 1.0], atol=1e-3)
     for its in (0, 1, 3, 10):  # every iterate is at least as good as the start
-        assert rosenbrock(_descend(rosenbrock, x0, its, 0.1))[0] <= rosenbrock(x0)[0]
+        assert rosenbrock(_descend(rosenbrock, x0, its))[0] <= rosenbrock(x0)[0]
+
+    def nan_after_start(v):  # a function that fails away from the start
+        return (rosenbrock(v) if np.array_equal(v, x0) else (np.nan, np.zeros(2)))
+
+    assert np.array_equal(_descend(nan_after_start, x0, 5), x0)
 
 
 @pytest.mark.parametrize("seed", range(6))

@@ -20,6 +20,7 @@ import functools
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.optimize import minimize
 
 from .errors import DegenerateTrajectoryError
 from .tours import (
@@ -619,63 +620,18 @@ def _patrol_polish(coef: Array, order: int, targets: Array, growth: Array, reduc
     """The harmonics after :data:`PATROL_ITERATIONS` of :func:`_descend` on
     :func:`_patrol_cost` from ``coef``."""
     args = (order, targets, growth, reduction, radius, horizon, speed, share)
-    # first steps of about a hundredth of the sensing radius
     x = _descend(lambda v: _patrol_cost(v, *args), np.asarray(coef, dtype=float).ravel(),
-                 PATROL_ITERATIONS, first_step=0.01 * radius)
+                 PATROL_ITERATIONS)
     return x.reshape(np.shape(coef))
 
 
-def _descend(fun, x0: Array, iterations: int, first_step: float, memory: int = 10) -> Array:
-    """A small L-BFGS with a backtracking (Armijo) line search: never a higher value than
-    ``x0``'s. (In numpy on purpose: for a few dozen variables scipy's L-BFGS-B spends its time
-    in multithreaded BLAS calls, several times longer than the evaluations on a busy
-    machine.)"""
-    x = np.array(x0, dtype=float)
-    f, g = fun(x)
-    pairs: list[tuple[Array, Array, float]] = []
-    for _ in range(int(iterations)):
-        gnorm = float(np.sqrt(g @ g))
-        if not np.isfinite(f) or gnorm == 0.0:
-            break
-        q = g.copy()
-        alphas = []
-        for s, y, rho in reversed(pairs):
-            a = rho * (s @ q)
-            q -= a * y
-            alphas.append(a)
-        if pairs:
-            s, y, _ = pairs[-1]
-            q *= (s @ y) / (y @ y)
-        else:
-            q *= first_step / gnorm
-        for (s, y, rho), a in zip(pairs, reversed(alphas), strict=True):
-            q += s * (a - rho * (y @ q))
-        d = -q
-        slope = float(g @ d)
-        if slope >= 0.0:  # not a descent direction: restart from the gradient
-            pairs.clear()
-            d = -g * (first_step / gnorm)
-            slope = float(g @ d)
-        t = 1.0
-        while True:
-            xn = x + t * d
-            fn, gn = fun(xn)
-            if np.isfinite(fn) and fn <= f + 1e-4 * t * slope:
-                break
-            t *= 0.5
-            if t < 1e-8:
-                return x
-        s, y = xn - x, gn - g
-        sy = float(s @ y)
-        if sy > 1e-12 * float(np.sqrt((s @ s) * (y @ y))):
-            pairs.append((s, y, 1.0 / sy))
-            if len(pairs) > memory:
-                pairs.pop(0)
-        done = f - fn <= 1e-10 * max(abs(f), 1.0)
-        x, f, g = xn, fn, gn
-        if done:
-            break
-    return x
+def _descend(fun, x0: Array, iterations: int) -> Array:
+    """At most ``iterations`` of scipy's L-BFGS-B on ``fun`` (value and gradient) from
+    ``x0``; never a point of higher value than ``x0``."""
+    x0 = np.asarray(x0, dtype=float)
+    f0 = fun(x0)[0]
+    res = minimize(fun, x0, jac=True, method="L-BFGS-B", options={"maxiter": int(iterations)})
+    return res.x if np.isfinite(res.fun) and res.fun <= f0 else x0
 
 
 def _arc_parameter(coef: Array, order: int, u0: float, fraction: float,
