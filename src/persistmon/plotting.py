@@ -454,7 +454,13 @@ def plot_flown(result: Result, path: str | Path) -> Path:
     if any(not t.known for t in scn.targets):
         handles.append(Line2D([], [], ls="", marker="o", ms=6, mfc="white", mec="black",
                               label="target (hidden)"))
-    ax.set_title(_title(result), fontsize=10)
+    if result.method == "simulate":
+        title = (f"{scn.name}: closed loop, {len(replans)} re-plan(s)\n"
+                 f"first plan J = {result.initial_cost:.4g} (not re-planned), "
+                 f"flown J = {result.cost:.4g}")
+    else:
+        title = _title(result)
+    ax.set_title(title, fontsize=10)
     fig.legend(handles=handles, loc="outside lower center", ncol=min(3, len(handles)),
                fontsize="small", frameon=False)
     return save_figure(fig, path)
