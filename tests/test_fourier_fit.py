@@ -145,6 +145,8 @@ def test_tour_starts_use_the_fit_to_targets():
     P = pm.Problem(random_mission(2))
     reference = tsp_patrol_cost(P)
     starts = dict(tour_starts(P))
-    assert set(starts) == {"partitioned", "shared"}
-    for z in starts.values():
-        assert P.cost(z) < 1.1 * reference
+    fitted = {"partitioned (fitted to targets)", "shared (fitted to targets)"}
+    assert set(starts) == {"partitioned", "shared"} | fitted
+    for label in fitted:
+        assert P.cost(starts[label]) < 1.1 * reference
+        assert P.cost(starts[label]) < P.cost(starts[label.split(" (")[0]])

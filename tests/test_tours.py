@@ -222,7 +222,11 @@ def test_tsp_patrol_beats_random_start(thesis):
 def test_tour_starts_are_feasible(thesis, kind, options):
     P = pm.Problem(with_family(thesis, kind, **options))
     starts = tour_starts(P)
-    assert [label for label, _ in starts] == ["partitioned", "shared"]
+    labels = ["partitioned", "shared"]
+    if kind == "fourier":  # the fits to the targets are starts of their own
+        labels = ["partitioned", "partitioned (fitted to targets)", "shared",
+                  "shared (fitted to targets)"]
+    assert [label for label, _ in starts] == labels
     lo, hi = P.bounds()
     for _, z in starts:
         assert z.shape == (P.size,)

@@ -153,25 +153,31 @@ def tour_starts(problem: Problem, seed: int = 0,
              if isinstance(getattr(f, "base", f), SplineFamily)]
     candidates = partition_candidates(targets, N, seed=seed, weights=problem.growth,
                                       max_size=min(sizes) if sizes else None, distances=dist)
-    partitioned: tuple[tuple[bool, float], Array] | None = None
+    # the fits that follow the tour's shape, and (Fourier agents) those fitted to the targets,
+    # are kept as separate starts: a lower J at the start does not always descend lower
+    kinds = [("", ("plain", "hit"))]
+    if any(isinstance(f, FourierFamily) for f in problem.families):
+        kinds.append((" (fitted to targets)", ("targets",)))
+    best: dict[str, tuple[tuple[bool, float], Array]] = {}
     for groups in candidates[:PARTITION_TRIALS]:
         groups = assign_groups(groups, targets, problem.speed, weights=problem.growth,
                                distances=dist)
         loops = [group_loop(targets, groups[n], 0.5 * radius[n], W, H, paths=paths)
                  for n in range(N)]
-        trial = _best_fit(problem, loops, [0.0] * N, paths, modes=("plain", "hit", "targets"),
-                          served=groups, share=1)
-        if partitioned is None or trial[0] < partitioned[0]:
-            partitioned = trial
-    assert partitioned is not None
-    starts = [("partitioned", partitioned[1])]
+        for suffix, modes in kinds:
+            trial = _best_fit(problem, loops, [0.0] * N, paths, modes=modes, served=groups,
+                              share=1)
+            if suffix not in best or trial[0] < best[suffix][0]:
+                best[suffix] = trial
+    starts = [(f"partitioned{suffix}", best[suffix][1]) for suffix, _ in kinds]
     if N > 1:
         loop = group_loop(targets, np.arange(len(targets)), 0.5 * radius.min(), W, H,
                           paths=paths)
         every = [np.arange(len(targets))] * N
-        starts.append(("shared", _best_fit(problem, [loop] * N, [n / N for n in range(N)],
-                                           paths, modes=("plain", "hit", "targets"),
-                                           served=every, share=N)[1]))
+        for suffix, modes in kinds:
+            starts.append((f"shared{suffix}",
+                           _best_fit(problem, [loop] * N, [n / N for n in range(N)], paths,
+                                     modes=modes, served=every, share=N)[1]))
     return starts
 
 
