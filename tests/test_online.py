@@ -88,7 +88,7 @@ def small():
 
 @pytest.fixture(scope="module")
 def sim(small):
-    return simulate(small, iterations=15, starts=2, replan_iterations=10)
+    return simulate(small, iterations=15, starts=2, replan_iterations=10, explore=0.0)
 
 
 # -- the scenario fields -----------------------------------------------------------------
@@ -288,7 +288,7 @@ def test_cli_bad_input_is_one_line(tmp_path, capsys):
     hidden = hidden.replace("[[targets]]\n", "[[targets]]\nknown = false\n")
     path = tmp_path / "none.toml"
     path.write_text(hidden, encoding="utf-8")
-    assert main(["simulate", str(path), "--out", str(tmp_path / "x")]) == 2
+    assert main(["simulate", str(path), "--explore", "0", "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip()
     assert "knows no target" in err and "\n" not in err
     assert not (tmp_path / "x").exists()

@@ -421,12 +421,12 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--replan-every", type=float, metavar="SECONDS",
                     help="also re-plan every SECONDS of mission time (default: only when "
                          "something is learned)")
-    sm.add_argument("--explore", default="0", metavar="RATE",
+    sm.add_argument("--explore", default="auto", metavar="RATE",
                     help="growth rate the planner gives every cell of the mission no agent "
                          "has sensed yet, so the plans go where hidden targets may be, at "
-                         "the price of time away from the known targets (default 0: no "
-                         "exploration; auto: the known targets' mean believed rate when the "
-                         "scenario hides targets); use with --replan-every")
+                         "the price of time away from the known targets; 0: no exploration "
+                         "(default auto: the known targets' mean believed rate when the "
+                         "scenario hides targets, else 0); best with --replan-every")
     sm.add_argument("--out", metavar="DIR", help="output folder (default runs/<name>-simulate)")
     sm.add_argument("--iterations", type=_positive_int(0), metavar="N",
                     help="iterations per local search of the first and full-knowledge plans")

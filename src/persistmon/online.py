@@ -261,7 +261,7 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
              min_interval: float | None = None, seed: int = 0, workers: int = 1,
              iterations: int | None = None, starts: int | None = None,
              replan_iterations: int = 60, reference: bool = True,
-             explore: float | str = 0.0,
+             explore: float | str = "auto",
              callback: Callable[[str], None] | None = None) -> Simulation:
     """Fly ``scenario``'s mission in closed loop (see the module docstring).
 
@@ -278,9 +278,10 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
             yet (a prior that something may be hidden there; 0: none). Unexplored cells are
             targets of the belief only, dropped at the next re-plan once sensed; they draw
             the agents to where hidden targets and obstacles can be found, at the price of
-            time away from the known targets: it pays on long horizons (bench/online.py),
-            not always. ``"auto"``: the mean believed growth rate of the known targets when
-            the scenario hides targets (it says the world has unknowns, not where), else 0.
+            time away from the known targets (bench/online.py: it pays on most random
+            worlds, not on every one). ``"auto"`` (default): the mean believed growth rate
+            of the known targets when the scenario hides targets (it says the world has
+            unknowns, not where), else 0.
         callback: called with a one-line message at every re-plan.
     """
     from .optimize import optimize
