@@ -55,6 +55,196 @@ def _sight(obs):
     return obs if obs.shape[0] else None
 
 
+# -- spatial culling for static targets -----------------------------------------------------
+# Detection has compact support (p = 0 beyond r), so with static targets binned once into a
+# uniform grid of cells wider than every sensing radius an agent can only see the targets of
+# the 3 x 3 cells around its own: the kernels visit those instead of all M. The pairs found
+# are exactly the pairs the plain loop finds (a target two cells away is more than a cell
+# width, so more than r, away: d2 < r2 fails there too), each target's miss product is formed
+# in agent order n = 0..N-1 as in the plain loop, and the touched targets are processed in
+# ascending m, so J, Q and the records (hence the gradient) are bit-identical.
+
+#: use the grid for static targets from this many targets on (tests set 0 or a huge value)
+_GRID_MIN_TARGETS = 8
+_GRID_MARGIN = 1.01  # cell width / largest radius: room for the rounding of the cell index
+
+
+def _grid(tgt, stride, radius):
+    """``(order, cell_start, params)`` binning static targets, or None (moving targets, few
+    targets, or radii the grid cannot use). ``params = (x0, y0, 1/width, nx, ny)``; the
+    targets of cell ``c = iy * nx + ix`` are ``order[cell_start[c]:cell_start[c + 1]]``,
+    ascending."""
+    M = tgt.shape[1]
+    if stride != 0 or M < max(1, _GRID_MIN_TARGETS) or radius.size == 0:
+        return None
+    rmax = float(radius.max())
+    xy = tgt[0]
+    if not (np.isfinite(rmax) and rmax > 0.0 and np.all(np.isfinite(xy))):
+        return None
+    lo = xy.min(axis=0)
+    span = xy.max(axis=0) - lo
+    width = _GRID_MARGIN * rmax
+    max_cells = max(64, 4 * M)
+    while (np.floor(span[0] / width) + 1) * (np.floor(span[1] / width) + 1) > max_cells:
+        width *= 2.0
+    inv = 1.0 / width
+    nx = int(np.floor(span[0] * inv)) + 1
+    ny = int(np.floor(span[1] * inv)) + 1
+    ix = np.clip(np.floor((xy[:, 0] - lo[0]) * inv).astype(np.int64), 0, nx - 1)
+    iy = np.clip(np.floor((xy[:, 1] - lo[1]) * inv).astype(np.int64), 0, ny - 1)
+    cell = iy * nx + ix
+    order = np.argsort(cell, kind="stable").astype(np.int64)
+    cell_start = np.zeros(nx * ny + 1, dtype=np.int64)
+    np.cumsum(np.bincount(cell, minlength=nx * ny), out=cell_start[1:])
+    return order, cell_start, np.array([lo[0], lo[1], inv, nx, ny], dtype=np.float64)
+
+
+#: steps per block of the grid kernels' Lindley update
+_BLOCK = 16
+
+
+@njit(cache=True)
+def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, record, pm, pn, pg,
+               history):
+    """J (and, if ``record``, the clip flags and in-range pairs as :func:`_forward`; if
+    ``history``, Q at every step as :func:`_simulate`) for static targets through the grid.
+
+    Bit-identical to the plain kernels: the same pairs (see above) and the same arithmetic in
+    the same order. The Lindley update runs over blocks of ``_BLOCK`` steps: first the
+    detection of the block's steps (only the touched targets), then the update of all targets
+    step by step (a loop over m without a reduction, so it vectorizes), then the sums
+    ``sum_m Q_{m,k}``, each accumulated in m order as before but for all the block's steps at
+    once, which takes the add latency out of the way."""
+    n_agents, n_points, _ = pos.shape
+    K = n_points - 1
+    M = targets.shape[1]
+    L = _BLOCK
+    r2 = radius * radius
+    clipped = np.zeros((n_points if record else 0, M), dtype=np.uint8)
+    start = np.zeros(n_points + 1 if record else 0, dtype=np.int64)
+    Q = np.empty((n_points if history else 0, M))
+    count = 0
+    order, cell_start, params = grid
+    x0 = params[0]
+    y0 = params[1]
+    inv = params[2]
+    nx = int(params[3])
+    ny = int(params[4])
+    # per agent: the targets of the 3 x 3 cells around its cell (-2: none yet), coordinates
+    # copied contiguous; agents move little per step, so most steps test only these
+    cell = np.full((n_agents, 2), -2, dtype=np.int64)
+    n_cand = np.zeros(n_agents, dtype=np.int64)
+    cand = np.empty((n_agents, M), dtype=np.int64)
+    cand_x = np.empty((n_agents, M))
+    cand_y = np.empty((n_agents, M))
+    miss = np.empty(M)
+    stamp = np.full(M, -1, dtype=np.int64)
+    hits = np.empty(M, dtype=np.int64)
+    pblk = np.zeros((L + 1, M))  # row 0: P at the step before the block
+    qblk = np.zeros((L, M))
+    acc = np.empty(L)
+    q = q0.copy()
+    if history:
+        Q[0] = q
+    total = 0.5 * q.sum()
+    for k0 in range(0, n_points, L):
+        k1 = min(k0 + L, n_points)
+        for k in range(k0, k1):
+            if record:
+                start[k] = count
+            # the targets in range of some agent: miss products prod_n D_n / r_n (in agent
+            # order) into miss, the targets into hits, marked by stamp[m] == k
+            n_hits = 0
+            for n in range(n_agents):
+                ax = pos[n, k, 0]
+                ay = pos[n, k, 1]
+                u = (ax - x0) * inv
+                v = (ay - y0) * inv
+                # more than a cell outside the targets' box (or nan): no target in range
+                if not (u > -1.0 and u < nx + 1.0 and v > -1.0 and v < ny + 1.0):
+                    continue
+                cx = int(np.floor(u))
+                cy = int(np.floor(v))
+                if cell[n, 0] != cx or cell[n, 1] != cy:
+                    cell[n, 0] = cx
+                    cell[n, 1] = cy
+                    x_lo = max(cx - 1, 0)
+                    x_hi = min(cx + 1, nx - 1)
+                    c = 0
+                    for jy in range(max(cy - 1, 0), min(cy + 1, ny - 1) + 1):
+                        base = jy * nx
+                        for e in range(cell_start[base + x_lo], cell_start[base + x_hi + 1]):
+                            m = order[e]
+                            cand[n, c] = m
+                            cand_x[n, c] = targets[0, m, 0]
+                            cand_y[n, c] = targets[0, m, 1]
+                            c += 1
+                    n_cand[n] = c
+                for i in range(n_cand[n]):
+                    tx = cand_x[n, i]
+                    ty = cand_y[n, i]
+                    dx = ax - tx
+                    dy = ay - ty
+                    d2 = dx * dx + dy * dy
+                    seen = d2 < r2[n]
+                    if obs is not None:
+                        seen = seen and _visible(ax, ay, tx, ty, obs)
+                    if seen:
+                        m = cand[n, i]
+                        if stamp[m] != k:
+                            stamp[m] = k
+                            miss[m] = 1.0
+                            hits[n_hits] = m
+                            n_hits += 1
+                        miss[m] *= np.sqrt(d2) / radius[n]
+            # ascending m, as the plain loop meets them (few: insertion sort)
+            for i in range(1, n_hits):
+                m = hits[i]
+                e = i - 1
+                while e >= 0 and hits[e] > m:
+                    hits[e + 1] = hits[e]
+                    e -= 1
+                hits[e + 1] = m
+            j = k - k0 + 1
+            for i in range(n_hits):
+                m = hits[i]
+                if record:
+                    count = _record(pos, k, m, targets[0, m, 0], targets[0, m, 1], radius, r2,
+                                    pm, pn, pg, count, obs)
+                pblk[j, m] = 1.0 - miss[m]
+        # step k0 = 0 has no update: its row is only the next block's previous P
+        j0 = 1 if k0 == 0 else 0
+        nb = k1 - k0
+        for j in range(j0, nb):
+            for m in range(M):
+                nq = q[m] + dt * (growth[m] - 0.5 * reduction * (pblk[j, m] + pblk[j + 1, m]))
+                nq = nq if nq > 0.0 else 0.0
+                q[m] = nq
+                qblk[j, m] = nq
+        # clipped where the max clipped: there, and only there, Q is exactly 0 (nq > 0 else)
+        if record:
+            for j in range(j0, nb):
+                for m in range(M):
+                    clipped[k0 + j, m] = qblk[j, m] == 0.0
+        if history:
+            for j in range(j0, nb):
+                Q[k0 + j] = qblk[j]
+        # sum_m Q_{m,k} in m order for every step of the block at once
+        for j in range(L):
+            acc[j] = 0.0
+        for m in range(M):
+            for j in range(L):
+                acc[j] += qblk[j, m]
+        for j in range(j0, nb):
+            k = k0 + j
+            total += (0.5 if k == K else 1.0) * acc[j]
+        pblk[0] = pblk[k1 - k0]
+        pblk[1:] = 0.0
+    if record:
+        start[n_points] = count
+    return dt * total, count, clipped, start, Q
+
+
 @njit(cache=True)
 def _detect_row(pos, k, targets, stride, radius, r2, out, obs):
     """Joint detection ``P_m`` of every target at step ``k`` into ``out``."""
@@ -245,6 +435,16 @@ def _prepare(positions, targets, growth, q0, radius, obstacles):
             np.ascontiguousarray(np.reshape(obs, (-1, 3)), dtype=np.float64))
 
 
+def _run_simulate(pos, tgt, growth, reduction, q0, rad, dt, history, obs):
+    grid = _grid(*tgt, rad)
+    if grid is None:
+        return _simulate(pos, *tgt, growth, reduction, q0, rad, dt, history, _sight(obs))
+    none = np.empty(0, dtype=np.int32)
+    J, _, _, _, Q = _grid_pass(pos, tgt[0], growth, reduction, q0, rad, dt, grid, _sight(obs),
+                               False, none, none, np.empty((0, 2)), history)
+    return J, Q
+
+
 def cost_from_positions(positions, targets, growth_rate, reduction_rate, initial, radius,
                         time_step, obstacles=None):
     """J for agent ``positions`` ``(N, K+1, 2)`` at ``t_k = k dt`` and ``targets`` ``(M, 2)``
@@ -252,8 +452,8 @@ def cost_from_positions(positions, targets, growth_rate, reduction_rate, initial
     sensing sees through everything)."""
     pos, tgt, growth, q0, rad, obs = _prepare(positions, targets, growth_rate, initial, radius,
                                               obstacles)
-    J, _ = _simulate(pos, *tgt, growth, float(reduction_rate), q0, rad, float(time_step), False,
-                     _sight(obs))
+    J, _ = _run_simulate(pos, tgt, growth, float(reduction_rate), q0, rad, float(time_step),
+                         False, obs)
     return float(J)
 
 
@@ -262,8 +462,8 @@ def uncertainty_history(positions, targets, growth_rate, reduction_rate, initial
     """Q of every target at every step, shape ``(K+1, M)``."""
     pos, tgt, growth, q0, rad, obs = _prepare(positions, targets, growth_rate, initial, radius,
                                               obstacles)
-    _, Q = _simulate(pos, *tgt, growth, float(reduction_rate), q0, rad, float(time_step), True,
-                     _sight(obs))
+    _, Q = _run_simulate(pos, tgt, growth, float(reduction_rate), q0, rad, float(time_step),
+                         True, obs)
     return Q
 
 
@@ -275,12 +475,18 @@ def _forward_records(pos, tgt, growth, reduction, q0, rad, dt, obs):
     n_agents, n_points, _ = pos.shape
     key = (n_agents, n_points, tgt[0].shape[1])
     cap = max(2 * n_agents * n_points, _capacity_hint.get(key, 0))
+    grid = _grid(*tgt, rad)
     while True:
         pm = np.empty(cap, dtype=np.int32)
         pn = np.empty(cap, dtype=np.int32)
         pg = np.empty((cap, 2))
-        J, count, clipped, start = _forward(pos, *tgt, growth, reduction, q0, rad, dt, pm, pn, pg,
-                                            _sight(obs))
+        if grid is None:
+            J, count, clipped, start = _forward(pos, *tgt, growth, reduction, q0, rad, dt, pm, pn,
+                                                pg, _sight(obs))
+        else:
+            J, count, clipped, start, _ = _grid_pass(pos, tgt[0], growth, reduction, q0, rad,
+                                                     dt, grid, _sight(obs), True, pm, pn, pg,
+                                                     False)
         if count <= cap:
             break
         cap = int(count * 1.25)
