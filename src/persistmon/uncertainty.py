@@ -105,7 +105,7 @@ _BLOCK = 16
 
 @njit(cache=True)
 def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, record, pm, pn, pg,
-               history):
+               clip_m, history, sparse_clips):
     """J (and, if ``record``, the clip flags and in-range pairs as :func:`_forward`; if
     ``history``, Q at every step as :func:`_simulate`) for static targets through the grid.
 
@@ -120,7 +120,8 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
     M = targets.shape[1]
     L = _BLOCK
     r2 = radius * radius
-    clipped = np.zeros((n_points if record else 0, M), dtype=np.uint8)
+    clip_start = np.zeros(n_points + 1 if record else 0, dtype=np.int64)
+    n_clip = 0
     start = np.zeros(n_points + 1 if record else 0, dtype=np.int64)
     Q = np.empty((n_points if history else 0, M))
     count = 0
@@ -140,6 +141,8 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
     miss = np.empty(M)
     stamp = np.full(M, -1, dtype=np.int64)
     hits = np.empty(M, dtype=np.int64)
+    hit_rows = np.empty((L + 1, M), dtype=np.int64)  # the hits by block row (as pblk)
+    n_hit_rows = np.zeros(L + 1, dtype=np.int64)
     pblk = np.zeros((L + 1, M))  # row 0: P at the step before the block
     qblk = np.zeros((L, M))
     acc = np.empty(L)
@@ -206,8 +209,10 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
                     e -= 1
                 hits[e + 1] = m
             j = k - k0 + 1
+            n_hit_rows[j] = n_hits
             for i in range(n_hits):
                 m = hits[i]
+                hit_rows[j, i] = m
                 if record:
                     count = _record(pos, k, m, targets[0, m, 0], targets[0, m, 1], radius, r2,
                                     pm, pn, pg, count, obs)
@@ -221,11 +226,31 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
                 nq = nq if nq > 0.0 else 0.0
                 q[m] = nq
                 qblk[j, m] = nq
-        # clipped where the max clipped: there, and only there, Q is exactly 0 (nq > 0 else)
+        # the clips: where the max clipped, and only there, Q is exactly 0 (nq > 0 else).
+        # With sparse_clips (dt A_m > 0, B finite) a target undetected at k-1 and k cannot
+        # clip at k >= 2 (Q_{k-1} >= 0, so Q_{k-1} + dt A_m > 0): only the hits are checked.
         if record:
-            for j in range(j0, nb):
-                for m in range(M):
-                    clipped[k0 + j, m] = qblk[j, m] == 0.0
+            for j in range(nb):
+                k = k0 + j
+                clip_start[k] = n_clip
+                if j < j0:
+                    continue
+                if k == 1 or not sparse_clips:
+                    for m in range(M):
+                        if qblk[j, m] == 0.0:
+                            if n_clip < clip_m.shape[0]:
+                                clip_m[n_clip] = m
+                            n_clip += 1
+                else:
+                    # hits at k-1, then those at k with P_{k-1} = 0 (a duplicate, a hit at
+                    # k-1 with P = 0, is harmless: the reverse pass only marks the clip)
+                    for r in range(j, j + 2):
+                        for i in range(n_hit_rows[r]):
+                            m = hit_rows[r, i]
+                            if qblk[j, m] == 0.0 and (r == j or pblk[j, m] == 0.0):
+                                if n_clip < clip_m.shape[0]:
+                                    clip_m[n_clip] = m
+                                n_clip += 1
         if history:
             for j in range(j0, nb):
                 Q[k0 + j] = qblk[j]
@@ -239,10 +264,13 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
             k = k0 + j
             total += (0.5 if k == K else 1.0) * acc[j]
         pblk[0] = pblk[k1 - k0]
+        n_hit_rows[0] = n_hit_rows[k1 - k0]
+        hit_rows[0, :n_hit_rows[0]] = hit_rows[k1 - k0, :n_hit_rows[0]]
         pblk[1:] = 0.0
     if record:
         start[n_points] = count
-    return dt * total, count, clipped, start, Q
+        clip_start[n_points] = n_clip
+    return dt * total, count, n_clip, clip_start, start, Q
 
 
 @njit(cache=True)
@@ -338,13 +366,16 @@ def _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count, obs):
 
 
 @njit(cache=True)
-def _forward(pos, targets, stride, growth, reduction, q0, radius, dt, pm, pn, pg, obs):
-    """J, the clip flags, and the in-range pairs (offsets ``start`` by step)."""
+def _forward(pos, targets, stride, growth, reduction, q0, radius, dt, pm, pn, pg, clip_m,
+             obs):
+    """J, the clips (targets ``clip_m[clip_start[k]:clip_start[k + 1]]`` clip at step k,
+    ascending) and the in-range pairs (offsets ``start`` by step)."""
     n_agents, n_points, _ = pos.shape
     K = n_points - 1
     M = targets.shape[1]
     r2 = radius * radius
-    clipped = np.zeros((n_points, M), dtype=np.uint8)
+    clip_start = np.zeros(n_points + 1, dtype=np.int64)
+    n_clip = 0
     start = np.zeros(n_points + 1, dtype=np.int64)
     count = 0
     prev = np.empty(M)
@@ -352,6 +383,7 @@ def _forward(pos, targets, stride, growth, reduction, q0, radius, dt, pm, pn, pg
     total = 0.5 * q.sum()
     for k in range(n_points):
         start[k] = count
+        clip_start[k] = n_clip
         row = k * stride
         for m in range(M):
             tx = targets[row, m, 0]
@@ -377,38 +409,52 @@ def _forward(pos, targets, stride, growth, reduction, q0, radius, dt, pm, pn, pg
                     q[m] = nq
                 else:
                     q[m] = 0.0
-                    clipped[k, m] = 1
+                    if n_clip < clip_m.shape[0]:
+                        clip_m[n_clip] = m
+                    n_clip += 1
             prev[m] = p
         if k > 0:
             total += (0.5 if k == K else 1.0) * q.sum()
     start[n_points] = count
-    return dt * total, count, clipped, start
+    clip_start[n_points] = n_clip
+    return dt * total, count, n_clip, clip_start, start
 
 
 @njit(cache=True)
-def _reverse(n_agents, n_points, reduction, dt, clipped, start, pm, pn, pg, weights):
+def _reverse(n_agents, n_points, reduction, dt, clip_start, clip_m, start, pm, pn, pg, weights):
     """d(sum_m weights_m J_m)/ds from the forward pass' records: lam_k = dJ/dQ_k =
-    dt w_k weights_m + mu_{k+1}, mu_k = lam_k [not clipped at k] (mu_0 = 0),
-    dJ/dP_{m,k} = -B dt/2 (mu_k + mu_{k+1})."""
+    dt w_k weights_m + mu_{k+1}, mu_k = lam_k [not clipped at k] (mu_0 = mu_{K+1} = 0),
+    dJ/dP_{m,k} = -B dt/2 (mu_k + mu_{k+1}).
+
+    In closed form ``mu_k = dt weights_m sum_{i=k}^{c-1} w_i`` with ``c`` the first clip of
+    target m at or after k (K + 1 if none), so the pass only visits the records and the clips
+    (the next clip of every target is tracked backwards), not every (step, target)."""
     K = n_points - 1
-    M = clipped.shape[1]
+    M = weights.shape[0]
     grad = np.zeros((n_agents, n_points, 2))
-    mu_next = np.zeros(M)
-    mu = np.zeros(M)
+    next_clip = np.full(M, K + 1, dtype=np.int64)  # first clip after the current step
+    clip_now = np.full(M, -1, dtype=np.int64)  # == k: clipped at step k
     half = 0.5 * reduction * dt
     for k in range(K, -1, -1):
-        w = 0.5 if (k == 0 or k == K) else 1.0
-        for m in range(M):
-            lam = w * dt * weights[m] + mu_next[m]
-            mu[m] = 0.0 if (k == 0 or clipped[k, m]) else lam
+        for e in range(clip_start[k], clip_start[k + 1]):
+            clip_now[clip_m[e]] = k
         for e in range(start[k], start[k + 1]):
             m = pm[e]
-            g = -half * (mu[m] + mu_next[m])
+            scale = dt * weights[m]
+            c = next_clip[m]
+            # mu_{k+1}: sum_{i=k+1}^{c-1} w_i, w_K = 1/2 (0 if k = K)
+            mu_next = scale * ((c - k - 1) - (0.5 if (c == K + 1 and k < K) else 0.0))
+            if k == 0 or clip_now[m] == k:
+                mu = 0.0
+            else:
+                mu = scale * ((c - k) - (0.5 if c == K + 1 else 0.0))
+            g = -half * (mu + mu_next)
             if g != 0.0:
                 n = pn[e]
                 grad[n, k, 0] += g * pg[e, 0]
                 grad[n, k, 1] += g * pg[e, 1]
-        mu, mu_next = mu_next, mu
+        for e in range(clip_start[k], clip_start[k + 1]):
+            next_clip[clip_m[e]] = k
     return grad
 
 
@@ -440,8 +486,9 @@ def _run_simulate(pos, tgt, growth, reduction, q0, rad, dt, history, obs):
     if grid is None:
         return _simulate(pos, *tgt, growth, reduction, q0, rad, dt, history, _sight(obs))
     none = np.empty(0, dtype=np.int32)
-    J, _, _, _, Q = _grid_pass(pos, tgt[0], growth, reduction, q0, rad, dt, grid, _sight(obs),
-                               False, none, none, np.empty((0, 2)), history)
+    J, _, _, _, _, Q = _grid_pass(pos, tgt[0], growth, reduction, q0, rad, dt, grid, _sight(obs),
+                                  False, none, none, np.empty((0, 2)), np.empty(0, np.int64),
+                                  history, False)
     return J, Q
 
 
@@ -467,31 +514,36 @@ def uncertainty_history(positions, targets, growth_rate, reduction_rate, initial
     return Q
 
 
-#: pair-buffer sizes seen before, by (agents, steps, targets): spares a retry next call
-_capacity_hint: dict[tuple[int, int, int], int] = {}
+#: pair- and clip-buffer sizes seen before, by (agents, steps, targets): spares a retry
+_capacity_hint: dict[tuple[int, int, int], tuple[int, int]] = {}
 
 
 def _forward_records(pos, tgt, growth, reduction, q0, rad, dt, obs):
     n_agents, n_points, _ = pos.shape
     key = (n_agents, n_points, tgt[0].shape[1])
-    cap = max(2 * n_agents * n_points, _capacity_hint.get(key, 0))
+    hint = _capacity_hint.get(key, (0, 0))
+    cap = max(2 * n_agents * n_points, hint[0])
+    clip_cap = max(n_points, hint[1])
     grid = _grid(*tgt, rad)
     while True:
         pm = np.empty(cap, dtype=np.int32)
         pn = np.empty(cap, dtype=np.int32)
         pg = np.empty((cap, 2))
+        clip_m = np.empty(clip_cap, dtype=np.int64)
         if grid is None:
-            J, count, clipped, start = _forward(pos, *tgt, growth, reduction, q0, rad, dt, pm, pn,
-                                                pg, _sight(obs))
+            J, count, n_clip, clip_start, start = _forward(pos, *tgt, growth, reduction, q0, rad,
+                                                           dt, pm, pn, pg, clip_m, _sight(obs))
         else:
-            J, count, clipped, start, _ = _grid_pass(pos, tgt[0], growth, reduction, q0, rad,
-                                                     dt, grid, _sight(obs), True, pm, pn, pg,
-                                                     False)
-        if count <= cap:
+            J, count, n_clip, clip_start, start, _ = _grid_pass(
+                pos, tgt[0], growth, reduction, q0, rad, dt, grid, _sight(obs), True, pm, pn, pg,
+                clip_m, False, bool(np.isfinite(reduction) and np.all(dt * growth > 0.0)))
+        if count <= cap and n_clip <= clip_cap:
             break
-        cap = int(count * 1.25)
-    _capacity_hint[key] = max(_capacity_hint.get(key, 0), int(count * 1.25))
-    return J, (clipped, start, pm, pn, pg)
+        cap = max(cap, int(count * 1.25))
+        clip_cap = max(clip_cap, int(n_clip * 1.25))
+    hint = _capacity_hint.get(key, (0, 0))
+    _capacity_hint[key] = (max(hint[0], int(count * 1.25)), max(hint[1], int(n_clip * 1.25)))
+    return J, (clip_start, clip_m, start, pm, pn, pg)
 
 
 def cost_and_position_gradient(positions, targets, growth_rate, reduction_rate, initial, radius,
