@@ -13,7 +13,9 @@ max clips (eq. 3.40-3.41), so ``dJ/dQ_{m,k} = lam_{m,k}`` obeys
 ``lam_{m,k} = dt w_k + lam_{m,k+1} [not clipped at k+1]``, and ``P_{m,k}`` enters the steps
 into ``k`` and ``k+1``: ``dJ/dP_{m,k} = -B dt/2 (mu_{m,k} + mu_{m,k+1})`` with
 ``mu_{m,j} = lam_{m,j} [not clipped at j]`` (0 outside ``1..K``). The loop only needs the
-(target, agent) pairs within sensing range, which the forward pass records. The result is
+(target, agent) pairs within sensing range, which the forward pass records, and the clips:
+between two clips ``mu`` has a closed form (a sum of ``dt w_k``), so the reverse pass costs
+O(records + clips + K), not O(K M). The result is
 ``dJ/ds`` for every agent and step, which :mod:`persistmon.motion` pulls back to the
 trajectory parameters: ``grad J = sum_k dJ/ds_k . ds_k/dz`` (eq. 3.44 in discrete form).
 
@@ -21,6 +23,11 @@ Targets are ``(M, 2)`` (static) or ``(K+1, M, 2)`` (moving: ``w_m(t_k)`` at ever
 kernels see both as ``(S, M, 2)`` and read step ``k``'s row ``k * stride`` (stride 0 or 1), so
 static targets cost nothing extra. Target paths do not depend on the agents' parameters, so
 ``dJ/ds`` keeps its form with ``w_m`` replaced by ``w_m(t_k)``, and stays exact.
+
+Static targets (from ``_GRID_MIN_TARGETS`` of them on) go through :func:`_grid_pass`, which
+culls the pairs with a grid of cells wider than every sensing radius and updates Q in blocks
+of steps; it gives the same J, Q and records, bit for bit, as the plain loop that moving
+targets keep.
 """
 
 from __future__ import annotations
