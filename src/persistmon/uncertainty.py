@@ -106,7 +106,7 @@ def _grid(tgt, stride, radius):
     return order, cell_start, np.array([lo[0], lo[1], inv, nx, ny], dtype=np.float64)
 
 
-#: steps per block of the grid kernels' Lindley update
+#: steps per block of the grid kernels' Lindley update (a multiple of 4)
 _BLOCK = 16
 
 
@@ -261,12 +261,21 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
         if history:
             for j in range(j0, nb):
                 Q[k0 + j] = qblk[j]
-        # sum_m Q_{m,k} in m order for every step of the block at once
-        for j in range(L):
-            acc[j] = 0.0
-        for m in range(M):
-            for j in range(L):
-                acc[j] += qblk[j, m]
+        # sum_m Q_{m,k} in m order for every step of the block, four steps at a time
+        for j in range(0, L, 4):
+            s0 = 0.0
+            s1 = 0.0
+            s2 = 0.0
+            s3 = 0.0
+            for m in range(M):
+                s0 += qblk[j, m]
+                s1 += qblk[j + 1, m]
+                s2 += qblk[j + 2, m]
+                s3 += qblk[j + 3, m]
+            acc[j] = s0
+            acc[j + 1] = s1
+            acc[j + 2] = s2
+            acc[j + 3] = s3
         for j in range(j0, nb):
             k = k0 + j
             total += (0.5 if k == K else 1.0) * acc[j]
