@@ -220,3 +220,13 @@ def test_negative_initial_uncertainty_clips_at_the_first_step(monkeypatch):
     _, Q, _, _, _ = assert_same(monkeypatch, pos, targets, growth, 3.0, q0,
                                 np.array([1.0, 1.0]), 0.01)
     assert np.all(Q[1, ::2] == 0.0)
+
+
+def test_grid_uses_the_largest_disc(monkeypatch):
+    """The kernels test d2 < r * r, so a negative radius (outside the model) has a disc of
+    |r|, and the cells must be wider than that."""
+    rng = np.random.default_rng(17)
+    targets = rng.uniform(0.0, 10.0, (60, 2))
+    pos = walk(rng, 2, 800, 2.0, 8.0, step=0.08)
+    growth, B, q0 = sensing(rng, 60)
+    assert_same(monkeypatch, pos, targets, growth, B, q0, np.array([-2.5, 1.0]), 0.01)

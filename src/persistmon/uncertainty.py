@@ -84,7 +84,7 @@ def _grid(tgt, stride, radius):
     M = tgt.shape[1]
     if stride != 0 or M < max(1, _GRID_MIN_TARGETS) or radius.size == 0:
         return None
-    rmax = float(radius.max())
+    rmax = float(np.abs(radius).max())  # |r|: r2 = r * r is what the kernels test
     xy = tgt[0]
     if not (np.isfinite(rmax) and rmax > 0.0 and np.all(np.isfinite(xy))):
         return None
@@ -113,7 +113,7 @@ _BLOCK = 16
 @njit(cache=True)
 def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, record, pm, pn, pg,
                clip_m, history, sparse_clips):
-    """J (and, if ``record``, the clip flags and in-range pairs as :func:`_forward`; if
+    """J (and, if ``record``, the clips and in-range pairs as :func:`_forward`; if
     ``history``, Q at every step as :func:`_simulate`) for static targets through the grid.
 
     Bit-identical to the plain kernels: the same pairs (see above) and the same arithmetic in
