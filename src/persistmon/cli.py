@@ -296,6 +296,11 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     print(f"feasible        {'yes' if result.feasible else 'NO'}")
     print(f"time            {sim.seconds:.1f} s")
     print(f"wrote           {', '.join(str(p) for p in written)}")
+    if not result.feasible:
+        print("persistmon: error: the flown paths are not feasible: violate "
+              f"{', '.join(result.feasibility['violated'])} (a re-plan that could not be made "
+              f"feasible; see events in {written[0]})", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -269,7 +269,8 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
         replan_every: also re-plan every this many seconds (None: only when something new
             is learned).
         min_interval: at least this many seconds between two re-plans (default: 1% of the
-            horizon); a discovery within it is acted on when it ends.
+            horizon); a discovery within it is acted on when it ends, but an obstacle at
+            once.
         seed, workers, iterations, starts: for the first plan and the full-knowledge plan
             (:func:`persistmon.optimize`'s default method).
         replan_iterations: L-BFGS-B iterations of a re-plan, from the warm start.
@@ -324,10 +325,13 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
         stop = K
         if every is not None:
             stop = min(stop, last_replan + every)
-        learned_at = _first_news(truth, belief, seg, k, targets, obstacles, radius, sight_all)
+        learned_at, obstacle_at = _first_news(truth, belief, seg, k, targets, obstacles,
+                                              radius, sight_all)
         if learned_at is not None and learned_at < stop:
-            # act on it, but not sooner than min_interval after the last re-plan
+            # act on it, but not sooner than min_interval after the last re-plan ...
             stop = min(K, max(learned_at, last_replan + gap))
+        if obstacle_at is not None and obstacle_at < stop:
+            stop = obstacle_at  # ... except on an obstacle ahead: at once
         flown[:, k:stop + 1] = plan_pos[:, k - plan_step:stop - plan_step + 1]
         news = _update_belief(truth, belief, world, flown[:, :stop + 1], k, stop, targets,
                               obstacles, radius, sight_all)
@@ -344,6 +348,13 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
         plan_scn, _ = belief_scenario(truth, belief, k, flown[:, k], warm, headings)
         res = optimize(plan_scn, "continuation", starts=1, seed=seed + len(replans) + 1,
                        iterations=replan_iterations)
+        if not res.feasible:
+            # the warm start could not be made feasible (an obstacle just found ahead, say):
+            # the default's multi-start, the warm start first, then tours around obstacles
+            retry = optimize(plan_scn, starts=4, seed=seed + len(replans) + 1,
+                             iterations=replan_iterations, workers=workers)
+            if retry.feasible:
+                res = retry
         seconds = time.perf_counter() - tr
         plan_problem = Problem(plan_scn)
         plan_z = plan_problem.to_internal(res.parameters)
@@ -372,10 +383,13 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
         explore=explore)
 
 
-def _first_news(truth, belief, seg, k, targets, obstacles, radius, sight) -> int | None:
+def _first_news(truth, belief, seg, k, targets, obstacles, radius,
+                sight) -> tuple[int | None, int | None]:
     """The first step after ``k`` at which flying ``seg`` (steps k..) teaches the planner
-    something: a hidden target or obstacle detected, or a growth rate other than believed."""
+    something (a hidden target or obstacle detected, or a growth rate other than believed),
+    and the first at which it senses a hidden obstacle (None: never)."""
     first = None
+    obstacle_at = None
     surprise = ~belief.known_targets | (
         np.abs(truth.growth_rates - belief.rates) > RATE_TOLERANCE * truth.growth_rates)
     surprise &= belief.last_seen < 0
@@ -389,9 +403,9 @@ def _first_news(truth, belief, seg, k, targets, obstacles, radius, sight) -> int
     if hidden.any():
         rows = np.flatnonzero(edge_detections(seg[:, 1:], obstacles[hidden], radius).any(axis=1))
         if rows.size:
-            step = k + 1 + int(rows[0])
-            first = step if first is None else min(first, step)
-    return first
+            obstacle_at = k + 1 + int(rows[0])
+            first = obstacle_at if first is None else min(first, obstacle_at)
+    return first, obstacle_at
 
 
 def _known_sight(belief, sight):
