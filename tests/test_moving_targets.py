@@ -21,6 +21,7 @@ from persistmon import Agent, Mission, Obstacle, Problem, Scenario, Target, Targ
 from persistmon import uncertainty as unc
 from persistmon.costs import NearestPoint, Objective
 from persistmon.sensing import joint_detection
+from test_gradient import assert_gradient, relative_errors, unit_directions
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 TOL = 1e-5
@@ -355,29 +356,6 @@ class Signature:
 
 def crosses_event(sig, x, d, step=STEP):
     return not np.array_equal(sig(x + step * d), sig(x - step * d))
-
-
-def unit_directions(size, count, seed):
-    d = np.random.default_rng(seed).normal(size=(count, size))
-    return d / np.linalg.norm(d, axis=1, keepdims=True)
-
-
-def relative_errors(f, x, grad, directions, step=STEP):
-    floor = 1e-2 * np.linalg.norm(grad)
-    out = []
-    for d in directions:
-        fd = (f(x + step * d) - f(x - step * d)) / (2 * step)
-        exact = float(grad @ d)
-        out.append(abs(fd - exact) / max(abs(exact), floor, 1e-300))
-    return np.array(out)
-
-
-def assert_gradient(errors, kinked, at_least, tol=TOL):
-    good = int(np.sum(errors < tol))
-    shown = np.array2string(errors, precision=2)
-    assert good >= at_least and np.median(errors) < tol, (
-        f"{good}/{errors.size} within {tol:g}: {shown}, crossing an event: {kinked}")
-    assert np.all((errors < tol) | kinked), f"errors {shown} away from events ({kinked})"
 
 
 def moving_target_gradient_share(scn, x):
