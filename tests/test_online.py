@@ -438,3 +438,31 @@ def test_exploration_finds_what_the_plan_would_miss():
 
     assert seeing.cost == pytest.approx(cost_from_positions(seeing.positions, *args, **kw2),
                                         rel=1e-12)
+
+
+def test_review_fixes(tmp_path, capsys):
+    """Phases of shifted ellipses stay in bounds; bad --replan-every is one line; a simulate
+    result's parameters are not a whole-mission plan; a changed scenario is refused."""
+    fam = make_family("ellipse", {})
+    z = fam.default(6.0, 6.0, np.random.default_rng(0))
+    zs = shifted(fam, z, 3.4)
+    lo, hi = fam.bounds(6.0, 6.0)
+    assert lo[5] <= zs[5] <= hi[5]
+    rho = np.linspace(0, 1, 50)
+    assert np.allclose(fam.curve(zs, rho), fam.curve(z, rho + 3.4), atol=1e-9)
+    for bad in ("0", "-1", "nan"):
+        assert main(["simulate", "--replan-every", bad]) == 2
+        err = capsys.readouterr().err.strip()
+        assert "--replan-every" in err and "\n" not in err
+    scn_path = tmp_path / "small.toml"
+    scn_path.write_text(SMALL, encoding="utf-8")
+    out = tmp_path / "run"
+    assert main(["simulate", str(scn_path), "--iterations", "2", "--starts", "1",
+                 "--replan-iterations", "1", "--no-reference", "--no-animation", "--quiet",
+                 "--workers", "1", "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", str(scn_path), "--params", str(out / "result.json")]) == 2
+    assert "last re-plan" in capsys.readouterr().err
+    scn_path.write_text(SMALL.replace("horizon = 24.0", "horizon = 24.0 "), encoding="utf-8")
+    assert main(["animate", str(out / "result.json")]) == 2
+    assert "changed since" in capsys.readouterr().err

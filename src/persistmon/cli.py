@@ -50,6 +50,9 @@ def _params_from_result(path: str, scenario: Scenario) -> np.ndarray:
         raise UsageError(f"{path}: not a JSON file ({exc.msg} at line {exc.lineno})") from None
     if not isinstance(data, dict) or "parameters" not in data:
         raise UsageError(f"{path}: parameters is missing (not a persistmon result?)")
+    if data.get("method") == "simulate":
+        raise UsageError(f"{path}: a simulate result's parameters are its last re-plan's, from "
+                         "where the agents were then, not a plan for the whole mission")
     names = parameter_names(scenario)
     stored = data.get("parameter_names")
     try:
@@ -113,6 +116,17 @@ def _positive_int(minimum: int):
         return value
 
     return parse
+
+
+def _positive_float(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number > 0 (got {text!r})") from None
+    if not (np.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a number > 0 (got {text!r})")
+    return value
 
 
 class _StatusLine:
@@ -423,7 +437,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sm.add_argument("scenario", nargs="?", metavar="SCENARIO",
                     help="scenario TOML file (default: the embedded thesis-multi-agent example)")
-    sm.add_argument("--replan-every", type=float, metavar="SECONDS",
+    sm.add_argument("--replan-every", type=_positive_float, metavar="SECONDS",
                     help="also re-plan every SECONDS of mission time (default: only when "
                          "something is learned)")
     sm.add_argument("--explore", default="auto", metavar="RATE",

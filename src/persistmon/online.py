@@ -88,7 +88,8 @@ def exploration_rate(truth: Scenario, explore: float | str = "auto") -> float:
         if all(t.known for t in truth.targets):
             return 0.0
         known = [t.belief_growth_rate for t in truth.targets if t.known]
-        return float(np.mean(known)) if known else float(np.mean(truth.growth_rates))
+        believed = [t.belief_growth_rate for t in truth.targets]
+        return float(np.mean(known if known else believed))
     if isinstance(explore, str) or not float(explore) >= 0:
         raise ValueError(f"explore must be >= 0 or 'auto' (got {explore!r})")
     return float(explore)
@@ -394,8 +395,8 @@ def _first_news(truth, belief, seg, k, targets, obstacles, radius,
         np.abs(truth.growth_rates - belief.rates) > RATE_TOLERANCE * truth.growth_rates)
     surprise &= belief.last_seen < 0
     if surprise.any():
-        hit = detections(seg[:, 1:], targets[k + 1:k + seg.shape[1], surprise], radius,
-                         _known_sight(belief, sight))
+        # line of sight is blocked by every obstacle, known or not: the world decides
+        hit = detections(seg[:, 1:], targets[k + 1:k + seg.shape[1], surprise], radius, sight)
         rows = np.flatnonzero(hit.any(axis=1))
         if rows.size:
             first = k + 1 + int(rows[0])
@@ -406,11 +407,6 @@ def _first_news(truth, belief, seg, k, targets, obstacles, radius,
             obstacle_at = k + 1 + int(rows[0])
             first = obstacle_at if first is None else min(first, obstacle_at)
     return first, obstacle_at
-
-
-def _known_sight(belief, sight):
-    # line of sight is blocked by every obstacle, known or not: the world decides
-    return sight
 
 
 def _update_belief(truth, belief, world, flown, k, stop, targets, obstacles, radius,

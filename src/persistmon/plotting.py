@@ -509,6 +509,8 @@ def animate(result: Result, path: str | Path, frames: int = GIF_FRAMES,
     scat = ax.scatter(tg[:, 0], tg[:, 1], c=Q[0], cmap="plasma", vmin=0.0, vmax=qmax, s=36,
                       edgecolors="black", linewidths=0.6, zorder=7)
     fig.colorbar(scat, ax=ax, shrink=0.8, label="Q (uncertainty)")
+    hollow = ax.scatter(np.zeros(0), np.zeros(0), s=36, facecolors="white", edgecolors="black",
+                        linewidths=0.6, zorder=7.5)
     hidden = np.array([not t.known for t in scn.targets], dtype=bool)
     discs, trails, dots = [], [], []
     for n, agent in enumerate(scn.agents):
@@ -530,10 +532,10 @@ def animate(result: Result, path: str | Path, frames: int = GIF_FRAMES,
         if track is not None:
             scat.set_offsets(track[k])
         scat.set_array(Q[k])
-        faces = scat.to_rgba(Q[k])
+        # a hidden target is drawn open (white, on top) until found
         unseen = hidden & np.array([found_t.get(m, K + 1) > k for m in range(len(tg))])
-        faces[unseen] = (1.0, 1.0, 1.0, 1.0)  # a hidden target is drawn open until found
-        scat.set_facecolors(faces)
+        here = track[k] if track is not None else tg
+        hollow.set_offsets(here[unseen] if unseen.any() else np.zeros((0, 2)))
         for j, patch in enumerate(obstacle_patches):
             patch.set_visible(scn.obstacles[j].known or found_o.get(j, K + 1) <= k)
         n_replans = sum(1 for s in replan_steps if s <= k)

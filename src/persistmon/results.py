@@ -150,13 +150,19 @@ def load_result(path: str | Path, scenario: Scenario | None = None) -> Result:
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise ResultFileError(f"{path}: format must be {FORMAT!r} (not a persistmon result?)")
     if scenario is None:
-        src = (data.get("scenario") or {}).get("path")
+        info = data.get("scenario")
+        src = info.get("path") if isinstance(info, dict) else None
         if not src:
             raise ResultFileError(f"{path}: scenario.path is missing; give the scenario file")
-        if not Path(src).is_file():
+        found = next((c for c in (Path(src), path.parent / src) if c.is_file()), None)
+        if found is None:
             raise ResultFileError(f"{path}: scenario.path {src!r} does not exist; give the "
                                   "scenario file")
-        scenario = load_scenario(src)
+        stored = info.get("sha256")
+        if stored and _sha256(str(found)) != stored:
+            raise ResultFileError(f"{path}: scenario.sha256: {found} changed since the result "
+                                  "was written; give the scenario file to use it anyway")
+        scenario = load_scenario(found)
     try:
         traj = data["trajectory"]
         positions = np.asarray(traj["positions"], dtype=float)
@@ -164,21 +170,25 @@ def load_result(path: str | Path, scenario: Scenario | None = None) -> Result:
     except (KeyError, TypeError, ValueError):
         raise ResultFileError(f"{path}: trajectory.positions and trajectory.time_step must be "
                               "given") from None
+    if not dt == scenario.mission.time_step:
+        raise ResultFileError(f"{path}: trajectory.time_step is {dt:g}, the scenario's "
+                              f"{scenario.mission.time_step:g}")
     N = len(scenario.agents)
     K = scenario.mission.steps
     if positions.shape != (N, K + 1, 2):
         raise ResultFileError(f"{path}: trajectory.positions has shape {positions.shape}, the "
                               f"scenario needs ({N}, {K + 1}, 2)")
+    timing = data.get("timing") if isinstance(data.get("timing"), dict) else {}
     return Result(
-        scenario=scenario, method=str(data.get("method", "")), seed=int(data.get("seed", 0)),
+        scenario=scenario, method=str(data.get("method", "")), seed=int(data.get("seed") or 0),
         cost=float(data.get("cost", np.nan)), initial_cost=float(data.get("initial_cost", np.nan)),
         parameters=np.asarray(data.get("parameters", []), dtype=float),
         parameter_names=list(data.get("parameter_names", [])),
         initial_parameters=np.asarray(data.get("initial_parameters", []), dtype=float),
         history=list(data.get("history", [])), positions=positions, time_step=dt,
         feasibility=dict(data.get("feasibility") or {}),
-        seconds=float((data.get("timing") or {}).get("seconds", 0.0)),
-        evaluations=int((data.get("timing") or {}).get("evaluations", 0)),
+        seconds=float(timing.get("seconds") or 0.0),
+        evaluations=int(timing.get("evaluations") or 0),
         message=str(data.get("message", "")), extra=dict(data.get("extra") or {}),
         events=dict(data.get("events") or {}),
     )

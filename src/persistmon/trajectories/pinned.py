@@ -91,6 +91,11 @@ class PinnedStart(TrajectoryFamily):
         return f"PinnedStart({self.base!r}, anchor={self.anchor.tolist()})"
 
 
+def _wrap(phase: float) -> float:
+    """The same angle in [-pi, pi): a phase stays inside the family's bounds."""
+    return float((phase + np.pi) % TWO_PI - np.pi)
+
+
 def shifted(family: TrajectoryFamily, z: Array, rho0: float) -> Array:
     """Parameters ``z'`` of the same family with ``c(rho; z') = c(rho + rho0; z)``: the curve
     from where an agent is now, a warm start for re-planning.
@@ -116,12 +121,12 @@ def shifted(family: TrajectoryFamily, z: Array, rho0: float) -> Array:
             z[c_idx] = s * np.sin(b) + c * np.cos(b)
         return z
     if isinstance(family, EllipseFamily):
-        z[5] += TWO_PI * rho0
+        z[5] = _wrap(z[5] + TWO_PI * rho0)
         return z
     if isinstance(family, LissajousFamily):
         p, q = family.frequencies
-        z[4] += TWO_PI * p * rho0
-        z[5] += TWO_PI * q * rho0
+        z[4] = _wrap(z[4] + TWO_PI * p * rho0)
+        z[5] = _wrap(z[5] + TWO_PI * q * rho0)
         return z
     if isinstance(family, SplineFamily):
         rho = rho0 + np.arange(family.K) / family.K
