@@ -353,7 +353,7 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
             # the warm start could not be made feasible (an obstacle just found ahead, say):
             # the default's multi-start, the warm start first, then tours around obstacles
             retry = optimize(plan_scn, starts=4, seed=seed + len(replans) + 1,
-                             iterations=replan_iterations, workers=workers)
+                             iterations=max(150, 3 * replan_iterations), workers=workers)
             if retry.feasible:
                 res = retry
         seconds = time.perf_counter() - tr
