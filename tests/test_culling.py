@@ -1,8 +1,9 @@
 """The uncertainty kernels' fast paths against the plain ones.
 
 Static targets go through a grid (spatial culling: an agent only tests the targets of the 3 x 3
-cells around its own) and a blocked Lindley update; the plain loop tests every pair. Both must
-give the same J, Q and gradient bit for bit. The reverse pass runs over the records and the
+cells around its own) and steps Q in closed form between detections; the plain loop tests every
+pair and steps every target. Both must give the same J and Q to rounding and the same gradient
+bit for bit. The reverse pass runs over the records and the
 clips only (mu in closed form between clips); it is checked against the step-by-step recursion.
 """
 
@@ -31,9 +32,13 @@ def assert_same(monkeypatch, *args, **kw):
     on = run_all(ON, monkeypatch, *args, **kw)
     off = run_all(OFF, monkeypatch, *args, **kw)
     J, Q, J2, G, per = on
-    assert J == off[0]
-    assert J2 == off[2] == J
-    assert np.array_equal(Q, off[1])
+    # the grid steps Q in closed form between detections: J and Q to rounding, the gradient
+    # (the same records and clips) bit for bit
+    assert J2 == J
+    assert J == pytest.approx(off[0], rel=1e-13)
+    assert off[2] == off[0]
+    assert np.allclose(Q, off[1], rtol=1e-13, atol=1e-13 * np.abs(off[1]).max())
+    assert np.array_equal(Q == 0.0, off[1] == 0.0)
     assert np.array_equal(G, off[3])
     for a, b in zip(per, off[4], strict=True):
         assert np.array_equal(a, b)

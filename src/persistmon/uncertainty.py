@@ -25,9 +25,9 @@ static targets cost nothing extra. Target paths do not depend on the agents' par
 ``dJ/ds`` keeps its form with ``w_m`` replaced by ``w_m(t_k)``, and stays exact.
 
 Static targets (from ``_GRID_MIN_TARGETS`` of them on) go through :func:`_grid_pass`, which
-culls the pairs with a grid of cells wider than every sensing radius and updates Q in blocks
-of steps; it gives the same J, Q and records, bit for bit, as the plain loop that moving
-targets keep.
+culls the pairs with a grid of cells wider than every sensing radius and steps Q only where a
+target is detected (in closed form in between); it gives the same records and clips as the
+plain loop that moving targets keep, and J and Q to rounding.
 """
 
 from __future__ import annotations
@@ -64,21 +64,24 @@ def _sight(obs):
 
 # -- spatial culling for static targets -----------------------------------------------------
 # Detection has compact support (p = 0 beyond r), so with static targets binned once into a
-# uniform grid of cells wider than every sensing radius an agent can only see the targets of
-# the 3 x 3 cells around its own: the kernels visit those instead of all M. The pairs found
-# are exactly the pairs the plain loop finds (a target two cells away is more than a cell
-# width, so more than r, away: d2 < r2 fails there too), each target's miss product is formed
-# in agent order n = 0..N-1 as in the plain loop, and the touched targets are processed in
-# ascending m, so J, Q and the records (hence the gradient) are bit-identical.
+# uniform grid of cells wider than every sensing radius plus a skin, the targets within
+# r + skin of an agent are in the 3 x 3 cells around its own (a target two cells away is more
+# than a cell width away). Each agent keeps those as a neighbour list (a Verlet list) until it
+# has moved a skin away, so the kernels test a few targets per agent and step instead of all
+# M, and find exactly the pairs the plain loop finds; each target's miss product is formed in
+# agent order n = 0..N-1 as in the plain loop.
 
 #: use the grid for static targets from this many targets on (tests set 0 or a huge value)
 _GRID_MIN_TARGETS = 8
-_GRID_MARGIN = 1.01  # cell width / largest radius: room for the rounding of the cell index
+_GRID_MARGIN = 1.01  # cell width / (largest radius + skin): room for the cell index' rounding
+#: the neighbour lists' skin, in units of the largest radius: lists hold the targets within
+#: r + skin and last until the agent has moved that far (at speed 1, dt 0.01 and r 1: 25 steps)
+_SKIN = 0.25
 
 
 def _grid(tgt, stride, radius):
     """``(order, cell_start, params)`` binning static targets, or None (moving targets, few
-    targets, or radii the grid cannot use). ``params = (x0, y0, 1/width, nx, ny)``; the
+    targets, or radii the grid cannot use). ``params = (x0, y0, 1/width, nx, ny, skin)``; the
     targets of cell ``c = iy * nx + ix`` are ``order[cell_start[c]:cell_start[c + 1]]``,
     ascending."""
     M = tgt.shape[1]
@@ -90,7 +93,8 @@ def _grid(tgt, stride, radius):
         return None
     lo = xy.min(axis=0)
     span = xy.max(axis=0) - lo
-    width = _GRID_MARGIN * rmax
+    skin = _SKIN * rmax
+    width = _GRID_MARGIN * (rmax + skin)
     max_cells = max(64, 4 * M)
     while (np.floor(span[0] / width) + 1) * (np.floor(span[1] / width) + 1) > max_cells:
         width *= 2.0
@@ -103,186 +107,215 @@ def _grid(tgt, stride, radius):
     order = np.argsort(cell, kind="stable").astype(np.int64)
     cell_start = np.zeros(nx * ny + 1, dtype=np.int64)
     np.cumsum(np.bincount(cell, minlength=nx * ny), out=cell_start[1:])
-    return order, cell_start, np.array([lo[0], lo[1], inv, nx, ny], dtype=np.float64)
-
-
-#: steps per block of the grid kernels' Lindley update (a multiple of 4)
-_BLOCK = 16
+    return order, cell_start, np.array([lo[0], lo[1], inv, nx, ny, skin], dtype=np.float64)
 
 
 @njit(cache=True)
 def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, record, pm, pn, pg,
-               clip_m, history, sparse_clips):
+               clip_m, history):
     """J (and, if ``record``, the clips and in-range pairs as :func:`_forward`; if
-    ``history``, Q at every step as :func:`_simulate`) for static targets through the grid.
+    ``history``, Q at every step as :func:`_simulate`) for static targets through the grid,
+    stepping Q only where the detection is not zero.
 
-    Bit-identical to the plain kernels: the same pairs (see above) and the same arithmetic in
-    the same order. The Lindley update runs over blocks of ``_BLOCK`` steps: first the
-    detection of the block's steps (only the touched targets), then the update of all targets
-    step by step (a loop over m without a reduction, so it vectorizes), then the sums
-    ``sum_m Q_{m,k}``, each accumulated in m order as before but for all the block's steps at
-    once, which takes the add latency out of the way."""
+    Each agent keeps a neighbour list: the targets within ``r + skin`` of where it was when
+    the list was made (from the 3 x 3 cells around it), remade once it has moved ``skin``
+    away; until then every target within ``r`` of it is on the list, so only those are
+    tested (a few, where the cells hold many more).
+
+    A target undetected at ``t_{k-1}`` and ``t_k`` grows by ``a = dt A_m`` over the step and
+    cannot clip (``Q >= 0`` and ``a > 0``, which the caller ensures: :func:`_lazy_ok`), so
+    over a run of ``n`` such steps from ``Q_j`` it is ``Q_j + i a`` and its part of J is
+    ``n Q_j + a n (n + 1) / 2``, in closed form. Only the targets detected at ``k - 1`` or
+    ``k`` take the Lindley step, so J and its records cost O(K N + pairs), not O(K M).
+
+    The pairs and the clips are the plain loop's (a clip could differ only where Q lands
+    within rounding of 0); J, Q and the records agree with it to rounding, not bit for bit
+    (sums grouped otherwise; the other agents' miss product is the whole product over the
+    agent's factor)."""
     n_agents, n_points, _ = pos.shape
     K = n_points - 1
     M = targets.shape[1]
-    L = _BLOCK
     r2 = radius * radius
     clip_start = np.zeros(n_points + 1 if record else 0, dtype=np.int64)
     n_clip = 0
     start = np.zeros(n_points + 1 if record else 0, dtype=np.int64)
     Q = np.empty((n_points if history else 0, M))
     count = 0
+    cap = pm.shape[0]
     order, cell_start, params = grid
     x0 = params[0]
     y0 = params[1]
     inv = params[2]
     nx = int(params[3])
     ny = int(params[4])
-    # per agent: the targets of the 3 x 3 cells around its cell (-2: none yet), coordinates
-    # copied contiguous; agents move little per step, so most steps test only these
-    cell = np.full((n_agents, 2), -2, dtype=np.int64)
-    n_cand = np.zeros(n_agents, dtype=np.int64)
-    cand = np.empty((n_agents, M), dtype=np.int64)
-    cand_x = np.empty((n_agents, M))
-    cand_y = np.empty((n_agents, M))
+    skin = params[5]
+    moved2 = (0.99 * skin) ** 2  # remake the list past this (squared) displacement
+    reach2 = (np.abs(radius) + skin) ** 2
+    # per agent: where its list was made (nan: not yet), the list, and its coordinates
+    home = np.full((n_agents, 2), np.nan)
+    n_near = np.zeros(n_agents, dtype=np.int64)
+    near = np.empty((n_agents, M), dtype=np.int64)
+    near_x = np.empty((n_agents, M))
+    near_y = np.empty((n_agents, M))
+    # the step's pairs: target, agent, s_n - w_m, D_n and D_n / r_n
+    n_pairs = 0
+    pair_m = np.empty(n_agents * M, dtype=np.int64)
+    pair_n = np.empty(n_agents * M, dtype=np.int64)
+    pair_dx = np.empty(n_agents * M)
+    pair_dy = np.empty(n_agents * M)
+    pair_d = np.empty(n_agents * M)
+    pair_f = np.empty(n_agents * M)
     miss = np.empty(M)
-    stamp = np.full(M, -1, dtype=np.int64)
+    stamp = np.full(M, -1, dtype=np.int64)  # == k: in range at step k
     hits = np.empty(M, dtype=np.int64)
-    hit_rows = np.empty((L + 1, M), dtype=np.int64)  # the hits by block row (as pblk)
-    n_hit_rows = np.zeros(L + 1, dtype=np.int64)
-    pblk = np.zeros((L + 1, M))  # row 0: P at the step before the block
-    qblk = np.zeros((L, M))
-    acc = np.empty(L)
-    q = q0.copy()
+    prev_hits = np.empty(M, dtype=np.int64)
+    n_prev = 0
+    p_now = np.zeros(M)  # P_{m,k}: zero but at the hits
+    p_prev = np.zeros(M)  # P_{m,k-1}
+    q = q0.copy()  # Q_m at step last[m]
+    last = np.zeros(M, dtype=np.int64)
+    part = np.zeros(M)  # dt^-1 J_m up to last[m], without Q_{m,0} / 2
+    a = dt * growth
+    cut = 0.5 * reduction * dt
     if history:
         Q[0] = q
-    total = 0.5 * q.sum()
-    for k0 in range(0, n_points, L):
-        k1 = min(k0 + L, n_points)
-        for k in range(k0, k1):
-            if record:
-                start[k] = count
-            # the targets in range of some agent: miss products prod_n D_n / r_n (in agent
-            # order) into miss, the targets into hits, marked by stamp[m] == k
-            n_hits = 0
-            for n in range(n_agents):
-                ax = pos[n, k, 0]
-                ay = pos[n, k, 1]
+    for k in range(n_points):
+        if record:
+            start[k] = count
+            clip_start[k] = n_clip
+        n_hits = 0
+        n_pairs = 0
+        for n in range(n_agents):
+            ax = pos[n, k, 0]
+            ay = pos[n, k, 1]
+            hx = ax - home[n, 0]
+            hy = ay - home[n, 1]
+            if not hx * hx + hy * hy < moved2:  # moved away (or nan): a new list
+                home[n, 0] = ax
+                home[n, 1] = ay
+                c = 0
                 u = (ax - x0) * inv
                 v = (ay - y0) * inv
-                # more than a cell outside the targets' box (or nan): no target in range
-                if not (u > -1.0 and u < nx + 1.0 and v > -1.0 and v < ny + 1.0):
-                    continue
-                cx = int(np.floor(u))
-                cy = int(np.floor(v))
-                if cell[n, 0] != cx or cell[n, 1] != cy:
-                    cell[n, 0] = cx
-                    cell[n, 1] = cy
+                # more than a cell outside the targets' box (or nan): none within reach
+                if u > -1.0 and u < nx + 1.0 and v > -1.0 and v < ny + 1.0:
+                    cx = int(np.floor(u))
+                    cy = int(np.floor(v))
                     x_lo = max(cx - 1, 0)
                     x_hi = min(cx + 1, nx - 1)
-                    c = 0
                     for jy in range(max(cy - 1, 0), min(cy + 1, ny - 1) + 1):
                         base = jy * nx
                         for e in range(cell_start[base + x_lo], cell_start[base + x_hi + 1]):
                             m = order[e]
-                            cand[n, c] = m
-                            cand_x[n, c] = targets[0, m, 0]
-                            cand_y[n, c] = targets[0, m, 1]
-                            c += 1
-                    n_cand[n] = c
-                for i in range(n_cand[n]):
-                    tx = cand_x[n, i]
-                    ty = cand_y[n, i]
-                    dx = ax - tx
-                    dy = ay - ty
-                    d2 = dx * dx + dy * dy
-                    seen = d2 < r2[n]
-                    if obs is not None:
-                        seen = seen and _visible(ax, ay, tx, ty, obs)
-                    if seen:
-                        m = cand[n, i]
-                        if stamp[m] != k:
-                            stamp[m] = k
-                            miss[m] = 1.0
-                            hits[n_hits] = m
-                            n_hits += 1
-                        miss[m] *= np.sqrt(d2) / radius[n]
-            # ascending m, as the plain loop meets them (few: insertion sort)
-            for i in range(1, n_hits):
-                m = hits[i]
-                e = i - 1
-                while e >= 0 and hits[e] > m:
-                    hits[e + 1] = hits[e]
-                    e -= 1
-                hits[e + 1] = m
-            j = k - k0 + 1
-            n_hit_rows[j] = n_hits
-            for i in range(n_hits):
-                m = hits[i]
-                hit_rows[j, i] = m
-                if record:
-                    count = _record(pos, k, m, targets[0, m, 0], targets[0, m, 1], radius, r2,
-                                    pm, pn, pg, count, obs)
-                pblk[j, m] = 1.0 - miss[m]
-        # step k0 = 0 has no update: its row is only the next block's previous P
-        j0 = 1 if k0 == 0 else 0
-        nb = k1 - k0
-        for j in range(j0, nb):
-            for m in range(M):
-                nq = q[m] + dt * (growth[m] - 0.5 * reduction * (pblk[j, m] + pblk[j + 1, m]))
-                nq = nq if nq > 0.0 else 0.0
-                q[m] = nq
-                qblk[j, m] = nq
-        # the clips: where the max clipped, and only there, Q is exactly 0 (nq > 0 else).
-        # With sparse_clips (dt A_m > 0, B finite) a target undetected at k-1 and k cannot
-        # clip at k >= 2 (Q_{k-1} >= 0, so Q_{k-1} + dt A_m > 0): only the hits are checked.
+                            tx = targets[0, m, 0]
+                            ty = targets[0, m, 1]
+                            dx = ax - tx
+                            dy = ay - ty
+                            if dx * dx + dy * dy < reach2[n]:
+                                near[n, c] = m
+                                near_x[n, c] = tx
+                                near_y[n, c] = ty
+                                c += 1
+                n_near[n] = c
+            for i in range(n_near[n]):
+                tx = near_x[n, i]
+                ty = near_y[n, i]
+                dx = ax - tx
+                dy = ay - ty
+                d2 = dx * dx + dy * dy
+                seen = d2 < r2[n]
+                if obs is not None:
+                    seen = seen and _visible(ax, ay, tx, ty, obs)
+                if seen:
+                    m = near[n, i]
+                    d = np.sqrt(d2)
+                    f = d / radius[n]
+                    if stamp[m] != k:
+                        stamp[m] = k
+                        miss[m] = f
+                        hits[n_hits] = m
+                        n_hits += 1
+                    else:
+                        miss[m] *= f
+                    pair_m[n_pairs] = m
+                    pair_n[n_pairs] = n
+                    pair_dx[n_pairs] = dx
+                    pair_dy[n_pairs] = dy
+                    pair_d[n_pairs] = d
+                    pair_f[n_pairs] = f
+                    n_pairs += 1
         if record:
-            for j in range(nb):
-                k = k0 + j
-                clip_start[k] = n_clip
-                if j < j0:
-                    continue
-                if k == 1 or not sparse_clips:
-                    for m in range(M):
-                        if qblk[j, m] == 0.0:
-                            if n_clip < clip_m.shape[0]:
-                                clip_m[n_clip] = m
-                            n_clip += 1
+            # dP/ds_n = -prod_{i != n} (D_i / r_i) (s_n - w_m) / (r_n D_n), as _record
+            for e in range(n_pairs):
+                if count < cap:
+                    m = pair_m[e]
+                    n = pair_n[e]
+                    d = pair_d[e]
+                    f = pair_f[e]
+                    if f > 0.0:
+                        others = miss[m] / f
+                    else:  # on the target: the product of the others' factors
+                        others = 1.0
+                        for o in range(n_pairs):
+                            if o != e and pair_m[o] == m:
+                                others *= pair_f[o]
+                    c = -others / (radius[n] * d) if d > 0.0 else 0.0
+                    pm[count] = m
+                    pn[count] = n
+                    pg[count, 0] = c * pair_dx[e]
+                    pg[count, 1] = c * pair_dy[e]
+                count += 1
+        for i in range(n_hits):
+            m = hits[i]
+            p_now[m] = 1.0 - miss[m]
+        if k > 0:
+            w = 0.5 if k == K else 1.0
+            # the Lindley step into k of the targets detected at k - 1 or k, after their
+            # closed-form run up to k - 1
+            # (the hits at k, then those at k - 1 only)
+            for i in range(n_hits + n_prev):
+                if i < n_hits:
+                    m = hits[i]
                 else:
-                    # hits at k-1, then those at k with P_{k-1} = 0 (a duplicate, a hit at
-                    # k-1 with P = 0, is harmless: the reverse pass only marks the clip)
-                    for r in range(j, j + 2):
-                        for i in range(n_hit_rows[r]):
-                            m = hit_rows[r, i]
-                            if qblk[j, m] == 0.0 and (r == j or pblk[j, m] == 0.0):
-                                if n_clip < clip_m.shape[0]:
-                                    clip_m[n_clip] = m
-                                n_clip += 1
-        if history:
-            for j in range(j0, nb):
-                Q[k0 + j] = qblk[j]
-        # sum_m Q_{m,k} in m order for every step of the block, four steps at a time
-        for j in range(0, L, 4):
-            s0 = 0.0
-            s1 = 0.0
-            s2 = 0.0
-            s3 = 0.0
-            for m in range(M):
-                s0 += qblk[j, m]
-                s1 += qblk[j + 1, m]
-                s2 += qblk[j + 2, m]
-                s3 += qblk[j + 3, m]
-            acc[j] = s0
-            acc[j + 1] = s1
-            acc[j + 2] = s2
-            acc[j + 3] = s3
-        for j in range(j0, nb):
-            k = k0 + j
-            total += (0.5 if k == K else 1.0) * acc[j]
-        pblk[0] = pblk[k1 - k0]
-        n_hit_rows[0] = n_hit_rows[k1 - k0]
-        hit_rows[0, :n_hit_rows[0]] = hit_rows[k1 - k0, :n_hit_rows[0]]
-        pblk[1:] = 0.0
+                    m = prev_hits[i - n_hits]
+                    if stamp[m] == k:
+                        continue
+                n = k - 1 - last[m]
+                qm = q[m]
+                if n > 0:
+                    if history:
+                        for e in range(1, n + 1):
+                            Q[last[m] + e, m] = qm + e * a[m]
+                    part[m] += n * qm + a[m] * (0.5 * n * (n + 1))
+                    qm += n * a[m]
+                nq = qm + (a[m] - cut * (p_prev[m] + p_now[m]))
+                if not nq > 0.0:  # the max clips (also catches nan, as the plain loop)
+                    nq = 0.0
+                    if record:
+                        if n_clip < clip_m.shape[0]:
+                            clip_m[n_clip] = m
+                        n_clip += 1
+                q[m] = nq
+                last[m] = k
+                part[m] += w * nq
+                if history:
+                    Q[k, m] = nq
+        for i in range(n_prev):
+            p_prev[prev_hits[i]] = 0.0
+        for i in range(n_hits):
+            m = hits[i]
+            p_prev[m] = p_now[m]
+            p_now[m] = 0.0
+            prev_hits[i] = m
+        n_prev = n_hits
+    total = 0.0
+    for m in range(M):
+        n = K - last[m]
+        if n > 0:  # the run up to K, whose last step weighs 1/2
+            if history:
+                for e in range(1, n + 1):
+                    Q[last[m] + e, m] = q[m] + e * a[m]
+            part[m] += n * q[m] + a[m] * (0.5 * n * (n + 1)) - 0.5 * (q[m] + n * a[m])
+        total += 0.5 * q0[m] + part[m]
     if record:
         start[n_points] = count
         clip_start[n_points] = n_clip
@@ -497,14 +530,25 @@ def _prepare(positions, targets, growth, q0, radius, obstacles):
             np.ascontiguousarray(np.reshape(obs, (-1, 3)), dtype=np.float64))
 
 
+def _lazy_ok(growth, reduction, q0, dt):
+    """Whether :func:`_grid_pass` applies: undetected targets grow (``dt A_m > 0``) from
+    ``Q_0 >= 0``, so they never clip, and B is finite (true of every valid scenario)."""
+    return bool(np.isfinite(reduction) and np.all(dt * growth > 0.0) and np.all(q0 >= 0.0))
+
+
+def _grid_for(tgt, growth, reduction, q0, rad, dt):
+    """The grid of :func:`_grid`, or None where :func:`_grid_pass` does not apply."""
+    return _grid(*tgt, rad) if _lazy_ok(growth, reduction, q0, dt) else None
+
+
 def _run_simulate(pos, tgt, growth, reduction, q0, rad, dt, history, obs):
-    grid = _grid(*tgt, rad)
+    grid = _grid_for(tgt, growth, reduction, q0, rad, dt)
     if grid is None:
         return _simulate(pos, *tgt, growth, reduction, q0, rad, dt, history, _sight(obs))
     none = np.empty(0, dtype=np.int32)
     J, _, _, _, _, Q = _grid_pass(pos, tgt[0], growth, reduction, q0, rad, dt, grid, _sight(obs),
                                   False, none, none, np.empty((0, 2)), np.empty(0, np.int64),
-                                  history, False)
+                                  history)
     return J, Q
 
 
@@ -540,7 +584,7 @@ def _forward_records(pos, tgt, growth, reduction, q0, rad, dt, obs):
     hint = _capacity_hint.get(key, (0, 0))
     cap = max(2 * n_agents * n_points, hint[0])
     clip_cap = max(n_points, hint[1])
-    grid = _grid(*tgt, rad)
+    grid = _grid_for(tgt, growth, reduction, q0, rad, dt)
     while True:
         pm = np.empty(cap, dtype=np.int32)
         pn = np.empty(cap, dtype=np.int32)
@@ -552,7 +596,7 @@ def _forward_records(pos, tgt, growth, reduction, q0, rad, dt, obs):
         else:
             J, count, n_clip, clip_start, start, _ = _grid_pass(
                 pos, tgt[0], growth, reduction, q0, rad, dt, grid, _sight(obs), True, pm, pn, pg,
-                clip_m, False, bool(np.isfinite(reduction) and np.all(dt * growth > 0.0)))
+                clip_m, False)
         if count <= cap and n_clip <= clip_cap:
             break
         cap = max(cap, int(count * 1.25))
