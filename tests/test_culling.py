@@ -2,8 +2,8 @@
 
 Static targets go through a grid (spatial culling: an agent only tests the targets of the 3 x 3
 cells around its own) and steps Q in closed form between detections; the plain loop tests every
-pair and steps every target. Both must give the same J and Q to rounding and the same gradient
-bit for bit. The reverse pass runs over the records and the
+pair and steps every target. Both must give the same J, Q and gradient to rounding, with the
+same pairs and clips. The reverse pass runs over the records and the
 clips only (mu in closed form between clips); it is checked against the step-by-step recursion.
 """
 
@@ -32,16 +32,17 @@ def assert_same(monkeypatch, *args, **kw):
     on = run_all(ON, monkeypatch, *args, **kw)
     off = run_all(OFF, monkeypatch, *args, **kw)
     J, Q, J2, G, per = on
-    # the grid steps Q in closed form between detections: J and Q to rounding, the gradient
-    # (the same records and clips) bit for bit
+    # the grid steps Q in closed form between detections and forms the records from the
+    # whole miss product: all to rounding, with the same pairs (nonzero gradient entries) and
+    # the same clips (zeros of Q)
     assert J2 == J
     assert J == pytest.approx(off[0], rel=1e-13)
     assert off[2] == off[0]
     assert np.allclose(Q, off[1], rtol=1e-13, atol=1e-13 * np.abs(off[1]).max())
     assert np.array_equal(Q == 0.0, off[1] == 0.0)
-    assert np.array_equal(G, off[3])
-    for a, b in zip(per, off[4], strict=True):
-        assert np.array_equal(a, b)
+    for a, b in zip([G, *per], [off[3], *off[4]], strict=True):
+        assert np.array_equal(a != 0.0, b != 0.0)
+        assert np.allclose(a, b, rtol=1e-12, atol=1e-13 * max(np.abs(b).max(), 1e-300))
     return on
 
 

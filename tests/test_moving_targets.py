@@ -309,7 +309,9 @@ def still(scn):
 
 
 @pytest.mark.parametrize("stem", ["thesis-multi-agent", "thesis-obstacle"])
-def test_static_targets_give_bit_identical_cost(stem):
+def test_static_targets_give_the_same_cost(stem):
+    """Still 'moving' targets go through the plain loop, static ones through the grid (which
+    groups the sums otherwise): the same J, gradient and Q to rounding."""
     scn = pm.load_scenario(EXAMPLES / f"{stem}.toml")
     if stem == "thesis-obstacle":
         scn = dataclasses.replace(scn, line_of_sight=True)
@@ -319,16 +321,18 @@ def test_static_targets_give_bit_identical_cost(stem):
     z = static.initial(0)
     J0, g0 = static.cost_and_gradient(z)
     J1, g1 = moving.cost_and_gradient(z)
-    assert J0 == J1
-    assert np.array_equal(g0, g1)
-    assert static.cost(z) == moving.cost(z) == J0
-    assert np.array_equal(static.uncertainty(z), moving.uncertainty(z))
+    assert J0 == pytest.approx(J1, rel=1e-13)
+    assert np.allclose(g0, g1, rtol=1e-11, atol=1e-11 * np.abs(g1).max())
+    assert static.cost(z) == J0
+    assert moving.cost(z) == J1
+    Q0, Q1 = static.uncertainty(z), moving.uncertainty(z)
+    assert np.allclose(Q0, Q1, rtol=1e-13, atol=1e-13 * Q1.max())
     pos = static.positions(z)
     a0, k0 = static.sensing()
     a1, k1 = moving.sensing()
     for G0, G1 in zip(unc.per_target_position_gradients(pos, *a0, **k0),
                       unc.per_target_position_gradients(pos, *a1, **k1), strict=True):
-        assert np.array_equal(G0, G1)
+        assert np.allclose(G0, G1, rtol=1e-12, atol=1e-13 * max(np.abs(G1).max(), 1e-300))
 
 
 # -- the exact gradient ---------------------------------------------------------------------

@@ -32,6 +32,8 @@ plain loop that moving targets keep, and J and Q to rounding.
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 from numba import njit
 
@@ -79,7 +81,22 @@ _GRID_MARGIN = 1.01  # cell width / (largest radius + skin): room for the cell i
 _SKIN = 0.25
 
 
+_grid_cache: dict[tuple, tuple | None] = {}
+
+
 def _grid(tgt, stride, radius):
+    """:func:`_make_grid`, remembered for the last few target sets (a problem's targets and
+    radii are the same from call to call)."""
+    key = (tgt.tobytes(), tgt.shape, stride, radius.tobytes(), _GRID_MIN_TARGETS, _SKIN)
+    grid = _grid_cache.get(key, False)
+    if grid is False:
+        if len(_grid_cache) >= 8:
+            _grid_cache.clear()
+        grid = _grid_cache[key] = _make_grid(tgt, stride, radius)
+    return grid
+
+
+def _make_grid(tgt, stride, radius):
     """``(order, cell_start, params)`` binning static targets, or None (moving targets, few
     targets, or radii the grid cannot use). ``params = (x0, y0, 1/width, nx, ny, skin)``; the
     targets of cell ``c = iy * nx + ix`` are ``order[cell_start[c]:cell_start[c + 1]]``,
@@ -136,6 +153,7 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
     K = n_points - 1
     M = targets.shape[1]
     r2 = radius * radius
+    rinv = 1.0 / radius
     clip_start = np.zeros(n_points + 1 if record else 0, dtype=np.int64)
     n_clip = 0
     start = np.zeros(n_points + 1 if record else 0, dtype=np.int64)
@@ -157,14 +175,13 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
     near = np.empty((n_agents, M), dtype=np.int64)
     near_x = np.empty((n_agents, M))
     near_y = np.empty((n_agents, M))
-    # the step's pairs: target, agent, s_n - w_m, D_n and D_n / r_n
+    # the step's pairs: target, agent, s_n - w_m and D_n^2
     n_pairs = 0
     pair_m = np.empty(n_agents * M, dtype=np.int64)
     pair_n = np.empty(n_agents * M, dtype=np.int64)
     pair_dx = np.empty(n_agents * M)
     pair_dy = np.empty(n_agents * M)
-    pair_d = np.empty(n_agents * M)
-    pair_f = np.empty(n_agents * M)
+    pair_d2 = np.empty(n_agents * M)
     miss = np.empty(M)
     stamp = np.full(M, -1, dtype=np.int64)  # == k: in range at step k
     hits = np.empty(M, dtype=np.int64)
@@ -227,8 +244,7 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
                     seen = seen and _visible(ax, ay, tx, ty, obs)
                 if seen:
                     m = near[n, i]
-                    d = np.sqrt(d2)
-                    f = d / radius[n]
+                    f = np.sqrt(d2) * rinv[n]
                     if stamp[m] != k:
                         stamp[m] = k
                         miss[m] = f
@@ -240,27 +256,18 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
                     pair_n[n_pairs] = n
                     pair_dx[n_pairs] = dx
                     pair_dy[n_pairs] = dy
-                    pair_d[n_pairs] = d
-                    pair_f[n_pairs] = f
+                    pair_d2[n_pairs] = d2
                     n_pairs += 1
         if record:
-            # dP/ds_n = -prod_{i != n} (D_i / r_i) (s_n - w_m) / (r_n D_n), as _record
+            # dP/ds_n = -prod_{i != n} (D_i / r_i) (s_n - w_m) / (r_n D_n), as _record;
+            # with the whole miss product prod_i D_i / r_i that is -miss (s_n - w_m) / D_n^2
+            # (0 where an agent is on the target, as there)
             for e in range(n_pairs):
                 if count < cap:
-                    m = pair_m[e]
-                    n = pair_n[e]
-                    d = pair_d[e]
-                    f = pair_f[e]
-                    if f > 0.0:
-                        others = miss[m] / f
-                    else:  # on the target: the product of the others' factors
-                        others = 1.0
-                        for o in range(n_pairs):
-                            if o != e and pair_m[o] == m:
-                                others *= pair_f[o]
-                    c = -others / (radius[n] * d) if d > 0.0 else 0.0
-                    pm[count] = m
-                    pn[count] = n
+                    d2 = pair_d2[e]
+                    c = -miss[pair_m[e]] / d2 if d2 > 0.0 else 0.0
+                    pm[count] = pair_m[e]
+                    pn[count] = pair_n[e]
                     pg[count, 0] = c * pair_dx[e]
                     pg[count, 1] = c * pair_dy[e]
                 count += 1
@@ -279,14 +286,13 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
                     m = prev_hits[i - n_hits]
                     if stamp[m] == k:
                         continue
-                n = k - 1 - last[m]
+                n = k - 1 - last[m]  # 0 but after a run undetected: adds 0 then
                 qm = q[m]
-                if n > 0:
-                    if history:
-                        for e in range(1, n + 1):
-                            Q[last[m] + e, m] = qm + e * a[m]
-                    part[m] += n * qm + a[m] * (0.5 * n * (n + 1))
-                    qm += n * a[m]
+                if history:
+                    for e in range(1, n + 1):
+                        Q[last[m] + e, m] = qm + e * a[m]
+                part[m] += n * qm + a[m] * (0.5 * n * (n + 1))
+                qm += n * a[m]
                 nq = qm + (a[m] - cut * (p_prev[m] + p_now[m]))
                 if not nq > 0.0:  # the max clips (also catches nan, as the plain loop)
                     nq = 0.0
@@ -578,7 +584,24 @@ def uncertainty_history(positions, targets, growth_rate, reduction_rate, initial
 _capacity_hint: dict[tuple[int, int, int], tuple[int, int]] = {}
 
 
+_buffers = threading.local()
+
+
+def _buffer(name: str, shape: tuple[int, ...], dtype) -> np.ndarray:
+    """A scratch array of ``shape`` for this thread, reused from call to call (grown when
+    too small): the records are large and only live through one gradient, and fresh
+    memory of that size costs page faults on every call."""
+    size = int(np.prod(shape))
+    buf = getattr(_buffers, name, None)
+    if buf is None or buf.size < size or buf.dtype != dtype:
+        buf = np.empty(max(size, 1), dtype=dtype)
+        setattr(_buffers, name, buf)
+    return buf[:size].reshape(shape)
+
+
 def _forward_records(pos, tgt, growth, reduction, q0, rad, dt, obs):
+    """J and the records of the forward pass, in this thread's scratch buffers (valid until
+    its next call)."""
     n_agents, n_points, _ = pos.shape
     key = (n_agents, n_points, tgt[0].shape[1])
     hint = _capacity_hint.get(key, (0, 0))
@@ -586,10 +609,10 @@ def _forward_records(pos, tgt, growth, reduction, q0, rad, dt, obs):
     clip_cap = max(n_points, hint[1])
     grid = _grid_for(tgt, growth, reduction, q0, rad, dt)
     while True:
-        pm = np.empty(cap, dtype=np.int32)
-        pn = np.empty(cap, dtype=np.int32)
-        pg = np.empty((cap, 2))
-        clip_m = np.empty(clip_cap, dtype=np.int64)
+        pm = _buffer("pm", (cap,), np.int32)
+        pn = _buffer("pn", (cap,), np.int32)
+        pg = _buffer("pg", (cap, 2), np.float64)
+        clip_m = _buffer("clip_m", (clip_cap,), np.int64)
         if grid is None:
             J, count, n_clip, clip_start, start = _forward(pos, *tgt, growth, reduction, q0, rad,
                                                            dt, pm, pn, pg, clip_m, _sight(obs))
