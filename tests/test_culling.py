@@ -236,3 +236,23 @@ def test_grid_uses_the_largest_disc(monkeypatch):
     pos = walk(rng, 2, 800, 2.0, 8.0, step=0.08)
     growth, B, q0 = sensing(rng, 60)
     assert_same(monkeypatch, pos, targets, growth, B, q0, np.array([-2.5, 1.0]), 0.01)
+
+
+@pytest.mark.parametrize("M", [9, 60])
+def test_dense_and_lazy_updates_agree(monkeypatch, M):
+    """The grid steps every target (few targets) or only the detected ones (many): the same
+    J, Q and gradient to rounding either way, and the same as the plain loop."""
+    rng = np.random.default_rng(M)
+    targets = rng.uniform(0.0, 8.0, (M, 2))
+    pos = walk(rng, 2, 1200, 0.0, 8.0, step=0.06)
+    growth, B, q0 = sensing(rng, M, low_q=True)
+    radius = np.array([1.0, 1.4])
+    out = {}
+    for dense_max in (0, 10**9):
+        monkeypatch.setattr(unc, "_DENSE_MAX_TARGETS", dense_max)
+        out[dense_max] = assert_same(monkeypatch, pos, targets, growth, B, q0, radius, 0.01)
+    (J0, Q0, _, G0, _), (J1, Q1, _, G1, _) = out[0], out[10**9]
+    assert J0 == pytest.approx(J1, rel=1e-13)
+    assert np.allclose(Q0, Q1, rtol=1e-13, atol=1e-13 * Q1.max())
+    assert np.any(Q1[1:] == 0.0)  # clips happen
+    assert np.allclose(G0, G1, rtol=1e-12, atol=1e-13 * np.abs(G1).max())

@@ -129,7 +129,7 @@ def _make_grid(tgt, stride, radius):
 
 @njit(cache=True)
 def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, record, pm, pn, pg,
-               clip_m, history):
+               clip_m, history, dense):
     """J (and, if ``record``, the clips and in-range pairs as :func:`_forward`; if
     ``history``, Q at every step as :func:`_simulate`) for static targets through the grid,
     stepping Q only where the detection is not zero.
@@ -141,9 +141,11 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
 
     A target undetected at ``t_{k-1}`` and ``t_k`` grows by ``a = dt A_m`` over the step and
     cannot clip (``Q >= 0`` and ``a > 0``, which the caller ensures: :func:`_lazy_ok`), so
-    over a run of ``n`` such steps from ``Q_j`` it is ``Q_j + i a`` and its part of J is
-    ``n Q_j + a n (n + 1) / 2``, in closed form. Only the targets detected at ``k - 1`` or
-    ``k`` take the Lindley step, so J and its records cost O(K N + pairs), not O(K M).
+    only the detected targets can clip. With ``dense`` every target steps at every step (a
+    loop that vectorizes: the cheaper way for a few dozen targets); otherwise Q steps only
+    where the target is detected at ``k - 1`` or ``k``, and over a run of ``n`` undetected
+    steps from ``Q_j`` it is ``Q_j + i a`` with part ``n Q_j + a n (n + 1) / 2`` of J, in
+    closed form, so J and its records cost O(K N + pairs), not O(K M).
 
     The pairs and the clips are the plain loop's (a clip could differ only where Q lands
     within rounding of 0); J, Q and the records agree with it to rounding, not bit for bit
@@ -274,7 +276,30 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
         for i in range(n_hits):
             m = hits[i]
             p_now[m] = 1.0 - miss[m]
-        if k > 0:
+        if k > 0 and dense:
+            # every target steps (a loop without a reduction: it vectorizes), and only those
+            # detected at k - 1 or k can clip
+            w = 0.5 if k == K else 1.0
+            for m in range(M):
+                nq = q[m] + (a[m] - cut * (p_prev[m] + p_now[m]))
+                nq = nq if nq > 0.0 else 0.0
+                q[m] = nq
+                part[m] += w * nq
+            if history:
+                Q[k] = q
+            if record:
+                for i in range(n_hits + n_prev):
+                    if i < n_hits:
+                        m = hits[i]
+                    else:
+                        m = prev_hits[i - n_hits]
+                        if stamp[m] == k:
+                            continue
+                    if q[m] == 0.0:
+                        if n_clip < clip_m.shape[0]:
+                            clip_m[n_clip] = m
+                        n_clip += 1
+        elif k > 0:
             w = 0.5 if k == K else 1.0
             # the Lindley step into k of the targets detected at k - 1 or k, after their
             # closed-form run up to k - 1
@@ -316,7 +341,7 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
     total = 0.0
     for m in range(M):
         n = K - last[m]
-        if n > 0:  # the run up to K, whose last step weighs 1/2
+        if n > 0 and not dense:  # the run up to K, whose last step weighs 1/2
             if history:
                 for e in range(1, n + 1):
                     Q[last[m] + e, m] = q[m] + e * a[m]
@@ -542,6 +567,16 @@ def _lazy_ok(growth, reduction, q0, dt):
     return bool(np.isfinite(reduction) and np.all(dt * growth > 0.0) and np.all(q0 >= 0.0))
 
 
+#: step every target at every step (dense) up to this many targets, else only the detected
+#: ones (on bench/cost_gradient.py's two cases, dense is 1.3x faster for J at 25 targets and
+#: 1.3x slower at 100)
+_DENSE_MAX_TARGETS = 48
+
+
+def _dense(q0) -> bool:
+    return q0.shape[0] <= _DENSE_MAX_TARGETS
+
+
 def _grid_for(tgt, growth, reduction, q0, rad, dt):
     """The grid of :func:`_grid`, or None where :func:`_grid_pass` does not apply."""
     return _grid(*tgt, rad) if _lazy_ok(growth, reduction, q0, dt) else None
@@ -554,7 +589,7 @@ def _run_simulate(pos, tgt, growth, reduction, q0, rad, dt, history, obs):
     none = np.empty(0, dtype=np.int32)
     J, _, _, _, _, Q = _grid_pass(pos, tgt[0], growth, reduction, q0, rad, dt, grid, _sight(obs),
                                   False, none, none, np.empty((0, 2)), np.empty(0, np.int64),
-                                  history)
+                                  history, _dense(q0))
     return J, Q
 
 
@@ -619,7 +654,7 @@ def _forward_records(pos, tgt, growth, reduction, q0, rad, dt, obs):
         else:
             J, count, n_clip, clip_start, start, _ = _grid_pass(
                 pos, tgt[0], growth, reduction, q0, rad, dt, grid, _sight(obs), True, pm, pn, pg,
-                clip_m, False)
+                clip_m, False, _dense(q0))
         if count <= cap and n_clip <= clip_cap:
             break
         cap = max(cap, int(count * 1.25))
