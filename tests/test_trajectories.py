@@ -142,6 +142,119 @@ def test_vjp_with_the_aux_of_the_same_points(family, d):
         np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12 * scale(expected))
 
 
+# -- Fourier: the fundamental turned from point to point --------------------------------------
+# Along a flight the Fourier kernels turn the fundamental's sin / cos by the small increments of
+# the angle (exact sines at every 32nd point and after any large or non-finite step). Held here
+# against the direct evaluation, np.sin of every harmonic's angle.
+
+def _fourier_direct(fam, z, rho, d):
+    G = fam.order
+    x0, y0, xs, xc, ys, yc, fx = fam._split(z)
+    w = 2 * np.pi * np.arange(1, G + 1)
+    tx, ty = np.multiply.outer(rho, w * fx), np.multiply.outer(rho, w)
+    if d == 0:
+        return np.column_stack([x0 + np.sin(tx) @ xs + np.cos(tx) @ xc,
+                                y0 + np.sin(ty) @ ys + np.cos(ty) @ yc])
+    return np.column_stack([np.cos(tx) @ (w * fx * xs) - np.sin(tx) @ (w * fx * xc),
+                            np.cos(ty) @ (w * ys) - np.sin(ty) @ (w * yc)])
+
+
+def _fundamental_direct(z, rho):
+    ax, ay = 2.0 * np.pi * z[-1] * rho, 2.0 * np.pi * rho
+    return np.column_stack([np.sin(ax), np.cos(ax), np.sin(ay), np.cos(ay)])
+
+
+def _flight_like_rhos(rng):
+    """Monotone, as from the arc-length inversion (a few steps per panel, a varying speed,
+    stops), and the cases the turning must notice: steps above its limit, a step back, a
+    non-monotone stretch, repeated values; over rho in [0, 10]."""
+    steps = rng.uniform(0.0, 0.0043, 20000) * (1.0 + 0.9 * np.sin(np.arange(20000) / 300.0))
+    steps[rng.integers(0, steps.size, 40)] = 0.0
+    steps[rng.integers(0, steps.size, 10)] = 0.05  # 2 pi fx 0.05 > 0.1: exact there
+    steps[rng.integers(0, steps.size, 10)] *= -1.0
+    rho = np.concatenate([[0.0], np.cumsum(steps)])
+    rho[7000:7300] = rng.permutation(rho[7000:7300])
+    return rho * (10.0 / rho.max())
+
+
+@pytest.mark.parametrize("order", [1, 2, 3])
+@pytest.mark.parametrize("fx", [0.25, 1.0, 1.37, 3.0])
+def test_fourier_turned_fundamental_is_the_direct_one(order, fx):
+    fam = FourierFamily(order=order)
+    rng = np.random.default_rng(order)
+    z = fam.default(WIDTH, HEIGHT, rng)
+    z[-1] = fx
+    for rho in (_flight_like_rhos(rng), np.linspace(0.0, 10.0, 40001),
+                rng.uniform(0.0, 10.0, 20001), np.sort(rng.uniform(0.0, 10.0, 20001))):
+        pos, vel, aux = fam.curve_and_tangent(z, rho)
+        np.testing.assert_allclose(aux, _fundamental_direct(z, rho), rtol=0, atol=2e-15)
+        np.testing.assert_allclose(pos, _fourier_direct(fam, z, rho, 0), rtol=0, atol=1e-13)
+        exact = _fourier_direct(fam, z, rho, 1)
+        np.testing.assert_allclose(vel, exact, rtol=0, atol=1e-13 * scale(exact))
+        # curve() evaluates the same way (motion holds it to the positions it flew)
+        np.testing.assert_array_equal(fam.curve(z, rho, 0), pos)
+        np.testing.assert_array_equal(fam.curve(z, rho, 1), vel)
+
+
+def test_fourier_non_finite_rho_stays_local():
+    fam = FourierFamily(order=2)
+    z = params(fam)
+    rho = np.linspace(0.0, 3.0, 3001)
+    rho[[100, 101, 1000, 2000]] = [np.nan, np.inf, -np.inf, np.nan]
+    pos, vel, aux = fam.curve_and_tangent(z, rho)
+    bad = ~np.isfinite(rho)
+    assert np.all(np.isnan(pos[bad])) and np.all(np.isnan(vel[bad])) and np.all(np.isnan(aux[bad]))
+    good = ~bad
+    np.testing.assert_allclose(aux[good], _fundamental_direct(z, rho[good]), rtol=0, atol=2e-15)
+    np.testing.assert_allclose(pos[good], _fourier_direct(fam, z, rho[good], 0), rtol=0,
+                               atol=1e-13)
+
+
+@pytest.mark.parametrize("fx", [0.25, 1.37, 3.0])
+def test_fourier_tangent_on_many_panels_is_the_direct_one(fx):
+    """Panel starts turned by the fixed step, exact every 32 panels: from a first panel off
+    that grid and over 1500 panels (the thesis flights' table)."""
+    fam = FourierFamily(order=3)
+    z = params(fam)
+    z[-1] = fx
+    nodes = np.array([0.0199, 0.1017, 0.2372, 0.4083, 0.5917, 0.7628, 0.8983, 0.9801])
+    h = 1.0 / fam.panels_per_unit
+    first, count = 13, 1500
+    vel, aux = fam.tangent_on_panels(z, first, count, h, nodes)
+    rho = ((np.arange(first, first + count)[:, None] + nodes[None, :]) * h).ravel()
+    # the angle at a node is the panel's start plus the node's offset, not 2 pi fx rho as
+    # rounded: the two differ by the rounding of the angle (up to ~200 here), as they did
+    # when every start had its own np.sin
+    angle = 2.0 * np.pi * max(fx, 1.0) * rho[:, None]
+    err = np.abs(aux - _fundamental_direct(z, rho))
+    assert np.all(err <= 2e-15 + 2.0 * np.finfo(float).eps * angle), err.max()
+    exact = _fourier_direct(fam, z, rho, 1).reshape(vel.shape)
+    np.testing.assert_allclose(vel, exact, rtol=0, atol=2e-13 * scale(exact))
+
+
+@pytest.mark.parametrize("order", [1, 2, 3])
+@pytest.mark.parametrize("d", [0, 1])
+def test_fourier_vjp_on_a_flight_is_the_jacobian_contracted(order, d):
+    """On long monotone rho (with the aux of curve_and_tangent, a subset of its rows as the
+    pullback passes, and without it) to rounding of the sum."""
+    fam = FourierFamily(order=order)
+    rng = np.random.default_rng(10 + order)
+    z = params(fam, seed=order)
+    rho = _flight_like_rhos(rng)
+    _, _, aux = fam.curve_and_tangent(z, rho)
+    cot = rng.normal(size=(rho.size, 2))
+    cot[rng.random(rho.size) < 0.2] = 0.0
+    keep = rng.random(rho.size) < 0.8
+    jac = fam.jacobian(z, rho[keep], d)
+    terms = np.einsum("na,nap->np", cot[keep], jac)
+    expected = terms.sum(axis=0)
+    size = np.abs(terms).sum(axis=0)  # what the rounding of the sum scales with
+    for a in (aux[keep], None):
+        got = fam.vjp(z, rho[keep], cot[keep], d, aux=a)
+        err = np.abs(got - expected)
+        assert np.all(err <= 1e-14 * size), err.max()
+
+
 # -- coordinates -------------------------------------------------------------------------------
 
 def test_public_internal_round_trip(family):
