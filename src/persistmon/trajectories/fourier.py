@@ -34,7 +34,7 @@ TWO_PI = 2.0 * np.pi
 # directly): the rounding of at most _EVERY - 1 rotations builds up, ~1e-15 at most (measured).
 _EVERY = 32  # a power of two
 _SMALL = 0.1
-_BLOCK = 256  # points per block of increments
+_BLOCK = 256  # points per block of increments, a multiple of _EVERY
 _S3, _S5, _S7, _S9 = -1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0
 _C2, _C4, _C6, _C8, _C10 = -0.5, 1.0 / 24.0, -1.0 / 720.0, 1.0 / 40320.0, -1.0 / 3628800.0
 
@@ -58,6 +58,7 @@ def _fundamental(fx, rho):
     # per point of a block: sin and cos - 1 of the increments in x and y, whether to use them
     turn = np.empty((5, _BLOCK))
     vx_, ux_, vy_, uy_, ok_ = turn[0], turn[1], turn[2], turn[3], turn[4]
+    exact = np.empty((4, _BLOCK // _EVERY))  # at the block's every _EVERY-th point
     sx = cx = sy = cy = 0.0
     for k0 in range(0, n, _BLOCK):
         m = min(_BLOCK, n - k0)
@@ -75,9 +76,18 @@ def _fundamental(fx, rho):
             vy_[i + lo] = v
             uy_[i + lo] = u
             ok_[i + lo] = 1.0 if (abs(tx) <= _SMALL and abs(ty) <= _SMALL) else 0.0
+        for i in range(0, m, _EVERY):  # the exact points, ahead of the loop of turns
+            ax = wx * rho[k0 + i]
+            ay = wy * rho[k0 + i]
+            j = i // _EVERY
+            exact[0, j], exact[1, j], exact[2, j], exact[3, j] = (np.sin(ax), np.cos(ax),
+                                                                  np.sin(ay), np.cos(ay))
         for i in range(m):
             k = k0 + i
-            if (k & (_EVERY - 1)) != 0 and ok_[i] != 0.0:
+            if (i & (_EVERY - 1)) == 0:
+                j = i // _EVERY
+                sx, cx, sy, cy = exact[0, j], exact[1, j], exact[2, j], exact[3, j]
+            elif ok_[i] != 0.0:
                 v = vx_[i]
                 u = ux_[i]
                 sx, cx = sx + (sx * u + cx * v), cx + (cx * u - sx * v)
