@@ -87,7 +87,9 @@ _grid_cache: dict[tuple, tuple | None] = {}
 def _grid(tgt, stride, radius):
     """:func:`_make_grid`, remembered for the last few target sets (a problem's targets and
     radii are the same from call to call)."""
-    key = (tgt.tobytes(), tgt.shape, stride, radius.tobytes(), _GRID_MIN_TARGETS, _SKIN)
+    if stride != 0 or tgt.shape[1] < max(1, _GRID_MIN_TARGETS):  # moving or few targets
+        return None
+    key = (tgt.tobytes(), tgt.shape, radius.tobytes(), _GRID_MIN_TARGETS, _SKIN)
     grid = _grid_cache.get(key, False)
     if grid is False:
         if len(_grid_cache) >= 8:
