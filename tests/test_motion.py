@@ -156,7 +156,11 @@ def check_roots(cum, coef, rem, h, panel, local, rate, rho, offset):
     for k in range(rem.size):
         F = np.polynomial.Polynomial(coef[panel[k]])
         assert cum[panel[k]] + F(local[k]) == pytest.approx(rem[k], abs=1e-13 * max(1, rem[k]))
-        assert rate[k] == pytest.approx(2.0 * F.deriv()(local[k]) / h, rel=1e-13, abs=1e-300)
+        # F' to round-off: relative, and absolute on the scale of its terms (where F' nearly
+        # vanishes, F is flat and the root is only defined to ~eps^(1/3) in v)
+        dF = F.deriv()
+        scale = 1e-15 * np.abs(dF.coef).sum()
+        assert rate[k] == pytest.approx(2.0 * dF(local[k]) / h, rel=1e-13, abs=2.0 * scale / h)
     np.testing.assert_array_equal(rho, offset + (panel + (local + 1.0) / 2.0) * h)
 
 
@@ -187,3 +191,42 @@ def test_inversion_where_the_speed_vanishes():
     h = 0.5
     panel, local, rate, rho = _invert(cum, coef, rem, h, np.zeros_like(rem))
     check_roots(cum, coef, rem, h, panel, local, rate, rho, np.zeros_like(rem))
+
+
+def test_inversion_roots_on_slow_stretches():
+    """Fourier curves that nearly stop (thesis-multi-agent's starts): the one-step solve is
+    declined where the guess is poor and the step is solved again; every root to round-off."""
+    scn = pm.load_scenario(EXAMPLES / "thesis-multi-agent.toml")
+    prob = Problem(scn)
+    for motion in prob.fly(prob.initial(seed=0)):
+        cum = np.concatenate([[0.0], np.cumsum(motion.h * motion.node_speed @ pm.motion.WEIGHTS)])
+        coef = motion.h * motion.node_speed @ pm.motion._LAM.T
+        s = motion.rho.size
+        rem = scn.agents[0].speed * scn.mission.time_step * np.arange(s)
+        j, v = motion.panel, motion.local
+        F = np.polynomial.polynomial.polyval(v, coef[j].T, tensor=False)
+        dF = np.polynomial.polynomial.polyval(v, (coef[:, 1:] * np.arange(1, 9)).T[:, j],
+                                              tensor=False)
+        assert np.all((v >= -1.0) & (v <= 1.0))
+        assert np.abs(cum[j] + F - rem).max() <= 1e-13 * rem[-1]
+        np.testing.assert_allclose(motion.arc_rate, 2.0 * dF / motion.h, rtol=1e-13)
+        np.testing.assert_array_equal(motion.rho, (j + (v + 1.0) / 2.0) * motion.h)
+
+
+@pytest.mark.parametrize("margin", [0.3, 3.0])
+def test_the_table_size_does_not_change_the_flight(monkeypatch, margin):
+    """An aperiodic curve's panel table is sized from an estimate (too small: tabulated again;
+    larger: panels left unused): the flight and its gradient are the same to the bit."""
+    scn = pm.load_scenario(EXAMPLES / "thesis-multi-agent.toml")
+    prob = Problem(scn)
+    z = prob.initial(seed=1)
+    G = np.random.default_rng(0).normal(size=(prob.steps + 1, 2))
+    G[::3] = 0.0
+    before = prob.fly(z)
+    monkeypatch.setattr(pm.motion, "_MARGIN", margin)
+    after = prob.fly(z)
+    for a, b in zip(before, after, strict=True):
+        assert b.node_speed.shape[0] != a.node_speed.shape[0]
+        for name in ("rho", "position", "arc_rate", "panel", "local"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+        np.testing.assert_array_equal(a.sensitivity_pullback(G), b.sensitivity_pullback(G))
