@@ -17,7 +17,10 @@ not smooth in ``z``), we invert the arc length:
   exact derivative of the positions the code returns.
 
 The panel grid does not depend on ``z``, so ``J`` has no kinks beyond the true events but
-for jumps in ``dL/drho`` at panel ends of the size of the quadrature error (~1e-12).
+for jumps in ``dL/drho`` at panel ends of the size of the quadrature error (~1e-12). How many
+panels an aperiodic curve tabulates does depend on ``z`` (an estimate of the length needed),
+but a panel's data do not depend on the count, and the flown steps use the same panels
+whatever it is: the flight is the same to the bit.
 """
 
 from __future__ import annotations
