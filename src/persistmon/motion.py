@@ -609,7 +609,7 @@ def fly(family: TrajectoryFamily, z: Array, speed: float, time_step: float, step
         ppu = family.panels_per_unit
         vel, _ = family.tangent_on_panels(z, 0, ppu, h, _MIDPOINT)
         per_unit = h * float(np.sqrt((np.asarray(vel) ** 2).sum(axis=-1)).sum())
-        need = s_end / per_unit * ppu if per_unit > 0 else np.inf
+        need = max(0.0, s_end) / per_unit * ppu if per_unit > 0 else np.inf
         if not need <= MAX_PANELS:
             raise _too_short(family, s_end, per_unit)
         count = min(MAX_PANELS, int(np.ceil(_MARGIN * need)) + 2)

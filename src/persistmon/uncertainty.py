@@ -26,8 +26,9 @@ static targets cost nothing extra. Target paths do not depend on the agents' par
 
 Static targets (from ``_GRID_MIN_TARGETS`` of them on) go through :func:`_grid_pass`, which
 culls the pairs with a grid of cells wider than every sensing radius and steps Q only where a
-target is detected (in closed form in between); it gives the same records and clips as the
-plain loop that moving targets keep, and J and Q to rounding.
+target is detected (in closed form in between); it finds the same pairs and clips as the
+plain loop that moving targets keep (in another order within a step), and J, Q and the records
+to rounding.
 """
 
 from __future__ import annotations
@@ -89,7 +90,7 @@ def _grid(tgt, stride, radius):
     radii are the same from call to call)."""
     if stride != 0 or tgt.shape[1] < max(1, _GRID_MIN_TARGETS):  # moving or few targets
         return None
-    key = (tgt.tobytes(), tgt.shape, radius.tobytes(), _GRID_MIN_TARGETS, _SKIN)
+    key = (tgt.tobytes(), tgt.shape, radius.tobytes(), _GRID_MIN_TARGETS, _SKIN, _GRID_MARGIN)
     grid = _grid_cache.get(key, False)
     if grid is False:
         if len(_grid_cache) >= 8:
@@ -451,7 +452,8 @@ def _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count, obs):
 def _forward(pos, targets, stride, growth, reduction, q0, radius, dt, pm, pn, pg, clip_m,
              obs):
     """J, the clips (targets ``clip_m[clip_start[k]:clip_start[k + 1]]`` clip at step k,
-    ascending) and the in-range pairs (offsets ``start`` by step)."""
+    ascending here; in any order from :func:`_grid_pass`) and the in-range pairs (offsets
+    ``start`` by step)."""
     n_agents, n_points, _ = pos.shape
     K = n_points - 1
     M = targets.shape[1]
