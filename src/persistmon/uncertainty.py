@@ -191,6 +191,7 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
     stamp = np.full(M, -1, dtype=np.int64)  # == k: in range at step k
     hits = np.empty(M, dtype=np.int64)
     prev_hits = np.empty(M, dtype=np.int64)
+    touched = np.empty(M, dtype=np.int64)
     n_prev = 0
     p_now = np.zeros(M)  # P_{m,k}: zero but at the hits
     p_prev = np.zeros(M)  # P_{m,k-1}
@@ -279,9 +280,16 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
         for i in range(n_hits):
             m = hits[i]
             p_now[m] = 1.0 - miss[m]
+        # the targets detected at k or at k - 1: the only ones that can clip into k
+        n_touched = n_hits
+        touched[:n_hits] = hits[:n_hits]
+        for i in range(n_prev):
+            m = prev_hits[i]
+            if stamp[m] != k:
+                touched[n_touched] = m
+                n_touched += 1
         if k > 0 and dense:
-            # every target steps (a loop without a reduction: it vectorizes), and only those
-            # detected at k - 1 or k can clip
+            # every target steps (a loop without a reduction: it vectorizes)
             w = 0.5 if k == K else 1.0
             for m in range(M):
                 nq = q[m] + (a[m] - cut * (p_prev[m] + p_now[m]))
@@ -291,13 +299,8 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
             if history:
                 Q[k] = q
             if record:
-                for i in range(n_hits + n_prev):
-                    if i < n_hits:
-                        m = hits[i]
-                    else:
-                        m = prev_hits[i - n_hits]
-                        if stamp[m] == k:
-                            continue
+                for i in range(n_touched):
+                    m = touched[i]
                     if q[m] == 0.0:
                         if n_clip < clip_m.shape[0]:
                             clip_m[n_clip] = m
@@ -306,14 +309,8 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
             w = 0.5 if k == K else 1.0
             # the Lindley step into k of the targets detected at k - 1 or k, after their
             # closed-form run up to k - 1
-            # (the hits at k, then those at k - 1 only)
-            for i in range(n_hits + n_prev):
-                if i < n_hits:
-                    m = hits[i]
-                else:
-                    m = prev_hits[i - n_hits]
-                    if stamp[m] == k:
-                        continue
+            for i in range(n_touched):
+                m = touched[i]
                 n = k - 1 - last[m]  # 0 but after a run undetected: adds 0 then
                 qm = q[m]
                 if history:
