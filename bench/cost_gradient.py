@@ -40,7 +40,7 @@ import numpy as np
 from numba import njit
 
 import persistmon
-from persistmon import motion
+from persistmon import motion, parallel
 from persistmon.scenario import Agent, Mission, Scenario, Target
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -429,7 +429,8 @@ def machine_line(jax) -> str:
     return (f"machine: {platform.machine()} {platform.processor() or ''} "
             f"{os.cpu_count()} cores, Python {platform.python_version()}, "
             f"numpy {np.__version__}, numba {numba.__version__}, jax {jv}, "
-            f"persistmon {persistmon.__version__}; load average {os.getloadavg()[0]:.2f}")
+            f"persistmon {persistmon.__version__} on {parallel.threads()} thread(s); "
+            f"load average {os.getloadavg()[0]:.2f}")
 
 
 def describe(P: persistmon.Problem) -> str:
@@ -455,8 +456,10 @@ def bench_case(name: str, scn: Scenario, jax) -> dict:
           f"[{'OK' if rel(Jp, J) < 1e-9 else 'MISMATCH'}, tol 1e-9]")
     print(f"naive Euler J     = {Jn:.15g}   rel diff to engine {rel(Jn, J):.1e} "
           "(a different discretization of the motion)")
+    with parallel.limited(1):
+        grad1 = best_time(lambda: P.cost_and_gradient(z))
     row = {"name": name, "J": best_time(lambda: P.cost(z)),
-           "grad": best_time(lambda: P.cost_and_gradient(z)),
+           "grad": best_time(lambda: P.cost_and_gradient(z)), "grad1": grad1,
            "plain": best_time(plain), "naive": best_time(naive), "jax": None,
            "jax_compile": None}
     if jax is not None:
@@ -485,13 +488,16 @@ def ms(t):
 
 def print_table(rows, jax_on: bool) -> None:
     print("\n## J and gradient against the references (best of R, ms)\n")
-    print("| case | J [ms] | J+grad [ms] | plain loop [ms] | naive Euler loop [ms] "
-          "| JAX value_and_grad [ms] | (J+grad)/plain | JAX/(J+grad) |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+    print(f"J and J+grad on {parallel.threads()} thread(s) (the agents side by side), "
+          "J+grad also on one\n")
+    print("| case | J [ms] | J+grad [ms] | J+grad, 1 thread [ms] | plain loop [ms] "
+          "| naive Euler loop [ms] | JAX value_and_grad [ms] | (J+grad)/plain | JAX/(J+grad) |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         ratio = r["grad"] / r["plain"]
         jr = f"{r['jax'] / r['grad']:.1f}" if r["jax"] is not None else "n/a"
-        print(f"| {r['name']} | {ms(r['J'])} | {ms(r['grad'])} | {ms(r['plain'])} "
+        print(f"| {r['name']} | {ms(r['J'])} | {ms(r['grad'])} | {ms(r['grad1'])} "
+              f"| {ms(r['plain'])} "
               f"| {ms(r['naive'])} | {ms(r['jax'])} | {ratio:.2f} | {jr} |")
     print("\ntargets: (J+grad)/plain <= 2; JAX/(J+grad) >= 10")
     for r in rows:
@@ -512,7 +518,8 @@ def scaling(quick: bool) -> None:
               + [("M", dict(base, targets=M)) for M in (25, 50, 100)]
               + [("N", dict(base, agents=N)) for N in (1, 2, 4)])
     print("\n## Growth of the J+grad time with K, M, N "
-          f"(base: M=50, N=2, T={base['horizon']:g}, 20x20, order 3)\n")
+          f"(base: M=50, N=2, T={base['horizon']:g}, 20x20, order 3; one thread, so that N "
+          "counts the work)\n")
     print("normalized = (time / (K M N)) / (base time / (K M N)_base): ~1 means linear\n")
     print("| vary | K | M | N | K*M*N | J [ms] | J+grad [ms] | J+grad normalized |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|")
@@ -523,10 +530,12 @@ def scaling(quick: bool) -> None:
         if key not in cache:
             P = persistmon.Problem(random_case(**kw))
             z = P.initial(0)
-            P.cost_and_gradient(z)
-            kmn = P.steps * P.targets.shape[0] * len(P.families)
-            cache[key] = (best_time(lambda P=P, z=z: P.cost(z), 0.5),
-                          best_time(lambda P=P, z=z: P.cost_and_gradient(z), 0.5), kmn, P.steps)
+            with parallel.limited(1):
+                P.cost_and_gradient(z)
+                kmn = P.steps * P.targets.shape[0] * len(P.families)
+                cache[key] = (best_time(lambda P=P, z=z: P.cost(z), 0.5),
+                              best_time(lambda P=P, z=z: P.cost_and_gradient(z), 0.5), kmn,
+                              P.steps)
         out.append((vary, kw, *cache[key]))
     bkey = (base["targets"], base["agents"], base["horizon"])
     unit = cache[bkey][1] / cache[bkey][2]

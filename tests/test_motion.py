@@ -122,6 +122,11 @@ def test_degenerate_error_from_fly():
         fly(family, np.array([3.0, 3.0, 0.0, 0.0, 0.0, 0.0]), 1.0, 0.01, 100)
 
 
+def outputs(n):
+    """The arrays :func:`persistmon.motion._invert` fills."""
+    return np.empty(n, dtype=np.int64), np.empty(n), np.empty(n), np.empty(n)
+
+
 def test_a_short_but_real_curve_is_flown():
     """A small circle (perimeter ~0.06) is not degenerate: the agent laps it many times."""
     scn = scenario([Agent(1.0, 1.0, "ellipse")], horizon=5.0)
@@ -176,7 +181,7 @@ def test_inversion_roots_for_any_number_of_steps(n):
     s = np.linspace(0.0, 2.5 * cum[-1], n)  # two and a half laps
     lap = np.floor(s / cum[-1])
     rem = s - lap * cum[-1]
-    panel, local, rate, rho = _invert(cum, coef, rem, motion.h, lap)
+    panel, local, rate, rho = _invert(cum, coef, rem, motion.h, lap, *outputs(rem.size))
     check_roots(cum, coef, rem, motion.h, panel, local, rate, rho, lap)
 
 
@@ -189,7 +194,8 @@ def test_inversion_where_the_speed_vanishes():
     cum = np.array([0.0, 8.0, 16.0])
     rem = np.concatenate([np.linspace(0.0, 16.0, 41), [0.0, 8.0, 1e-3, 8.0 + 1e-3]])
     h = 0.5
-    panel, local, rate, rho = _invert(cum, coef, rem, h, np.zeros_like(rem))
+    panel, local, rate, rho = _invert(cum, coef, rem, h, np.zeros_like(rem),
+                                      *outputs(rem.size))
     check_roots(cum, coef, rem, h, panel, local, rate, rho, np.zeros_like(rem))
 
 

@@ -20,6 +20,7 @@ from .api import (
 )
 from .errors import DegenerateTrajectoryError, ScenarioError
 from .online import Simulation, simulate
+from .parallel import set_threads, threads
 from .problem import Problem
 from .scenario import Agent, Mission, Obstacle, Scenario, Target, TargetMotion, load_scenario
 from .trajectories import FAMILIES, TrajectoryFamily
@@ -46,6 +47,8 @@ __all__ = [
     "load_scenario",
     "parameter_names",
     "positions",
+    "set_threads",
     "simulate",
     "simulate_uncertainty",
+    "threads",
 ]

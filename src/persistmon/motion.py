@@ -32,6 +32,7 @@ from numba import njit
 
 from .errors import DegenerateTrajectoryError
 from .trajectories.base import Array, TrajectoryFamily
+from .workspace import Workspace, take
 
 N_NODES = 8
 _gx, _gw = np.polynomial.legendre.leggauss(N_NODES)
@@ -52,7 +53,7 @@ assert _LAM.shape == (9, 8)  # the kernels below write the panel polynomials' 9 
 MAX_PANELS = 400_000
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _horner2(c, j, v):
     """``F_j(v)``, ``F_j'(v)`` and ``F_j''(v)`` of ``F_j(v) = sum_q c[j, q] v^q``."""
     deg = c.shape[1]
@@ -66,7 +67,7 @@ def _horner2(c, j, v):
     return val, d1, d2
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _safe_root(coef, j, target, length, v):
     """The root of ``F_j(v) = target`` by safeguarded Halley steps from the guess ``v``
     (bisection where a step leaves the bracket), and ``F'``, ``F''`` there. Stops once the
@@ -101,7 +102,7 @@ def _safe_root(coef, j, target, length, v):
     return v, d1, d2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _horner3(c, j, v):
     """``F_j(v)`` and its Taylor coefficients ``F_j'(v)``, ``F_j''(v) / 2``, ``F_j'''(v) / 6``."""
     deg = c.shape[1]
@@ -117,7 +118,7 @@ def _horner3(c, j, v):
     return val, t1, t2, t3
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _horner3_step(val, t1, t2, t3, v, c):
     """One coefficient of :func:`_horner3`."""
     return val * v + c, t1 * v + val, t2 * v + t1, t3 * v + t2
@@ -127,7 +128,7 @@ def _horner3_step(val, t1, t2, t3, v, c):
 _ROOT_TOL = 1e-18
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _one_step(v, val, t1, t2, t3):
     """Chebyshev's step from ``v`` for ``F(v) - target = val`` (``t_i = F^(i) / i!`` at ``v``):
     ``v - u - (t2 / t1) u^2``, ``u = val / t1`` the Newton step, whose error is
@@ -144,7 +145,7 @@ def _one_step(v, val, t1, t2, t3):
     return root, t1 + s * (2.0 * t2 + 3.0 * s * t3), inv, ok
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _guess(v, dr, inv, t2, t3):
     """The third-order inverse Taylor step off ``v`` (``1 / F'``, ``F''/2``, ``F'''/6`` there)
     to where ``F`` is ``dr`` larger; its error is fourth order in the step."""
@@ -153,7 +154,7 @@ def _guess(v, dr, inv, t2, t3):
     return v + dv * (1.0 + dv * (-b + dv * (2.0 * b * b - t3 * inv)))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _bisect(cum, r):
     """The last panel ``j`` with ``cum[j] <= r`` (0 if none)."""
     lo = 0
@@ -167,7 +168,7 @@ def _bisect(cum, r):
     return lo
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _repair(cum, coef, j, v, target, guess):
     """The root of ``F_j = target`` where the first step (to ``v``, from ``guess``) was not
     accepted: one more step from ``v`` under the same test, else :func:`_safe_root` from the
@@ -187,11 +188,13 @@ def _repair(cum, coef, j, v, target, guess):
 LANES = 4
 
 
-@njit(cache=True, error_model="numpy")  # a zero F' gives inf / nan guesses, caught below
-def _invert(cum, coef, rem, h, offset):
+# a zero F' gives inf / nan guesses, caught below
+@njit(cache=True, nogil=True, error_model="numpy")
+def _invert(cum, coef, rem, h, offset, panel, local, rate, rho):
     """For each arc length ``rem[k]`` find the panel ``j`` and ``v`` in [-1, 1] with
     ``cum[j] + F_j(v) = rem[k]``, ``F_j(v) = sum_q coef[j, q] v^q`` increasing; also
-    ``dL/drho = (2/h) F_j'(v)`` at the root and ``rho = offset + (j + (v + 1) / 2) h``.
+    ``dL/drho = (2/h) F_j'(v)`` at the root and ``rho = offset + (j + (v + 1) / 2) h``, into
+    ``panel``, ``local``, ``rate`` and ``rho``.
 
     Each step takes one evaluation of ``F`` and its first three derivatives, at the guess:
     the third-order inverse Taylor step off the previous step's guess (where the same were
@@ -212,10 +215,6 @@ def _invert(cum, coef, rem, h, offset):
         coef = padded
         deg = 4
     n = rem.shape[0]
-    panel = np.empty(n, dtype=np.int64)
-    local = np.empty(n)
-    rate = np.empty(n)
-    rho = np.empty(n)
     if n == 0:
         return panel, local, rate, rho
     size = (n + LANES - 1) // LANES
@@ -332,11 +331,13 @@ def _invert(cum, coef, rem, h, offset):
     return panel, local, rate, rho
 
 
-@njit(cache=True, error_model="numpy")  # L' = 0 gives inf / nan, as numpy did before
+@njit(cache=True, nogil=True, error_model="numpy")  # L' = 0 gives inf / nan, as numpy did before
 def _pullback_steps(G, velocity, rate, panel, local, lap, periodic, h, weights, lam_coef,
-                    node_velocity, node_speed, rho, aux):
+                    node_velocity, node_speed, rho, aux, active, mom, rho_a, Ga, aux_a, cot):
     """The steps' part of the pullback of ``G`` (``(K+1, 2)``), in one pass over the steps
-    (``lap`` is read only if ``periodic``) and one over the panels.
+    (``lap`` is read only if ``periodic``) and one over the panels; ``active`` to ``cot`` are
+    the scratch arrays (as many rows as steps, or panels for ``mom`` and ``cot``; ``aux_a``
+    none if ``aux`` has none) whose leading rows it returns.
 
     Returns ``rho``, ``G_k`` and the rows of ``aux`` (2-D, or no columns) at the active steps
     (``G_k != 0``), and the cotangent of ``c'`` at the
@@ -354,8 +355,7 @@ def _pullback_steps(G, velocity, rate, panel, local, lap, periodic, h, weights, 
     n_panels, n_nodes = node_speed.shape
     deg = lam_coef.shape[0]  # 9: the moments below are written out
     width = aux.shape[1]
-    active = np.empty(n, dtype=np.int64)
-    mom = np.zeros((n_panels, deg))
+    mom[:] = 0.0
     laps = 0.0
     count = 0
     last = -1
@@ -415,14 +415,11 @@ def _pullback_steps(G, velocity, rate, panel, local, lap, periodic, h, weights, 
         mom[cur, 6] += m6
         mom[cur, 7] += m7
         mom[cur, 8] += m8
-    rho_a = np.empty(count)
-    Ga = np.empty((count, 2))
     for c in range(count):
         k = active[c]
         rho_a[c] = rho[k]
         Ga[c, 0] = G[k, 0]
         Ga[c, 1] = G[k, 1]
-    aux_a = np.empty((count if aux.shape[0] else 0, width))
     if aux.shape[0]:
         for c in range(count):
             k = active[c]
@@ -430,7 +427,6 @@ def _pullback_steps(G, velocity, rate, panel, local, lap, periodic, h, weights, 
                 aux_a[c, w] = aux[k, w]
     if laps != 0.0:
         last = n_panels - 1
-    cot = np.empty((last + 1, n_nodes, 2))
     hw = np.empty(n_nodes)
     hl = np.empty((n_nodes, deg))
     for i in range(n_nodes):
@@ -465,7 +461,7 @@ def _pullback_steps(G, velocity, rate, panel, local, lap, periodic, h, weights, 
                 cot[j, i, 0] = ws * node_velocity[j, i, 0]
                 cot[j, i, 1] = ws * node_velocity[j, i, 1]
         after += mom[j, 0]
-    return rho_a, Ga, aux_a, cot
+    return rho_a[:count], Ga[:count], aux_a[:count if aux.shape[0] else 0], cot[:last + 1]
 
 
 _NO_AUX = np.zeros((0, 0))
@@ -491,18 +487,24 @@ class Motion:
     aux: Array | None = None  # the family's data at the steps for its vjp (or None)
     node_aux: Array | None = None  # the same at the nodes, a row per node (P * 8 rows)
 
-    def sensitivity_pullback(self, G: Array) -> Array:
+    def sensitivity_pullback(self, G: Array, work: Workspace | None = None) -> Array:
         """``sum_k G_k . ds_k/dz`` for ``G`` of shape ``(K+1, 2)``: the gradient of a cost
-        whose derivative in the positions is ``G``.
+        whose derivative in the positions is ``G`` (intermediates from ``work`` if given).
 
         ``ds_k/dz = dc/dz(rho_k) - c'(rho_k) / L'(rho_k) dL(rho_k)/dz``, and ``dL/dz`` is a
         weighted sum of ``d||c'||/dz = T_hat . dc'/dz`` at the panel nodes."""
         fam, z = self.family, self.z
+        n = self.rho.shape[0]
+        n_panels = self.node_speed.shape[0]
+        aux = _NO_AUX if self.aux is None else self.aux
         rho, Ga, aux, cot = _pullback_steps(
             np.ascontiguousarray(G, dtype=float), self.velocity, self.arc_rate, self.panel,
             self.local, self.lap, fam.period is not None, self.h, WEIGHTS, _LAM,
-            self.node_velocity, self.node_speed, self.rho,
-            _NO_AUX if self.aux is None else self.aux)
+            self.node_velocity, self.node_speed, self.rho, aux,
+            take(work, "active", n, np.int64), take(work, "moments", (n_panels, _LAM.shape[0])),
+            take(work, "rho_a", n), take(work, "G_a", (n, 2)),
+            take(work, "aux_a", (n if aux.shape[0] else 0, aux.shape[1])),
+            take(work, "cotangent", (n_panels, N_NODES, 2)))
         if rho.size == 0:
             return np.zeros(fam.size)
         grad = fam.vjp(z, rho, Ga, 0, aux=None if self.aux is None else aux)
@@ -513,18 +515,15 @@ class Motion:
         return grad
 
 
-@njit(cache=True)
-def _table(vel, first, h, nodes, weights, lam_coef):
+@njit(cache=True, nogil=True)
+def _table(vel, first, h, nodes, weights, lam_coef, node_rho, speed, cum, coef):
     """From ``c'`` at the nodes ``(P, 8, 2)`` of panels ``first ..``: the nodes' ``rho``,
     ``||c'||`` there ``(P, 8)``, the cumulative lengths ``cum`` ``(P+1,)`` (a panel's length is
     ``h sum_i w_i ||c'_i||``) and the panel polynomials ``coef[j, q]``, the integral of the
-    interpolant of ``||c'||`` over ``[a_j, rho]`` in powers of v (``q = 0 .. 8``)."""
+    interpolant of ``||c'||`` over ``[a_j, rho]`` in powers of v (``q = 0 .. 8``: the sums
+    below are written out), into the arrays given."""
     n_panels, n_nodes, _ = vel.shape
     m = n_panels * n_nodes
-    node_rho = np.empty((n_panels, n_nodes))
-    speed = np.empty((n_panels, n_nodes))
-    cum = np.empty(n_panels + 1)
-    coef = np.empty((n_panels, lam_coef.shape[0]))  # 9: the sums below are written out
     flat = vel.reshape(m, 2)
     sp = speed.reshape(m)
     for k in range(m):  # the square roots in a loop of their own vectorize
@@ -563,13 +562,33 @@ def _table(vel, first, h, nodes, weights, lam_coef):
     return node_rho, speed, cum, coef
 
 
-def _panel_table(family: TrajectoryFamily, z: Array, count: int, h: float):
+def _panel_table(family: TrajectoryFamily, z: Array, count: int, h: float,
+                 work: Workspace | None = None):
     """The panels ``0 .. count - 1``: ``c'`` at their nodes (and the family's data there),
     then :func:`_table` of it."""
-    vel, aux = family.tangent_on_panels(z, 0, count, h, NODES)
-    node_rho, speed, cum, coef = _table(np.ascontiguousarray(vel, dtype=float), 0, h, NODES,
-                                        WEIGHTS, _LAM)
+    vel, aux = family.tangent_on_panels(z, 0, count, h, NODES, work=work)
+    node_rho, speed, cum, coef = _table(
+        np.ascontiguousarray(vel, dtype=float), 0, h, NODES, WEIGHTS, _LAM,
+        take(work, "node_rho", (count, N_NODES)), take(work, "node_speed", (count, N_NODES)),
+        take(work, "cum", count + 1), take(work, "coef", (count, _LAM.shape[0])))
     return node_rho, vel, speed, cum, coef, aux
+
+
+@njit(cache=True, nogil=True)
+def _arc_targets(sdt, period_length, period, rem, lap, offset):
+    """Step k's arc length ``s_k = sdt k`` as completed periods ``lap`` (of length
+    ``period_length``, if > 0; else none) and the rest ``rem``, and ``offset = lap period``."""
+    for k in range(rem.shape[0]):
+        s = sdt * k
+        if period_length > 0.0:
+            laps = np.floor(s / period_length)
+            lap[k] = laps
+            rem[k] = s - laps * period_length
+            offset[k] = laps * period
+        else:
+            lap[k] = 0.0
+            rem[k] = s
+            offset[k] = 0.0
 
 
 def _too_short(family: TrajectoryFamily, s_end: float, total: float) -> DegenerateTrajectoryError:
@@ -585,23 +604,25 @@ _MIDPOINT = np.array([0.5])
 _MARGIN = 1.12
 
 
-def fly(family: TrajectoryFamily, z: Array, speed: float, time_step: float, steps: int) -> Motion:
-    """Fly ``family`` with parameters ``z`` at ``speed`` for ``steps`` steps of ``time_step``."""
+def fly(family: TrajectoryFamily, z: Array, speed: float, time_step: float, steps: int,
+        work: Workspace | None = None) -> Motion:
+    """Fly ``family`` with parameters ``z`` at ``speed`` for ``steps`` steps of ``time_step``;
+    the motion's arrays are ``work``'s (valid until it is used again) if given."""
     z = np.asarray(z, dtype=float)
     h = 1.0 / family.panels_per_unit
-    s = speed * time_step * np.arange(steps + 1)
-    s_end = s[-1]
+    sdt = speed * time_step
+    s_end = sdt * float(steps)
+    n = steps + 1
+    rem, lap, offset = take(work, "rem", n), take(work, "lap", n), take(work, "offset", n)
     if family.period is not None:
         n_panels = int(round(family.period / h))
         node_rho, node_vel, node_speed, cum, coef, node_aux = _panel_table(family, z, n_panels,
-                                                                           h)
+                                                                           h, work)
         period_length = cum[-1]
         if not period_length > 1e-9 * max(1.0, s_end):
             raise DegenerateTrajectoryError(
                 f"the {family.kind} curve has zero length (got {period_length:.3g})")
-        lap = np.floor(s / period_length)
-        rem = s - lap * period_length
-        offset = lap * family.period
+        _arc_targets(sdt, float(period_length), float(family.period), rem, lap, offset)
     else:
         # panels 0 .. count - 1 until the flown arc length is covered: the count estimated
         # from the first unit's length (midpoint rule), with a margin; tabulated again with
@@ -615,19 +636,19 @@ def fly(family: TrajectoryFamily, z: Array, speed: float, time_step: float, step
         count = min(MAX_PANELS, int(np.ceil(_MARGIN * need)) + 2)
         while True:
             node_rho, node_vel, node_speed, cum, coef, node_aux = _panel_table(family, z, count,
-                                                                               h)
+                                                                               h, work)
             total = cum[-1]
             if total >= s_end:
                 break
             if count == MAX_PANELS or not total > 0:
                 raise _too_short(family, s_end, total / (count * h))
             count = min(MAX_PANELS, max(count + ppu, int(np.ceil(1.1 * count * s_end / total))))
-        lap = np.zeros_like(s)
-        rem = s
-        offset = lap
+        _arc_targets(sdt, 0.0, 0.0, rem, lap, offset)
 
-    j, v, arc_rate, rho = _invert(cum, coef, rem, h, offset)
-    position, velocity, aux = family.curve_and_tangent(z, rho)
+    j, v, arc_rate, rho = _invert(cum, coef, rem, h, offset, take(work, "panel", n, np.int64),
+                                  take(work, "local", n), take(work, "arc_rate", n),
+                                  take(work, "rho", n))
+    position, velocity, aux = family.curve_and_tangent(z, rho, work=work)
     return Motion(
         family=family, z=z, rho=rho, position=position, velocity=velocity, aux=aux,
         node_aux=node_aux,

@@ -12,13 +12,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import workspace
 from .errors import ScenarioError
 from .motion import Motion, fly
+from .parallel import run_each
 from .scenario import Scenario
 from .trajectories import TrajectoryFamily, make_family
 from .trajectories.base import Array
 from .trajectories.pinned import PinnedStart
 from .uncertainty import cost_and_position_gradient, cost_from_positions, uncertainty_history
+from .workspace import Workspace, take
+
+
+def _part(work: Workspace | None, n: int) -> Workspace | None:
+    """Agent ``n``'s part of ``work`` (its own names, for a thread of its own)."""
+    return None if work is None else work.part(f"agent{n}")
 
 
 @dataclass(frozen=True)
@@ -150,34 +158,49 @@ class Problem:
         return bool(np.all((c >= 0) & (c <= [self.width, self.height])))
 
     # -- evaluation ---------------------------------------------------------------------
-    def fly(self, z: Array) -> tuple[Motion, ...]:
-        return tuple(
-            fly(f, p, float(v), self.time_step, self.steps)
-            for f, p, v in zip(self.families, self.split(z), self.speed, strict=True)
-        )
+    def fly(self, z: Array, work: Workspace | None = None) -> tuple[Motion, ...]:
+        """Every agent's :class:`~persistmon.motion.Motion` (the agents side by side on
+        :func:`persistmon.parallel.threads` threads; the same result for any number), its
+        arrays ``work``'s if given (valid until it is used again)."""
+        jobs = [(f, p, float(v), self.time_step, self.steps, _part(work, n))
+                for n, (f, p, v) in enumerate(zip(self.families, self.split(z), self.speed,
+                                                  strict=True))]
+        return tuple(run_each(fly, jobs))
 
     def positions(self, z: Array) -> Array:
         """Agent positions at ``t_k = k dt``, shape ``(N, K+1, 2)``."""
         return np.stack([m.position for m in self.fly(z)])
 
     def evaluate(self, z: Array, gradient: bool = True) -> Evaluation:
-        motions = self.fly(z)
-        pos = np.stack([m.position for m in motions])
+        """J, its gradient (if ``gradient``) and the motions, all the caller's."""
+        return self._evaluate(z, gradient, None)
+
+    def _evaluate(self, z: Array, gradient: bool, work: Workspace | None) -> Evaluation:
+        motions = self.fly(z, work)
+        pos = take(work, "positions", (len(motions), self.steps + 1, 2))
+        np.stack([m.position for m in motions], out=pos)
         args, kw = self.sensing()
         if not gradient:
             return Evaluation(cost_from_positions(pos, *args, **kw), None, motions)
-        J, G = cost_and_position_gradient(pos, *args, **kw)
-        return Evaluation(J, self.pullback(motions, G), motions)
+        J, G = cost_and_position_gradient(pos, *args, **kw, work=work)
+        return Evaluation(J, self.pullback(motions, G, work), motions)
 
-    def pullback(self, motions: tuple[Motion, ...], G: Array) -> Array:
-        """The gradient in ``z`` of a cost whose gradient in the positions is ``G``."""
-        return np.concatenate([m.sensitivity_pullback(G[n]) for n, m in enumerate(motions)])
+    def pullback(self, motions: tuple[Motion, ...], G: Array,
+                 work: Workspace | None = None) -> Array:
+        """The gradient in ``z`` of a cost whose gradient in the positions is ``G`` (the agents
+        side by side, as :meth:`fly`; intermediates from ``work`` if given)."""
+        jobs = [(m, G[n], _part(work, n)) for n, m in enumerate(motions)]
+        return np.concatenate(run_each(Motion.sensitivity_pullback, jobs))
 
     def cost(self, z: Array) -> float:
-        return self.evaluate(z, gradient=False).cost
+        """J at ``z`` (its intermediates in the calling thread's workspace)."""
+        return self._evaluate(z, False, workspace.local()).cost
 
     def cost_and_gradient(self, z: Array) -> tuple[float, Array]:
-        ev = self.evaluate(z, gradient=True)
+        """J and its exact gradient at ``z`` (the intermediates in the calling thread's
+        :class:`~persistmon.workspace.Workspace`: no per-call allocation of the per-step
+        arrays)."""
+        ev = self._evaluate(z, True, workspace.local())
         return ev.cost, ev.gradient
 
     def uncertainty(self, z: Array) -> Array:

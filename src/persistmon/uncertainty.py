@@ -33,13 +33,13 @@ to rounding.
 
 from __future__ import annotations
 
-import threading
-
 import numpy as np
 from numba import njit
 
+from . import workspace
 
-@njit(cache=True, inline="always")
+
+@njit(cache=True, nogil=True, inline="always")
 def _visible(ax, ay, tx, ty, obs):
     """Whether the segment from the agent ``(ax, ay)`` to the target ``(tx, ty)`` misses every
     obstacle disc ``obs[o] = (x, y, radius)`` (line of sight; no obstacles: always)."""
@@ -130,9 +130,9 @@ def _make_grid(tgt, stride, radius):
     return order, cell_start, np.array([lo[0], lo[1], inv, nx, ny, skin], dtype=np.float64)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, record, pm, pn, pg,
-               clip_m, history, dense):
+               clip_m, start, clip_start, history, dense):
     """J (and, if ``record``, the clips and in-range pairs as :func:`_forward`; if
     ``history``, Q at every step as :func:`_simulate`) for static targets through the grid,
     stepping Q only where the detection is not zero.
@@ -159,9 +159,7 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
     M = targets.shape[1]
     r2 = radius * radius
     rinv = 1.0 / radius
-    clip_start = np.zeros(n_points + 1 if record else 0, dtype=np.int64)
-    n_clip = 0
-    start = np.zeros(n_points + 1 if record else 0, dtype=np.int64)
+    n_clip = 0  # start and clip_start: K + 2 entries if record, all written
     Q = np.empty((n_points if history else 0, M))
     count = 0
     cap = pm.shape[0]
@@ -353,7 +351,7 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
     return dt * total, count, n_clip, clip_start, start, Q
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _detect_row(pos, k, targets, stride, radius, r2, out, obs):
     """Joint detection ``P_m`` of every target at step ``k`` into ``out``."""
     n_agents = pos.shape[0]
@@ -374,7 +372,7 @@ def _detect_row(pos, k, targets, stride, radius, r2, out, obs):
         out[m] = 1.0 - miss
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _simulate(pos, targets, stride, growth, reduction, q0, radius, dt, history, obs):
     """J, and Q at every step if ``history`` (else an empty array)."""
     n_points = pos.shape[1]
@@ -402,7 +400,7 @@ def _simulate(pos, targets, stride, growth, reduction, q0, radius, dt, history, 
     return dt * total, Q
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count, obs):
     """Record ``dP_m/ds_n`` at step ``k`` for every agent ``n`` in range of target ``m``.
 
@@ -445,9 +443,9 @@ def _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count, obs):
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _forward(pos, targets, stride, growth, reduction, q0, radius, dt, pm, pn, pg, clip_m,
-             obs):
+             start, clip_start, obs):
     """J, the clips (targets ``clip_m[clip_start[k]:clip_start[k + 1]]`` clip at step k,
     ascending here; in any order from :func:`_grid_pass`) and the in-range pairs (offsets
     ``start`` by step)."""
@@ -455,9 +453,7 @@ def _forward(pos, targets, stride, growth, reduction, q0, radius, dt, pm, pn, pg
     K = n_points - 1
     M = targets.shape[1]
     r2 = radius * radius
-    clip_start = np.zeros(n_points + 1, dtype=np.int64)
-    n_clip = 0
-    start = np.zeros(n_points + 1, dtype=np.int64)
+    n_clip = 0  # start and clip_start: K + 2 entries, all written
     count = 0
     prev = np.empty(M)
     q = q0.copy()
@@ -501,18 +497,20 @@ def _forward(pos, targets, stride, growth, reduction, q0, radius, dt, pm, pn, pg
     return dt * total, count, n_clip, clip_start, start
 
 
-@njit(cache=True)
-def _reverse(n_agents, n_points, reduction, dt, clip_start, clip_m, start, pm, pn, pg, weights):
+@njit(cache=True, nogil=True)
+def _reverse(n_agents, n_points, reduction, dt, clip_start, clip_m, start, pm, pn, pg, weights,
+             grad):
     """d(sum_m weights_m J_m)/ds from the forward pass' records: lam_k = dJ/dQ_k =
     dt w_k weights_m + mu_{k+1}, mu_k = lam_k [not clipped at k] (mu_0 = mu_{K+1} = 0),
     dJ/dP_{m,k} = -B dt/2 (mu_k + mu_{k+1}).
 
     In closed form ``mu_k = dt weights_m sum_{i=k}^{c-1} w_i`` with ``c`` the first clip of
     target m at or after k (K + 1 if none), so the pass only visits the records and the clips
-    (the next clip of every target is tracked backwards), not every (step, target)."""
+    (the next clip of every target is tracked backwards), not every (step, target). Into
+    ``grad`` ``(N, K+1, 2)``."""
     K = n_points - 1
     M = weights.shape[0]
-    grad = np.zeros((n_agents, n_points, 2))
+    grad[:] = 0.0
     next_clip = np.full(M, K + 1, dtype=np.int64)  # first clip after the current step
     clip_now = np.full(M, -1, dtype=np.int64)  # == k: clipped at step k
     half = 0.5 * reduction * dt
@@ -588,9 +586,10 @@ def _run_simulate(pos, tgt, growth, reduction, q0, rad, dt, history, obs):
     if grid is None:
         return _simulate(pos, *tgt, growth, reduction, q0, rad, dt, history, _sight(obs))
     none = np.empty(0, dtype=np.int32)
+    no_steps = np.empty(0, dtype=np.int64)
     J, _, _, _, _, Q = _grid_pass(pos, tgt[0], growth, reduction, q0, rad, dt, grid, _sight(obs),
-                                  False, none, none, np.empty((0, 2)), np.empty(0, np.int64),
-                                  history, _dense(q0))
+                                  False, none, none, np.empty((0, 2)), no_steps, no_steps,
+                                  no_steps, history, _dense(q0))
     return J, Q
 
 
@@ -620,42 +619,31 @@ def uncertainty_history(positions, targets, growth_rate, reduction_rate, initial
 _capacity_hint: dict[tuple[int, int, int], tuple[int, int]] = {}
 
 
-_buffers = threading.local()
-
-
-def _buffer(name: str, shape: tuple[int, ...], dtype) -> np.ndarray:
-    """A scratch array of ``shape`` for this thread, reused from call to call (grown when
-    too small): the records are large and only live through one gradient, and fresh
-    memory of that size costs page faults on every call."""
-    size = int(np.prod(shape))
-    buf = getattr(_buffers, name, None)
-    if buf is None or buf.size < size or buf.dtype != dtype:
-        buf = np.empty(max(size, 1), dtype=dtype)
-        setattr(_buffers, name, buf)
-    return buf[:size].reshape(shape)
-
-
 def _forward_records(pos, tgt, growth, reduction, q0, rad, dt, obs):
-    """J and the records of the forward pass, in this thread's scratch buffers (valid until
-    its next call)."""
+    """J and the records of the forward pass, in this thread's workspace (valid until its
+    next call): the records are large and only live through one gradient."""
     n_agents, n_points, _ = pos.shape
     key = (n_agents, n_points, tgt[0].shape[1])
     hint = _capacity_hint.get(key, (0, 0))
     cap = max(2 * n_agents * n_points, hint[0])
     clip_cap = max(n_points, hint[1])
     grid = _grid_for(tgt, growth, reduction, q0, rad, dt)
+    work = workspace.local().part("uncertainty")
+    start = work.take("start", n_points + 1, np.int64)
+    clip_start = work.take("clip_start", n_points + 1, np.int64)
     while True:
-        pm = _buffer("pm", (cap,), np.int32)
-        pn = _buffer("pn", (cap,), np.int32)
-        pg = _buffer("pg", (cap, 2), np.float64)
-        clip_m = _buffer("clip_m", (clip_cap,), np.int64)
+        pm = work.take("pm", cap, np.int32)
+        pn = work.take("pn", cap, np.int32)
+        pg = work.take("pg", (cap, 2))
+        clip_m = work.take("clip_m", clip_cap, np.int64)
         if grid is None:
-            J, count, n_clip, clip_start, start = _forward(pos, *tgt, growth, reduction, q0, rad,
-                                                           dt, pm, pn, pg, clip_m, _sight(obs))
+            J, count, n_clip, clip_start, start = _forward(
+                pos, *tgt, growth, reduction, q0, rad, dt, pm, pn, pg, clip_m, start, clip_start,
+                _sight(obs))
         else:
             J, count, n_clip, clip_start, start, _ = _grid_pass(
                 pos, tgt[0], growth, reduction, q0, rad, dt, grid, _sight(obs), True, pm, pn, pg,
-                clip_m, False, _dense(q0))
+                clip_m, start, clip_start, False, _dense(q0))
         if count <= cap and n_clip <= clip_cap:
             break
         cap = max(cap, int(count * 1.25))
@@ -666,14 +654,15 @@ def _forward_records(pos, tgt, growth, reduction, q0, rad, dt, obs):
 
 
 def cost_and_position_gradient(positions, targets, growth_rate, reduction_rate, initial, radius,
-                               time_step, obstacles=None):
-    """J and ``dJ/ds`` of shape ``(N, K+1, 2)``."""
+                               time_step, obstacles=None, work=None):
+    """J and ``dJ/ds`` of shape ``(N, K+1, 2)`` (``work``'s if a
+    :class:`~persistmon.workspace.Workspace` is given)."""
     pos, tgt, growth, q0, rad, obs = _prepare(positions, targets, growth_rate, initial, radius,
                                               obstacles)
     J, rec = _forward_records(pos, tgt, growth, float(reduction_rate), q0, rad, float(time_step),
                               obs)
     G = _reverse(pos.shape[0], pos.shape[1], float(reduction_rate), float(time_step), *rec,
-                 np.ones(tgt[0].shape[1]))
+                 np.ones(tgt[0].shape[1]), workspace.take(work, "G", pos.shape))
     return float(J), G
 
 
@@ -691,5 +680,5 @@ def per_target_position_gradients(positions, targets, growth_rate, reduction_rat
         onehot = np.zeros(M)
         onehot[m] = 1.0
         out.append(_reverse(pos.shape[0], pos.shape[1], float(reduction_rate), float(time_step),
-                            *rec, onehot))
+                            *rec, onehot, np.empty(pos.shape)))
     return out

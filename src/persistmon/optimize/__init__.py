@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import parallel
 from ..costs import feasibility
 from ..problem import Problem
 from ..results import Result
@@ -137,6 +138,13 @@ def _start_options(method: str, label: str, options: dict[str, Any]) -> dict[str
     return options
 
 
+def _run_local_alone(*job) -> LocalResult:
+    """:func:`_run_local` on one thread: the workers already fill the cores (the result is
+    the same for any number of threads)."""
+    with parallel.limited(1):
+        return _run_local(*job)
+
+
 def _map_local(scenario, method, starts, iterations, seeds, options, workers, executor,
                callback) -> list[LocalResult]:
     """Run every start; in order, whatever executes them, so the result never depends on
@@ -153,7 +161,7 @@ def _map_local(scenario, method, starts, iterations, seeds, options, workers, ex
     else:
         pool = executor
     try:
-        futures = [pool.submit(_run_local, *job) for job in jobs]
+        futures = [pool.submit(_run_local_alone, *job) for job in jobs]
         results = []
         for i, fut in enumerate(futures):
             res = fut.result()

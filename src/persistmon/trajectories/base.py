@@ -23,6 +23,8 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from ..workspace import Workspace
+
 Array = NDArray[np.float64]
 
 
@@ -73,18 +75,24 @@ class TrajectoryFamily(ABC):
     def curve(self, z: Array, rho: Array, d: int = 0) -> Array:
         """The ``d``-th derivative in ``rho`` (``d`` in 0, 1, 2), shape ``(len(rho), 2)``."""
 
-    def curve_and_tangent(self, z: Array, rho: Array) -> tuple[Array, Array, Array | None]:
+    def curve_and_tangent(self, z: Array, rho: Array,
+                          work: Workspace | None = None) -> tuple[Array, Array, Array | None]:
         """``(c(rho), c'(rho), aux)``, ``c`` and ``c'`` of shape ``(len(rho), 2)``: what motion
         needs at every step. ``aux`` is ``None`` or a 2-D float array with a row per point,
         which :meth:`vjp` at (a subset of) the same points may reuse. The default
-        calls :meth:`curve` twice; families override it where one pass is cheaper."""
+        calls :meth:`curve` twice; families override it where one pass is cheaper.
+
+        ``work``, if given, is a :class:`~persistmon.workspace.Workspace` the family may take
+        the arrays it returns from (they need live only until it is used again); overrides
+        must accept it, and may ignore it."""
         return self.curve(z, rho, 0), self.curve(z, rho, 1), None
 
     def tangent_on_panels(self, z: Array, first: int, count: int, h: float,
-                          nodes: Array) -> tuple[Array, Array | None]:
+                          nodes: Array,
+                          work: Workspace | None = None) -> tuple[Array, Array | None]:
         """``(c'(rho), aux)`` at ``rho = (j + nodes[i]) h`` for panels ``j = first ..
         first + count - 1``: ``c'`` of shape ``(count, len(nodes), 2)``, ``aux`` as in
-        :meth:`curve_and_tangent`, a row per node (panel by panel)."""
+        :meth:`curve_and_tangent`, a row per node (panel by panel); ``work`` as there."""
         rho = (np.arange(first, first + count)[:, None] + np.asarray(nodes)[None, :]) * h
         return self.curve(z, rho.ravel(), 1).reshape(count, len(nodes), 2), None
 

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from ..workspace import Workspace, take
 from .base import Array, TrajectoryFamily, _check_known, _require_int
 
 TWO_PI = 2.0 * np.pi
@@ -39,7 +40,7 @@ _S3, _S5, _S7, _S9 = -1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0
 _C2, _C4, _C6, _C8, _C10 = -0.5, 1.0 / 24.0, -1.0 / 720.0, 1.0 / 40320.0, -1.0 / 3628800.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _small_turn(t):
     """``sin(t), cos(t) - 1`` for ``|t| <= _SMALL`` by Taylor polynomials to ``t^9`` and
     ``t^10`` (the first terms left out are below ``2.6e-19`` and ``2.1e-21``)."""
@@ -48,11 +49,16 @@ def _small_turn(t):
             t2 * (_C2 + t2 * (_C4 + t2 * (_C6 + t2 * (_C8 + t2 * _C10)))))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _fundamental(fx, rho):
     """``trig`` (as :func:`_eval_pair`) at every rho."""
+    return _fundamental_into(fx, rho, np.empty((rho.shape[0], 4)))
+
+
+@njit(cache=True, nogil=True)
+def _fundamental_into(fx, rho, trig):
+    """:func:`_fundamental` into ``trig``."""
     n = rho.shape[0]
-    trig = np.empty((n, 4))
     wx = 2.0 * np.pi * fx
     wy = 2.0 * np.pi
     # per point of a block: sin and cos - 1 of the increments in x and y, whether to use them
@@ -105,7 +111,7 @@ def _fundamental(fx, rho):
     return trig
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _weights(xs, xc, ys, yc, fx, d):
     """The coefficients of the d-th rho-derivative on the harmonics' ``sin, cos``, a row per
     harmonic: ``x^(d) = sum_g wxs_g sin tx_g + wxc_g cos tx_g`` (``x0`` aside), the same in y."""
@@ -126,7 +132,7 @@ def _weights(xs, xc, ys, yc, fx, d):
     return w
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _series_pass(trig, h, w, x0, y0, out, w2, out2, g, first, two, more, both):
     """One pass of :func:`_series` over the points: harmonic ``g + 1`` (and ``g + 2`` if
     ``two``) from the fundamental if ``first`` (then ``out`` starts at ``x0, y0``, else it is
@@ -181,7 +187,7 @@ def _series_pass(trig, h, w, x0, y0, out, w2, out2, g, first, two, more, both):
             out2[k, 1] = vy
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _series_passes(trig, w, x0, y0, out, w2, out2, both):
     G = w.shape[0]
     h = np.empty((trig.shape[0] if G > 2 else 0, 4))
@@ -200,7 +206,7 @@ def _series_passes(trig, w, x0, y0, out, w2, out2, both):
                 _series_pass(trig, h, w, x0, y0, out, w2, out2, g, False, True, True, both)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _series(trig, w, x0, y0, out, out2, w2):
     """``out[k] = (x0, y0) + sum_g (w[g, 0] sin tx_g + w[g, 1] cos tx_g, w[g, 2] sin ty_g +
     w[g, 3] cos ty_g)`` at the points of ``trig`` (the fundamental, as :func:`_eval_pair`),
@@ -213,7 +219,7 @@ def _series(trig, w, x0, y0, out, out2, w2):
         _series_passes(trig, w, x0, y0, out, w2, out2, False)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _eval(x0, y0, xs, xc, ys, yc, fx, rho, d):
     """The d-th rho-derivative at every rho; the fundamental as :func:`_fundamental`, the
     harmonics as :func:`_series` (the same values as :func:`_eval_pair`)."""
@@ -227,26 +233,25 @@ def _eval(x0, y0, xs, xc, ys, yc, fx, rho, d):
     return out
 
 
-@njit(cache=True)
-def _eval_pair(x0, y0, xs, xc, ys, yc, fx, rho):
+@njit(cache=True, nogil=True)
+def _eval_pair(x0, y0, xs, xc, ys, yc, fx, rho, pos, vel, trig):
     """Position and first rho-derivative at every rho in one pass (shared harmonics), and the
     fundamental's ``sin, cos`` of both axes, ``trig[k] = (s1x, c1x, s1y, c1y)`` (as
-    :func:`_fundamental`)."""
-    trig = _fundamental(fx, rho)
-    pos = np.empty((rho.shape[0], 2))
-    vel = np.empty((rho.shape[0], 2))
+    :func:`_fundamental`), into the arrays given."""
+    _fundamental_into(fx, rho, trig)
     _series(trig, _weights(xs, xc, ys, yc, fx, 0), x0, y0, pos, vel,
             _weights(xs, xc, ys, yc, fx, 1))
     return pos, vel, trig
 
 
-@njit(cache=True)
-def _tangent_panels(xs, xc, ys, yc, fx, first, count, h, nodes):
+@njit(cache=True, nogil=True)
+def _tangent_panels(xs, xc, ys, yc, fx, first, count, h, nodes, vel, trig):
     """c' at ``rho = (j + nodes[i]) h``, ``j = first .. first + count - 1``, and the
     fundamental's ``sin, cos`` there (as :func:`_eval_pair`). The angles are the panel's
     start plus the node's offset, added with the angle-addition formulas; the panels' starts
     are equally spaced, so each is the one before turned by the fixed step ``2 pi fx h``
-    (``2 pi h``), with exact sines and cosines at the first panel and every _EVERY-th ``j``."""
+    (``2 pi h``), with exact sines and cosines at the first panel and every _EVERY-th ``j``.
+    Into ``vel`` ``(count * len(nodes), 2)`` and ``trig``."""
     n_nodes = nodes.shape[0]
     osx = np.empty(n_nodes)
     ocx = np.empty(n_nodes)
@@ -264,7 +269,6 @@ def _tangent_panels(xs, xc, ys, yc, fx, first, count, h, nodes):
     vy = np.sin(sty)
     ux = -2.0 * np.sin(0.5 * stx) ** 2
     uy = -2.0 * np.sin(0.5 * sty) ** 2
-    trig = np.empty((count * n_nodes, 4))
     sbx = cbx = sby = cby = 0.0
     for p in range(count):
         j = first + p
@@ -282,13 +286,12 @@ def _tangent_panels(xs, xc, ys, yc, fx, first, count, h, nodes):
             f[i, 1] = cbx * ocx[i] - sbx * osx[i]
             f[i, 2] = sby * ocy[i] + cby * osy[i]
             f[i, 3] = cby * ocy[i] - sby * osy[i]
-    vel = np.empty((count * n_nodes, 2))
     w = _weights(xs, xc, ys, yc, fx, 1)
     _series(trig, w, 0.0, 0.0, vel, np.empty((0, 2)), w)
     return vel.reshape(count, n_nodes, 2), trig
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _vjp_pass(rho, cot, trig, h, g, first, two, more, sums, total):
     """One pass of :func:`_vjp` over the points: the sums of harmonic ``g + 1`` (and of
     ``g + 2`` if ``two``) into ``sums[g]`` (``sums[g + 1]``), from the fundamental if
@@ -342,7 +345,7 @@ def _vjp_pass(rho, cot, trig, h, g, first, two, more, sums, total):
         total[1] = ty
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _vjp(xs, xc, ys, yc, fx, rho, cot, d, trig):
     """sum_k cot_k . d c^(d)(rho_k)/dz in the internal layout; ``trig`` the fundamental's
     ``sin, cos`` at the points (as :func:`_eval_pair`), or empty (computed here).
@@ -464,16 +467,24 @@ class FourierFamily(TrajectoryFamily):
         return (float(x0), float(y0), np.ascontiguousarray(xs), np.ascontiguousarray(xc),
                 np.ascontiguousarray(ys), np.ascontiguousarray(yc), float(fx))
 
-    def curve_and_tangent(self, z: Array, rho: Array) -> tuple[Array, Array, Array]:
+    def curve_and_tangent(self, z: Array, rho: Array,
+                          work: Workspace | None = None) -> tuple[Array, Array, Array]:
         rho = np.asarray(rho, dtype=float)
-        pos, vel, trig = _eval_pair(*self._coefficients(z), np.ascontiguousarray(rho.ravel()))
+        n = rho.size
+        pos, vel, trig = _eval_pair(*self._coefficients(z), np.ascontiguousarray(rho.ravel()),
+                                    take(work, "position", (n, 2)),
+                                    take(work, "velocity", (n, 2)), take(work, "trig", (n, 4)))
         return pos.reshape(rho.shape + (2,)), vel.reshape(rho.shape + (2,)), trig
 
     def tangent_on_panels(self, z: Array, first: int, count: int, h: float,
-                          nodes: Array) -> tuple[Array, Array]:
+                          nodes: Array, work: Workspace | None = None) -> tuple[Array, Array]:
         _, _, xs, xc, ys, yc, fx = self._coefficients(z)
-        return _tangent_panels(xs, xc, ys, yc, fx, int(first), int(count), float(h),
-                               np.ascontiguousarray(nodes, dtype=float))
+        nodes = np.ascontiguousarray(nodes, dtype=float)
+        n = int(count) * nodes.shape[0]
+        vel, trig = _tangent_panels(xs, xc, ys, yc, fx, int(first), int(count), float(h), nodes,
+                                    take(work, "node_velocity", (n, 2)),
+                                    take(work, "node_trig", (n, 4)))
+        return vel, trig
 
     def jacobian(self, z: Array, rho: Array, d: int = 0) -> Array:
         G = self.order

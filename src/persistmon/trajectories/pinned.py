@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..workspace import Workspace
 from .base import Array, TrajectoryFamily
 from .ellipse import EllipseFamily
 from .fourier import FourierFamily
@@ -56,13 +57,16 @@ class PinnedStart(TrajectoryFamily):
     def _offset(self, z: Array) -> Array:
         return self.anchor - self.base.curve(z, np.zeros(1), 0)[0]
 
-    def curve_and_tangent(self, z: Array, rho: Array) -> tuple[Array, Array, Array | None]:
-        position, tangent, aux = self.base.curve_and_tangent(z, rho)
-        return position + self._offset(z), tangent, aux
+    def curve_and_tangent(self, z: Array, rho: Array,
+                          work: Workspace | None = None) -> tuple[Array, Array, Array | None]:
+        position, tangent, aux = self.base.curve_and_tangent(z, rho, work=work)
+        position += self._offset(z)  # the base's fresh (or scratch) array
+        return position, tangent, aux
 
     def tangent_on_panels(self, z: Array, first: int, count: int, h: float,
-                          nodes: Array) -> tuple[Array, Array | None]:
-        return self.base.tangent_on_panels(z, first, count, h, nodes)
+                          nodes: Array,
+                          work: Workspace | None = None) -> tuple[Array, Array | None]:
+        return self.base.tangent_on_panels(z, first, count, h, nodes, work=work)
 
     def vjp(self, z: Array, rho: Array, cotangent: Array, d: int = 0,
             aux: Array | None = None) -> Array:

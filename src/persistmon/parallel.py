@@ -1,0 +1,125 @@
+"""Threads for the agents' independent work within one evaluation.
+
+Each agent's flight (:func:`persistmon.motion.fly`) and the pullback of its gradient are
+independent of the other agents' and run in compiled kernels that release the GIL, so a
+:class:`~persistmon.problem.Problem` runs them side by side on a small shared thread pool.
+Every agent's work is the same code on the same data whichever thread runs it, so results
+are identical, bit for bit, for any number of threads.
+
+The number of threads is, in order: :func:`set_threads`, the environment variable
+``PERSISTMON_THREADS``, or the CPUs this process may run on. The optimizer's worker
+processes run with one thread each (the processes already fill the cores).
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
+from contextlib import contextmanager
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+
+_lock = threading.Lock()
+_pool: ThreadPoolExecutor | None = None
+_pool_size = 0
+_setting: int | None = None
+
+
+def _available() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not on Linux
+        return os.cpu_count() or 1
+
+
+def threads() -> int:
+    """The number of threads an evaluation may use (at least 1)."""
+    if _setting is not None:
+        return _setting
+    env = os.environ.get("PERSISTMON_THREADS", "").strip()
+    if env:
+        try:
+            return max(1, int(env))
+        except ValueError:
+            raise ValueError(f"PERSISTMON_THREADS must be an integer >= 1 (got {env!r})") from None
+    return max(1, _available())
+
+
+def set_threads(n: int | None) -> int | None:
+    """Use ``n`` threads per evaluation (``None``: back to the default); returns the previous
+    setting. One thread runs everything in the calling thread."""
+    global _setting
+    if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
+        raise ValueError(f"threads must be an integer >= 1 or None (got {n!r})")
+    previous, _setting = _setting, n
+    return previous
+
+
+@contextmanager
+def limited(n: int | None) -> Iterator[None]:
+    """:func:`set_threads` ``n`` for the duration of a ``with`` block."""
+    previous = set_threads(n)
+    try:
+        yield
+    finally:
+        set_threads(previous)
+
+
+def _get_pool(size: int) -> ThreadPoolExecutor:
+    global _pool, _pool_size
+    with _lock:
+        if _pool is None or _pool_size < size:
+            old = _pool
+            _pool = ThreadPoolExecutor(max_workers=size, thread_name_prefix="persistmon")
+            _pool_size = size
+            if old is not None:
+                old.shutdown(wait=False)
+        return _pool
+
+
+def _forget_pool() -> None:  # a forked child has none of the parent's threads
+    global _pool, _pool_size, _lock
+    _pool = None
+    _pool_size = 0
+    _lock = threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pool)
+
+
+def run_each(fn: Callable[..., T], jobs: Sequence[tuple[Any, ...]]) -> list[T]:
+    """``[fn(*job) for job in jobs]``, the jobs shared out over up to :func:`threads` threads
+    (the calling thread one of them). Every job runs; if any raised, the first such exception
+    in job order is raised."""
+    n = min(threads(), len(jobs))
+    if n <= 1:
+        return [fn(*job) for job in jobs]
+    results: list[Any] = [None] * len(jobs)
+    errors: list[BaseException | None] = [None] * len(jobs)
+    order = iter(range(len(jobs)))
+    take = threading.Lock()
+
+    def work() -> None:
+        while True:
+            with take:
+                i = next(order, None)
+            if i is None:
+                return
+            try:
+                results[i] = fn(*jobs[i])
+            except Exception as exc:  # noqa: BLE001 - re-raised below, in job order
+                errors[i] = exc
+
+    pool = _get_pool(n - 1)
+    helpers: list[Future] = [pool.submit(work) for _ in range(n - 1)]
+    work()
+    for fut in helpers:
+        fut.result()
+    for exc in errors:
+        if exc is not None:
+            raise exc
+    return results
