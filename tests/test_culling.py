@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from persistmon import parallel
 from persistmon import uncertainty as unc
 
 ON, OFF = 0, 10**9  # unc._GRID_MIN_TARGETS: grid for every static case / never
@@ -193,13 +194,17 @@ def reference_reverse(pos, targets, growth, B, q0, radius, dt, weights):
     return G
 
 
+@pytest.mark.parametrize("threads", [1, 2])
 @pytest.mark.parametrize("mode", [ON, OFF])
-def test_reverse_pass_against_the_recursion(monkeypatch, mode):
+def test_reverse_pass_against_the_recursion(monkeypatch, mode, threads):
+    """Also on two threads: the grid's pairs found beside the Q steps, the reverse pass'
+    steps shared out."""
     monkeypatch.setattr(unc, "_GRID_MIN_TARGETS", mode)
+    monkeypatch.setattr(parallel, "_setting", threads)
     rng = np.random.default_rng(21)
     M = 15
     targets = rng.uniform(0.0, 5.0, (M, 2))
-    pos = walk(rng, 3, 900, 0.5, 4.5, step=0.05)
+    pos = walk(rng, 3, 1500, 0.5, 4.5, step=0.05)  # >= 1024 steps: the reverse splits
     radius = np.array([1.0, 0.8, 1.3])
     growth, B, q0 = sensing(rng, M, low_q=True)
     args = (pos, targets, growth, B, q0, radius, 0.01)

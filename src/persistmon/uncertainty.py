@@ -36,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from . import workspace
+from . import parallel, workspace
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -131,11 +131,13 @@ def _make_grid(tgt, stride, radius):
 
 
 @njit(cache=True, nogil=True)
-def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, record, pm, pn, pg,
-               clip_m, start, clip_start, history, dense):
-    """J (and, if ``record``, the clips and in-range pairs as :func:`_forward`; if
+def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, pairs, clips, pm, pn,
+               pg, runs, start, history, dense):
+    """J (and, if ``pairs``, the in-range pairs as :func:`_forward`, if ``clips`` its clips; if
     ``history``, Q at every step as :func:`_simulate`) for static targets through the grid,
-    stepping Q only where the detection is not zero.
+    stepping Q only where the detection is not zero. The pairs do not depend on Q: with
+    ``pairs`` alone it does not step Q (and J is nan), so that another thread can step Q
+    and find the clips meanwhile.
 
     Each agent keeps a neighbour list: the targets within ``r + skin`` of where it was when
     the list was made (from the 3 x 3 cells around it), remade once it has moved ``skin``
@@ -159,7 +161,12 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
     M = targets.shape[1]
     r2 = radius * radius
     rinv = 1.0 / radius
-    n_clip = 0  # start and clip_start: K + 2 entries if record, all written
+    stepping = clips or history or not pairs
+    # start (if pairs): K + 2 entries, all written. The clip runs (if clips): see _new_run
+    n_run = 0
+    run_cap = runs.shape[0]
+    head = np.full(M, -1, dtype=np.int64)
+    clip_at = np.full(M, -2, dtype=np.int64)
     Q = np.empty((n_points if history else 0, M))
     count = 0
     cap = pm.shape[0]
@@ -201,9 +208,8 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
     if history:
         Q[0] = q
     for k in range(n_points):
-        if record:
+        if pairs:
             start[k] = count
-            clip_start[k] = n_clip
         n_hits = 0
         n_pairs = 0
         for n in range(n_agents):
@@ -262,7 +268,7 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
                     pair_dy[n_pairs] = dy
                     pair_d2[n_pairs] = d2
                     n_pairs += 1
-        if record:
+        if pairs:
             # dP/ds_n = -prod_{i != n} (D_i / r_i) (s_n - w_m) / (r_n D_n), as _record;
             # with the whole miss product prod_i D_i / r_i that is -miss (s_n - w_m) / D_n^2
             # (0 where an agent is on the target, as there)
@@ -275,6 +281,8 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
                     pg[count, 0] = c * pair_dx[e]
                     pg[count, 1] = c * pair_dy[e]
                 count += 1
+        if not stepping:
+            continue
         for i in range(n_hits):
             m = hits[i]
             p_now[m] = 1.0 - miss[m]
@@ -296,13 +304,20 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
                 part[m] += w * nq
             if history:
                 Q[k] = q
-            if record:
+            if clips:
                 for i in range(n_touched):
                     m = touched[i]
-                    if q[m] == 0.0:
-                        if n_clip < clip_m.shape[0]:
-                            clip_m[n_clip] = m
-                        n_clip += 1
+                    zero = q[m] == 0.0
+                    if zero & (clip_at[m] != k - 1):  # a new run (& : one, rare, branch)
+                        hm = head[m]
+                        if 0 <= hm < run_cap:
+                            runs[hm, 1] = clip_at[m]
+                        if n_run < run_cap:
+                            runs[n_run, 0] = k
+                            runs[n_run, 2] = hm
+                        head[m] = n_run
+                        n_run += 1
+                    clip_at[m] = k if zero else clip_at[m]
         elif k > 0:
             w = 0.5 if k == K else 1.0
             # the Lindley step into k of the targets detected at k - 1 or k, after their
@@ -319,10 +334,17 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
                 nq = qm + (a[m] - cut * (p_prev[m] + p_now[m]))
                 if not nq > 0.0:  # the max clips (also catches nan, as the plain loop)
                     nq = 0.0
-                    if record:
-                        if n_clip < clip_m.shape[0]:
-                            clip_m[n_clip] = m
-                        n_clip += 1
+                    if clips:
+                        if clip_at[m] != k - 1:  # a new run
+                            hm = head[m]
+                            if 0 <= hm < run_cap:
+                                runs[hm, 1] = clip_at[m]
+                            if n_run < run_cap:
+                                runs[n_run, 0] = k
+                                runs[n_run, 2] = hm
+                            head[m] = n_run
+                            n_run += 1
+                        clip_at[m] = k
                 q[m] = nq
                 last[m] = k
                 part[m] += w * nq
@@ -345,10 +367,26 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, recor
                     Q[last[m] + e, m] = q[m] + e * a[m]
             part[m] += n * q[m] + a[m] * (0.5 * n * (n + 1)) - 0.5 * (q[m] + n * a[m])
         total += 0.5 * q0[m] + part[m]
-    if record:
+    if pairs:
         start[n_points] = count
-        clip_start[n_points] = n_clip
-    return dt * total, count, n_clip, clip_start, start, Q
+    if clips:
+        _close_runs(runs, head, clip_at)
+    return dt * total if stepping else np.nan, count, n_run, head, start, Q
+
+
+@njit(cache=True, nogil=True)
+def _close_runs(runs, head, clip_at):
+    """Every target's latest clip run ends at its last clip.
+
+    The runs of clips (the steps where the max clips Q to 0, which come in long stretches
+    while an agent lingers) are ``runs[r] = (first, last, previous)``: the run's first and
+    last step and the target's run before it (-1 if none), in order of their first step;
+    ``head[m]`` is target m's latest. A run's ``last`` is written when the target's next one
+    begins, or here."""
+    for m in range(head.shape[0]):
+        hm = head[m]
+        if 0 <= hm < runs.shape[0]:
+            runs[hm, 1] = clip_at[m]
 
 
 @njit(cache=True, nogil=True)
@@ -444,23 +482,24 @@ def _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count, obs):
 
 
 @njit(cache=True, nogil=True)
-def _forward(pos, targets, stride, growth, reduction, q0, radius, dt, pm, pn, pg, clip_m,
-             start, clip_start, obs):
-    """J, the clips (targets ``clip_m[clip_start[k]:clip_start[k + 1]]`` clip at step k,
-    ascending here; in any order from :func:`_grid_pass`) and the in-range pairs (offsets
-    ``start`` by step)."""
+def _forward(pos, targets, stride, growth, reduction, q0, radius, dt, pm, pn, pg, runs, start,
+             obs):
+    """J, the in-range pairs (offsets ``start`` by step) and the clip runs (``runs[:n_run]``
+    and ``head``, as :func:`_close_runs` tells)."""
     n_agents, n_points, _ = pos.shape
     K = n_points - 1
     M = targets.shape[1]
     r2 = radius * radius
-    n_clip = 0  # start and clip_start: K + 2 entries, all written
+    n_run = 0  # start: K + 2 entries, all written
+    run_cap = runs.shape[0]
+    head = np.full(M, -1, dtype=np.int64)
+    clip_at = np.full(M, -2, dtype=np.int64)
     count = 0
     prev = np.empty(M)
     q = q0.copy()
     total = 0.5 * q.sum()
     for k in range(n_points):
         start[k] = count
-        clip_start[k] = n_clip
         row = k * stride
         for m in range(M):
             tx = targets[row, m, 0]
@@ -486,44 +525,64 @@ def _forward(pos, targets, stride, growth, reduction, q0, radius, dt, pm, pn, pg
                     q[m] = nq
                 else:
                     q[m] = 0.0
-                    if n_clip < clip_m.shape[0]:
-                        clip_m[n_clip] = m
-                    n_clip += 1
+                    if clip_at[m] != k - 1:  # a new run
+                        hm = head[m]
+                        if 0 <= hm < run_cap:
+                            runs[hm, 1] = clip_at[m]
+                        if n_run < run_cap:
+                            runs[n_run, 0] = k
+                            runs[n_run, 2] = hm
+                        head[m] = n_run
+                        n_run += 1
+                    clip_at[m] = k
             prev[m] = p
         if k > 0:
             total += (0.5 if k == K else 1.0) * q.sum()
     start[n_points] = count
-    clip_start[n_points] = n_clip
-    return dt * total, count, n_clip, clip_start, start
+    _close_runs(runs, head, clip_at)
+    return dt * total, count, n_run, head, start
 
 
 @njit(cache=True, nogil=True)
-def _reverse(n_agents, n_points, reduction, dt, clip_start, clip_m, start, pm, pn, pg, weights,
-             grad):
-    """d(sum_m weights_m J_m)/ds from the forward pass' records: lam_k = dJ/dQ_k =
-    dt w_k weights_m + mu_{k+1}, mu_k = lam_k [not clipped at k] (mu_0 = mu_{K+1} = 0),
-    dJ/dP_{m,k} = -B dt/2 (mu_k + mu_{k+1}).
+def _reverse(n_agents, n_points, reduction, dt, runs, head, start, pm, pn, pg, weights, grad,
+             lo, hi):
+    """d(sum_m weights_m J_m)/ds at the steps ``lo .. hi - 1`` into ``grad`` ``(N, K+1, 2)``
+    from the forward pass' records: lam_k = dJ/dQ_k = dt w_k weights_m + mu_{k+1},
+    mu_k = lam_k [not clipped at k] (mu_0 = mu_{K+1} = 0), dJ/dP_{m,k} = -B dt/2 (mu_k +
+    mu_{k+1}).
 
     In closed form ``mu_k = dt weights_m sum_{i=k}^{c-1} w_i`` with ``c`` the first clip of
-    target m at or after k (K + 1 if none), so the pass only visits the records and the clips
-    (the next clip of every target is tracked backwards), not every (step, target). Into
-    ``grad`` ``(N, K+1, 2)``."""
+    target m at or after k (K + 1 if none), so the pass only visits the records and the clip
+    runs (:func:`_close_runs`; each target's walked back from its latest as the steps go
+    back), not every (step, target). The steps' results do not depend on ``lo, hi``: two
+    calls can share the steps out."""
     K = n_points - 1
     M = weights.shape[0]
-    grad[:] = 0.0
-    next_clip = np.full(M, K + 1, dtype=np.int64)  # first clip after the current step
-    clip_now = np.full(M, -1, dtype=np.int64)  # == k: clipped at step k
+    grad[:, lo:hi] = 0.0
+    cur = head.copy()  # per target: its latest run that starts at or before the step
+    after = np.full(M, K + 1, dtype=np.int64)  # and the first step of the run after that one
+    top = hi - 1
+    for m in range(M):
+        r = cur[m]
+        while r >= 0 and runs[r, 0] > top:
+            after[m] = runs[r, 0]
+            r = runs[r, 2]
+        cur[m] = r
     half = 0.5 * reduction * dt
-    for k in range(K, -1, -1):
-        for e in range(clip_start[k], clip_start[k + 1]):
-            clip_now[clip_m[e]] = k
+    for k in range(top, lo - 1, -1):
         for e in range(start[k], start[k + 1]):
             m = pm[e]
+            r = cur[m]
+            while r >= 0 and runs[r, 0] > k:
+                after[m] = runs[r, 0]
+                r = runs[r, 2]
+            cur[m] = r
+            inside = r >= 0 and runs[r, 1] >= k  # clipped at k
+            c = k + 1 if inside and k < runs[r, 1] else after[m]  # the first clip after k
             scale = dt * weights[m]
-            c = next_clip[m]
             # mu_{k+1}: sum_{i=k+1}^{c-1} w_i, w_K = 1/2 (0 if k = K)
             mu_next = scale * ((c - k - 1) - (0.5 if (c == K + 1 and k < K) else 0.0))
-            if k == 0 or clip_now[m] == k:
+            if k == 0 or inside:
                 mu = 0.0
             else:
                 mu = scale * ((c - k) - (0.5 if c == K + 1 else 0.0))
@@ -532,10 +591,7 @@ def _reverse(n_agents, n_points, reduction, dt, clip_start, clip_m, start, pm, p
                 n = pn[e]
                 grad[n, k, 0] += g * pg[e, 0]
                 grad[n, k, 1] += g * pg[e, 1]
-        for e in range(clip_start[k], clip_start[k + 1]):
-            next_clip[clip_m[e]] = k
     return grad
-
 
 
 def _targets(targets, n_points):
@@ -581,6 +637,9 @@ def _grid_for(tgt, growth, reduction, q0, rad, dt):
     return _grid(*tgt, rad) if _lazy_ok(growth, reduction, q0, dt) else None
 
 
+_NO_RUNS = np.empty((0, 3), dtype=np.int64)
+
+
 def _run_simulate(pos, tgt, growth, reduction, q0, rad, dt, history, obs):
     grid = _grid_for(tgt, growth, reduction, q0, rad, dt)
     if grid is None:
@@ -588,8 +647,8 @@ def _run_simulate(pos, tgt, growth, reduction, q0, rad, dt, history, obs):
     none = np.empty(0, dtype=np.int32)
     no_steps = np.empty(0, dtype=np.int64)
     J, _, _, _, _, Q = _grid_pass(pos, tgt[0], growth, reduction, q0, rad, dt, grid, _sight(obs),
-                                  False, none, none, np.empty((0, 2)), no_steps, no_steps,
-                                  no_steps, history, _dense(q0))
+                                  False, False, none, none, np.empty((0, 2)), _NO_RUNS, no_steps,
+                                  history, _dense(q0))
     return J, Q
 
 
@@ -615,42 +674,64 @@ def uncertainty_history(positions, targets, growth_rate, reduction_rate, initial
     return Q
 
 
-#: pair- and clip-buffer sizes seen before, by (agents, steps, targets): spares a retry
+#: pair- and run-buffer sizes seen before, by (agents, steps, targets): spares a retry
 _capacity_hint: dict[tuple[int, int, int], tuple[int, int]] = {}
 
 
 def _forward_records(pos, tgt, growth, reduction, q0, rad, dt, obs):
     """J and the records of the forward pass, in this thread's workspace (valid until its
-    next call): the records are large and only live through one gradient."""
+    next call): the records are large and only live through one gradient.
+
+    On two threads or more, static targets' pairs are found on one (:func:`_grid_pass`
+    with ``pairs`` alone) while Q steps and clips on the other; the records are the same."""
     n_agents, n_points, _ = pos.shape
     key = (n_agents, n_points, tgt[0].shape[1])
     hint = _capacity_hint.get(key, (0, 0))
     cap = max(2 * n_agents * n_points, hint[0])
-    clip_cap = max(n_points, hint[1])
+    run_cap = max(1024, hint[1])
     grid = _grid_for(tgt, growth, reduction, q0, rad, dt)
     work = workspace.local().part("uncertainty")
     start = work.take("start", n_points + 1, np.int64)
-    clip_start = work.take("clip_start", n_points + 1, np.int64)
+    split = grid is not None and parallel.threads() > 1
+    sight = _sight(obs)
     while True:
         pm = work.take("pm", cap, np.int32)
         pn = work.take("pn", cap, np.int32)
         pg = work.take("pg", (cap, 2))
-        clip_m = work.take("clip_m", clip_cap, np.int64)
+        runs = work.take("runs", (run_cap, 3), np.int64)
         if grid is None:
-            J, count, n_clip, clip_start, start = _forward(
-                pos, *tgt, growth, reduction, q0, rad, dt, pm, pn, pg, clip_m, start, clip_start,
-                _sight(obs))
+            J, count, n_run, head, start = _forward(pos, *tgt, growth, reduction, q0, rad, dt,
+                                                    pm, pn, pg, runs, start, sight)
+        elif split:
+            args = (pos, tgt[0], growth, reduction, q0, rad, dt, grid, sight)
+            flags = ((False, True), (True, False))  # (pairs, clips): Q and clips, then pairs
+            (J, _, n_run, head, _, _), (_, count, _, _, _, _) = parallel.run_each(
+                _grid_pass, [(*args, p, c, pm, pn, pg, runs, start, False, _dense(q0))
+                             for p, c in flags])
         else:
-            J, count, n_clip, clip_start, start, _ = _grid_pass(
-                pos, tgt[0], growth, reduction, q0, rad, dt, grid, _sight(obs), True, pm, pn, pg,
-                clip_m, start, clip_start, False, _dense(q0))
-        if count <= cap and n_clip <= clip_cap:
+            J, count, n_run, head, start, _ = _grid_pass(
+                pos, tgt[0], growth, reduction, q0, rad, dt, grid, sight, True, True, pm, pn,
+                pg, runs, start, False, _dense(q0))
+        if count <= cap and n_run <= run_cap:
             break
         cap = max(cap, int(count * 1.25))
-        clip_cap = max(clip_cap, int(n_clip * 1.25))
+        run_cap = max(run_cap, int(n_run * 1.25))
     hint = _capacity_hint.get(key, (0, 0))
-    _capacity_hint[key] = (max(hint[0], int(count * 1.25)), max(hint[1], int(n_clip * 1.25)))
-    return J, (clip_start, clip_m, start, pm, pn, pg)
+    _capacity_hint[key] = (max(hint[0], int(count * 1.25)), max(hint[1], int(n_run * 1.25)))
+    return J, (runs, head, start, pm, pn, pg)
+
+
+def _gradient(pos, reduction, dt, rec, weights, grad):
+    """:func:`_reverse` over all steps, the steps shared out over two threads if there are
+    (the same numbers)."""
+    n_agents, n_points, _ = pos.shape
+    args = (n_agents, n_points, reduction, dt, *rec, weights, grad)
+    if parallel.threads() > 1 and n_points >= 1024:
+        mid = n_points // 2
+        parallel.run_each(_reverse, [(*args, mid, n_points), (*args, 0, mid)])
+    else:
+        _reverse(*args, 0, n_points)
+    return grad
 
 
 def cost_and_position_gradient(positions, targets, growth_rate, reduction_rate, initial, radius,
@@ -661,8 +742,8 @@ def cost_and_position_gradient(positions, targets, growth_rate, reduction_rate, 
                                               obstacles)
     J, rec = _forward_records(pos, tgt, growth, float(reduction_rate), q0, rad, float(time_step),
                               obs)
-    G = _reverse(pos.shape[0], pos.shape[1], float(reduction_rate), float(time_step), *rec,
-                 np.ones(tgt[0].shape[1]), workspace.take(work, "G", pos.shape))
+    G = _gradient(pos, float(reduction_rate), float(time_step), rec, np.ones(tgt[0].shape[1]),
+                  workspace.take(work, "G", pos.shape))
     return float(J), G
 
 
@@ -679,6 +760,6 @@ def per_target_position_gradients(positions, targets, growth_rate, reduction_rat
     for m in range(M):
         onehot = np.zeros(M)
         onehot[m] = 1.0
-        out.append(_reverse(pos.shape[0], pos.shape[1], float(reduction_rate), float(time_step),
-                            *rec, onehot, np.empty(pos.shape)))
+        out.append(_gradient(pos, float(reduction_rate), float(time_step), rec, onehot,
+                             np.empty(pos.shape)))
     return out
