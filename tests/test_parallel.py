@@ -124,3 +124,66 @@ def test_thread_settings(monkeypatch):
     for bad in (0, -1, 1.5, True):
         with pytest.raises(ValueError, match="threads"):
             pm.set_threads(bad)
+
+
+def test_limited_is_the_calling_threads_own():
+    """A thread's ``limited(1)`` (the optimizer's workers on a thread executor) leaves the
+    other threads' setting alone."""
+    before = pm.threads()
+    inside, release = threading.Event(), threading.Event()
+    seen = []
+
+    def worker():
+        with parallel.limited(1):
+            seen.append(pm.threads())
+            inside.set()
+            release.wait(5)
+
+    t = threading.Thread(target=worker)
+    t.start()
+    inside.wait(5)
+    assert pm.threads() == before  # while the other thread is limited
+    release.set()
+    t.join()
+    assert seen == [1] and pm.threads() == before
+
+
+def test_a_replaced_pool_still_takes_jobs():
+    small = parallel._get_pool(1)
+    parallel._get_pool(3)
+    assert small.submit(lambda: 7).result() == 7
+
+
+def test_families_without_a_work_argument(mixed):
+    """A family of another package that overrides curve_and_tangent / tangent_on_panels
+    without ``work``: the workspace path leaves it out, with the same numbers."""
+    from persistmon.trajectories.ellipse import EllipseFamily
+
+    class Old(EllipseFamily):
+        def curve_and_tangent(self, z, rho):
+            return self.curve(z, rho, 0), self.curve(z, rho, 1), None
+
+        def tangent_on_panels(self, z, first, count, h, nodes):
+            rho = (np.arange(first, first + count)[:, None] + nodes[None, :]) * h
+            return self.curve(z, rho.ravel(), 1).reshape(count, len(nodes), 2), None
+
+    P = Problem(mixed)
+    z = P.initial(2)
+    ev = P.evaluate(z)
+    fams = list(P.families)
+    fams[1] = Old()
+    P.families = tuple(fams)
+    J, g = P.cost_and_gradient(z)
+    assert J == pytest.approx(ev.cost, rel=1e-12)
+    np.testing.assert_allclose(g, ev.gradient, rtol=1e-9, atol=1e-9 * np.abs(g).max())
+
+
+@pytest.mark.parametrize("value", ["0", "-3"])
+def test_nonpositive_thread_counts_are_refused(monkeypatch, value):
+    monkeypatch.setenv("PERSISTMON_THREADS", value)
+    previous = pm.set_threads(None)
+    try:
+        with pytest.raises(ValueError, match="PERSISTMON_THREADS"):
+            pm.threads()
+    finally:
+        pm.set_threads(previous)

@@ -32,7 +32,7 @@ from numba import njit
 
 from .errors import DegenerateTrajectoryError
 from .trajectories.base import Array, TrajectoryFamily
-from .workspace import Workspace, take
+from .workspace import Workspace, take, work_kw
 
 N_NODES = 8
 _gx, _gw = np.polynomial.legendre.leggauss(N_NODES)
@@ -566,7 +566,8 @@ def _panel_table(family: TrajectoryFamily, z: Array, count: int, h: float,
                  work: Workspace | None = None):
     """The panels ``0 .. count - 1``: ``c'`` at their nodes (and the family's data there),
     then :func:`_table` of it."""
-    vel, aux = family.tangent_on_panels(z, 0, count, h, NODES, work=work)
+    kw = work_kw(family, "tangent_on_panels", work)
+    vel, aux = family.tangent_on_panels(z, 0, count, h, NODES, **kw)
     node_rho, speed, cum, coef = _table(
         np.ascontiguousarray(vel, dtype=float), 0, h, NODES, WEIGHTS, _LAM,
         take(work, "node_rho", (count, N_NODES)), take(work, "node_speed", (count, N_NODES)),
@@ -648,7 +649,8 @@ def fly(family: TrajectoryFamily, z: Array, speed: float, time_step: float, step
     j, v, arc_rate, rho = _invert(cum, coef, rem, h, offset, take(work, "panel", n, np.int64),
                                   take(work, "local", n), take(work, "arc_rate", n),
                                   take(work, "rho", n))
-    position, velocity, aux = family.curve_and_tangent(z, rho, work=work)
+    position, velocity, aux = family.curve_and_tangent(z, rho,
+                                                       **work_kw(family, "curve_and_tangent", work))
     return Motion(
         family=family, z=z, rho=rho, position=position, velocity=velocity, aux=aux,
         node_aux=node_aux,

@@ -6,9 +6,9 @@ independent of the other agents' and run in compiled kernels that release the GI
 Every agent's work is the same code on the same data whichever thread runs it, so results
 are identical, bit for bit, for any number of threads.
 
-The number of threads is, in order: :func:`set_threads`, the environment variable
-``PERSISTMON_THREADS``, or the CPUs this process may run on. The optimizer's worker
-processes run with one thread each (the processes already fill the cores).
+The number of threads is, in order: :func:`limited` in the calling thread, :func:`set_threads`,
+the environment variable ``PERSISTMON_THREADS``, or the CPUs this process may run on. The
+optimizer's workers run with one thread each (the processes already fill the cores).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from __future__ import annotations
 import os
 import threading
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor, wait
 from contextlib import contextmanager
 from typing import Any, TypeVar
 
@@ -26,6 +26,7 @@ _lock = threading.Lock()
 _pool: ThreadPoolExecutor | None = None
 _pool_size = 0
 _setting: int | None = None
+_local = threading.local()  # .limit: the calling thread's own (limited)
 
 
 def _available() -> int:
@@ -36,47 +37,60 @@ def _available() -> int:
 
 
 def threads() -> int:
-    """The number of threads an evaluation may use (at least 1)."""
+    """The number of threads an evaluation in the calling thread may use (at least 1)."""
+    own = getattr(_local, "limit", None)
+    if own is not None:
+        return own
     if _setting is not None:
         return _setting
     env = os.environ.get("PERSISTMON_THREADS", "").strip()
     if env:
         try:
-            return max(1, int(env))
+            n = int(env)
         except ValueError:
-            raise ValueError(f"PERSISTMON_THREADS must be an integer >= 1 (got {env!r})") from None
+            n = 0
+        if n < 1:
+            raise ValueError(f"PERSISTMON_THREADS must be an integer >= 1 (got {env!r})")
+        return n
     return max(1, _available())
 
 
-def set_threads(n: int | None) -> int | None:
-    """Use ``n`` threads per evaluation (``None``: back to the default); returns the previous
-    setting. One thread runs everything in the calling thread."""
-    global _setting
+def _check(n: int | None) -> None:
     if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
         raise ValueError(f"threads must be an integer >= 1 or None (got {n!r})")
+
+
+def set_threads(n: int | None) -> int | None:
+    """Use ``n`` threads per evaluation, in every thread of the process (``None``: back to
+    the default); returns the previous setting. One thread runs everything in the calling
+    thread."""
+    global _setting
+    _check(n)
     previous, _setting = _setting, n
     return previous
 
 
 @contextmanager
 def limited(n: int | None) -> Iterator[None]:
-    """:func:`set_threads` ``n`` for the duration of a ``with`` block."""
-    previous = set_threads(n)
+    """``n`` threads per evaluation for the duration of a ``with`` block, in the calling
+    thread only (``None``: the process' setting)."""
+    _check(n)
+    previous = getattr(_local, "limit", None)
+    _local.limit = n
     try:
         yield
     finally:
-        set_threads(previous)
+        _local.limit = previous
 
 
 def _get_pool(size: int) -> ThreadPoolExecutor:
+    """A pool of at least ``size`` threads. A smaller one is replaced, not shut down (a caller
+    may be about to submit to it); its idle threads end once it is collected."""
     global _pool, _pool_size
     with _lock:
         if _pool is None or _pool_size < size:
-            old = _pool
             _pool = ThreadPoolExecutor(max_workers=size, thread_name_prefix="persistmon")
             _pool_size = size
-            if old is not None:
-                old.shutdown(wait=False)
         return _pool
 
 
@@ -102,9 +116,10 @@ def run_each(fn: Callable[..., T], jobs: Sequence[tuple[Any, ...]]) -> list[T]:
     errors: list[BaseException | None] = [None] * len(jobs)
     order = iter(range(len(jobs)))
     take = threading.Lock()
+    stop = threading.Event()
 
     def work() -> None:
-        while True:
+        while not stop.is_set():
             with take:
                 i = next(order, None)
             if i is None:
@@ -116,9 +131,12 @@ def run_each(fn: Callable[..., T], jobs: Sequence[tuple[Any, ...]]) -> list[T]:
 
     pool = _get_pool(n - 1)
     helpers: list[Future] = [pool.submit(work) for _ in range(n - 1)]
-    work()
-    for fut in helpers:
-        fut.result()
+    try:
+        work()
+    finally:
+        # never return (not even on Ctrl-C) while a helper still writes the caller's arrays
+        stop.set()
+        wait(helpers)
     for exc in errors:
         if exc is not None:
             raise exc

@@ -164,7 +164,7 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, pairs
     r2 = radius * radius
     rinv = 1.0 / radius
     stepping = clips or history or not pairs
-    # start (if pairs): K + 2 entries, all written. The clip runs (if clips): see _new_run
+    # start (if pairs): K + 2 entries, all written. The clip runs (if clips): see _close_runs
     n_run = 0
     run_cap = runs.shape[0]
     head = np.full(M, -1, dtype=np.int64)

@@ -14,6 +14,7 @@ afresh.
 
 from __future__ import annotations
 
+import inspect
 import itertools
 import math
 import threading
@@ -34,7 +35,8 @@ class Workspace:
         """An uninitialized C-contiguous array of ``shape`` under ``name``."""
         key = (name, dtype)
         buf = self._arrays.get(key)
-        size = shape if type(shape) is int else math.prod(shape)
+        size = (shape if type(shape) is int else
+                math.prod(shape) if type(shape) is tuple else int(np.prod(shape)))
         if buf is None or buf.size < size:
             buf = _allocate(max(1, size + size // 4), np.dtype(dtype))
             self._arrays[key] = buf
@@ -87,3 +89,24 @@ def take(work: Workspace | None, name: str, shape, dtype=np.float64) -> np.ndarr
     if work is None:
         return np.empty(shape, dtype=dtype)
     return work.take(name, shape, dtype)
+
+
+_takes_work: dict[tuple[type, str], bool] = {}
+
+
+def work_kw(obj, method: str, work: Workspace | None) -> dict:
+    """``{"work": work}`` if there is one and ``obj.method`` takes a ``work`` keyword (a
+    trajectory family of another package may not), else nothing: ``obj.method(...,
+    **work_kw(obj, "method", work))``."""
+    if work is None:
+        return {}
+    key = (type(obj), method)
+    takes = _takes_work.get(key)
+    if takes is None:
+        try:
+            params = inspect.signature(getattr(obj, method)).parameters.values()
+            takes = any(p.name == "work" or p.kind is p.VAR_KEYWORD for p in params)
+        except (TypeError, ValueError):
+            takes = False
+        _takes_work[key] = takes
+    return {"work": work} if takes else {}

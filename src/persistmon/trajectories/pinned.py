@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..workspace import Workspace
+from ..workspace import Workspace, take, work_kw
 from .base import Array, TrajectoryFamily
 from .ellipse import EllipseFamily
 from .fourier import FourierFamily
@@ -59,14 +59,17 @@ class PinnedStart(TrajectoryFamily):
 
     def curve_and_tangent(self, z: Array, rho: Array,
                           work: Workspace | None = None) -> tuple[Array, Array, Array | None]:
-        position, tangent, aux = self.base.curve_and_tangent(z, rho, work=work)
-        position += self._offset(z)  # the base's fresh (or scratch) array
-        return position, tangent, aux
+        kw = work_kw(self.base, "curve_and_tangent", work)
+        position, tangent, aux = self.base.curve_and_tangent(z, rho, **kw)
+        out = take(work, "pinned_position", np.shape(position))
+        np.add(position, self._offset(z), out=out)  # not in place: the array is the base's
+        return out, tangent, aux
 
     def tangent_on_panels(self, z: Array, first: int, count: int, h: float,
                           nodes: Array,
                           work: Workspace | None = None) -> tuple[Array, Array | None]:
-        return self.base.tangent_on_panels(z, first, count, h, nodes, work=work)
+        kw = work_kw(self.base, "tangent_on_panels", work)
+        return self.base.tangent_on_panels(z, first, count, h, nodes, **kw)
 
     def vjp(self, z: Array, rho: Array, cotangent: Array, d: int = 0,
             aux: Array | None = None) -> Array:
