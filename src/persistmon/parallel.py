@@ -16,7 +16,7 @@ from __future__ import annotations
 import os
 import threading
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor, wait
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from typing import Any, TypeVar
 
@@ -114,29 +114,40 @@ def run_each(fn: Callable[..., T], jobs: Sequence[tuple[Any, ...]]) -> list[T]:
         return [fn(*job) for job in jobs]
     results: list[Any] = [None] * len(jobs)
     errors: list[BaseException | None] = [None] * len(jobs)
-    order = iter(range(len(jobs)))
-    take = threading.Lock()
-    stop = threading.Event()
+    cond = threading.Condition()
+    state = {"next": 0, "running": 0, "stop": False}
 
     def work() -> None:
-        while not stop.is_set():
-            with take:
-                i = next(order, None)
-            if i is None:
-                return
+        while True:
+            with cond:
+                i = state["next"]
+                if state["stop"] or i >= len(jobs):
+                    return
+                state["next"] = i + 1
+                state["running"] += 1
             try:
                 results[i] = fn(*jobs[i])
             except Exception as exc:  # noqa: BLE001 - re-raised below, in job order
                 errors[i] = exc
+            finally:
+                with cond:
+                    state["running"] -= 1
+                    if not state["running"]:
+                        cond.notify_all()
 
     pool = _get_pool(n - 1)
-    helpers: list[Future] = [pool.submit(work) for _ in range(n - 1)]
+    for _ in range(n - 1):
+        pool.submit(work)
     try:
         work()
     finally:
-        # never return (not even on Ctrl-C) while a helper still writes the caller's arrays
-        stop.set()
-        wait(helpers)
+        # wait for the jobs, not the helpers: one that wakes after the caller took every job
+        # finds none; and never return (not even on Ctrl-C) while a job still runs: the
+        # jobs write the caller's arrays
+        with cond:
+            state["stop"] = True
+            while state["running"]:
+                cond.wait()
     for exc in errors:
         if exc is not None:
             raise exc
