@@ -307,6 +307,8 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, pairs
             if history:
                 Q[k] = q
             if clips:
+                # the new-run block is written out here, below and in _forward: as an inlined
+                # helper taking the arrays it made the pass ~2x slower (numba 0.68)
                 for i in range(n_touched):
                     m = touched[i]
                     zero = q[m] == 0.0
