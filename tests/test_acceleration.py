@@ -204,8 +204,6 @@ def test_jax_objective_has_the_same_acceleration_penalty():
     from persistmon.optimize import alternatives as alt
     from persistmon.optimize.base import Context
 
-    if not alt.jax_available():
-        pytest.skip("jax not installed")
     data = _data(horizon=8.0, trajectory="fourier", agents=2, order=2)
     prob = Problem(parse_scenario(data))
     z = prob.initial(3)

@@ -64,17 +64,13 @@ def test_gradient_comparison_table(small):
     assert out["fd"]["rel_error"] < 1e-5
     assert out["fd"]["evaluations"] == 2 * P.size
     assert out["ipa"]["seconds"] > 0 and out["fd"]["seconds"] > 0
-    if alt.jax_available():
-        assert out["jax"]["rel_error"] < 1e-9
-        assert out["jax"]["J"] == pytest.approx(out["J"], rel=1e-12)
-    else:
-        assert out["jax"] is None
+    # JAX is a test dependency: the cross-check always runs
+    assert out["jax"]["rel_error"] < 1e-9
+    assert out["jax"]["J"] == pytest.approx(out["J"], rel=1e-12)
 
 
 @pytest.mark.parametrize("method", ["lbfgsb-fd", "cmaes", "lbfgsb-jax"])
 def test_alternative_decreases_cost_and_stays_feasible(small, method):
-    if method == "lbfgsb-jax" and not alt.jax_available():
-        pytest.skip("jax not installed")
     res = optimize(small, method, iterations=6, seed=1)
     assert res.cost < res.initial_cost
     assert res.feasible
@@ -87,8 +83,6 @@ def test_alternative_decreases_cost_and_stays_feasible(small, method):
 @pytest.mark.parametrize("method", ["lbfgsb-fd", "lbfgsb-jax"])
 def test_same_descent_as_ipa(small, method):
     """The gradients agree to many digits, so L-BFGS-B follows the same path."""
-    if method == "lbfgsb-jax" and not alt.jax_available():
-        pytest.skip("jax not installed")
     ref = optimize(small, "lbfgsb", iterations=5, seed=1)
     res = optimize(small, method, iterations=5, seed=1)
     assert res.cost == pytest.approx(ref.cost, rel=1e-5)
@@ -125,8 +119,6 @@ def test_cma_seed_is_positive():
 
 
 def test_jax_rejects_other_families():
-    if not alt.jax_available():
-        pytest.skip("jax not installed")
     scn = pm.Scenario(pm.Mission(6.0, 6.0, 5.0, 0.05), (pm.Target(3.0, 3.0, 0.1, 1.0),),
                       (pm.Agent(1.0, 1.0, "ellipse"),), 3.0)
     with pytest.raises(ValueError, match="Fourier agents only"):

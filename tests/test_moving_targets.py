@@ -517,8 +517,6 @@ def test_jax_cost_with_moving_targets(example):
     from persistmon.costs import Coverage
     from persistmon.optimize import alternatives as alt
 
-    if not alt.jax_available():
-        pytest.skip("jax not installed")
     scn = dataclasses.replace(example, obstacles=OBSTACLES, line_of_sight=True)
     prob = Problem(scn)
     z = prob.initial(0)

@@ -57,7 +57,7 @@ def test_same_seed_same_result_any_workers(small):
 
 
 def test_dask_executor_gives_the_same_result(small):
-    distributed = pytest.importorskip("distributed")
+    import distributed
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster, \
             distributed.Client(cluster) as client:
