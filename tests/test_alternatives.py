@@ -106,9 +106,11 @@ def test_cmaes_is_deterministic_for_a_seed(small):
     assert a.cost == b.cost
     assert [h["cost"] for h in a.history] == [h["cost"] for h in b.history]
     assert not np.array_equal(a.parameters, c.parameters)
-    # one trace entry per generation, never worse than the last (best so far)
-    costs = [h["cost"] for h in a.history]
-    assert len(costs) == 5
+    # one trace entry per generation (and the start), never worse than the last: the trace
+    # follows the best so far by the ranked objective
+    assert len(a.history) == 5
+    ranked = [h.get("objective", h["cost"]) for h in a.history]
+    assert all(b <= a_ for a_, b in zip(ranked, ranked[1:], strict=False)), ranked
     # cma seeds numpy's global generator: the run puts it back
     np.testing.assert_array_equal(np.random.get_state()[1], state)
 
