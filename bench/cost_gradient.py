@@ -9,7 +9,8 @@ For thesis-multi-agent and for a 100-target, 4-agent, T = 400 case, times
   (trapezoid in P) and trapezoid rule in time; no recording, no gradient -- the near-limit
   reference;
 * a naive compiled loop: plain Euler stepping of d rho/dt = v / ||c'(rho)|| (the scheme
-  MODEL.md calls naive) and the same sensing loop; its J differs slightly;
+  docs/model.md#arc-length-inversion-on-panels calls naive) and the same sensing loop; its
+  J differs slightly;
 * ``jax.value_and_grad`` of the same discretized J in jax.numpy on the CPU (float64, jitted):
   what a user would otherwise pick;
 

@@ -24,7 +24,8 @@ def shortened(horizon, time_step=0.01, path="examples/thesis-multi-agent.toml"):
 
 @pytest.fixture(scope="module")
 def short():
-    """The thesis two-agent grid, T = 10 s: J is smooth along most directions (MODEL.md)."""
+    """The thesis two-agent grid, T = 10 s: J is smooth along most directions
+    (docs/model.md#where-j-is-not-smooth)."""
     return shortened(10.0)
 
 

@@ -1,4 +1,5 @@
-"""The exact IPA gradient (MODEL.md) against central finite differences of the J the code computes.
+"""The exact IPA gradient (docs/model.md#ipa-gradient) against central finite differences of
+the J the code computes.
 
 J has kinks at the true events (a sample entering or leaving a sensing disc, an uncertainty
 reaching zero), and a finite-difference step sometimes crosses one: a single sample entering a
@@ -7,7 +8,7 @@ directions (and in the median), and in *every* direction whose FD segment crosse
 (the event signature, which samples are in range and which Q are 0, is the same at both ends).
 Seeded starts that lie within ~1e-5 of an event along several directions are skipped for the
 next seed (see ``start``). Horizons are short (T = 10..15 s), where J is smooth along most
-directions (MODEL.md).
+directions (docs/model.md#where-j-is-not-smooth).
 """
 
 from __future__ import annotations
@@ -158,7 +159,7 @@ def test_gradient_of_mixed_families():
 
 @pytest.fixture(scope="module")
 def zero_case():
-    """A circle of radius 2 around the centre (the REFERENCE.md path), slightly perturbed,
+    """A circle of radius 2 around the centre (docs/model.md#reference-values), slightly perturbed,
     with Q(0) = 0.05 for the 12 targets within 0.5 of it, which then reach Q = 0."""
     rng = np.random.default_rng(4)
     x = np.array([3.0, 3.0, 2.0, 2.0, np.pi / 2, 0.0, 1.0]) + 0.02 * rng.normal(size=7)

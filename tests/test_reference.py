@@ -1,5 +1,6 @@
-"""J against independent numbers: REFERENCE.md's circles, convergence in dt, a stored value
-for a fixed scenario, and a pure-numpy fine-step evaluation of the same curves."""
+"""J against independent numbers: the circles of docs/model.md#reference-values, convergence
+in dt, a stored value for a fixed scenario, and a pure-numpy fine-step evaluation of the same
+curves."""
 
 from __future__ import annotations
 
@@ -21,11 +22,11 @@ REDUCTION = 3.0
 Q0 = np.ones(25)
 HORIZON = 100.0
 
-#: REFERENCE.md: J at dt = 0.01, at dt = 0.001, and converged
+#: docs/model.md#reference-values: J at dt = 0.01, at dt = 0.001, and converged
 SINGLE = (5793.668, 5793.714, 5793.715)
 MULTI = (3292.236, 3292.298, 3292.298)
 
-#: the first agent of REFERENCE.md in the thesis' Fourier form (order 1, fy = 1)
+#: the first agent of docs/model.md#reference-values in the thesis' Fourier form (order 1, fy = 1)
 CIRCLE_FOURIER = [3.0, 3.0, 2.0, 2.0, np.pi / 2, 0.0, 1.0]
 #: the second one as an ellipse: centre (3, 3), radius 1, clockwise, starting at angle pi
 CIRCLE_ELLIPSE = [3.0, 3.0, 1.0, -1.0, 0.0, np.pi]
@@ -57,7 +58,7 @@ FOURIER_1 = Agent(1.0, 1.0, "fourier", options={"order": 1})
 ELLIPSE = Agent(1.0, 1.0, "ellipse")
 
 
-# -- REFERENCE.md, from exact positions ---------------------------------------------------------
+# -- docs/model.md#reference-values, from exact positions ---------------------------------------
 
 def test_reference_single_circle_exact_positions():
     assert exact_cost(0.01, ONE) == pytest.approx(SINGLE[0], abs=1e-3)
@@ -70,13 +71,13 @@ def test_reference_two_circles_exact_positions():
 
 
 def test_reference_circles_reach_zero_uncertainty():
-    """REFERENCE.md's cases exercise the boundary Q = 0."""
+    """The cases of docs/model.md#reference-values exercise the boundary Q = 0."""
     pos = circle((3.0, 3.0), 2.0, 0.0, 1, 0.01)[None]
     Q = unc.uncertainty_history(pos, GRID, GROWTH, REDUCTION, Q0, np.ones(1), 0.01)
     assert np.sum(np.any(Q == 0.0, axis=0)) >= 8
 
 
-# -- REFERENCE.md, through the engine -----------------------------------------------------------
+# -- docs/model.md#reference-values, through the engine -----------------------------------------
 
 def test_reference_single_circle_through_the_engine():
     scn = grid_scenario([FOURIER_1])

@@ -37,7 +37,8 @@ def cost(scenario: Scenario, x: ArrayLike) -> float:
 
 
 def cost_and_gradient(scenario: Scenario, x: ArrayLike) -> tuple[float, NDArray[np.float64]]:
-    """``J`` and its exact gradient in ``x`` (IPA, MODEL.md); ``g.shape == x.shape``."""
+    """``J`` and its exact gradient in ``x`` (IPA, docs/model.md#ipa-gradient);
+    ``g.shape == x.shape``."""
     prob = _problem(scenario)
     x = np.asarray(x, dtype=float)
     J, gz = prob.cost_and_gradient(prob.to_internal(x))

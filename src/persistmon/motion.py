@@ -1,9 +1,9 @@
 """Motion at full speed along a curve, and its exact parameter sensitivities.
 
-An agent flies its curve ``c(rho; z)`` at speed ``v`` (thesis eq. 3.18 with MODEL.md's
-errata), so at ``t_k = k dt`` it is where the arc length ``L(rho) = int_0^rho ||c'||`` equals
-``v t_k``. Rather than stepping ``d rho/dt = v / ||c'||`` (which explodes at cusps and is
-not smooth in ``z``), we invert the arc length:
+An agent flies its curve ``c(rho; z)`` at speed ``v`` (thesis eq. 3.18 with the errata of
+docs/model.md#constant-speed-motion), so at ``t_k = k dt`` it is where the arc length
+``L(rho) = int_0^rho ||c'||`` equals ``v t_k``. Rather than stepping ``d rho/dt = v / ||c'||``
+(which explodes at cusps and is not smooth in ``z``), we invert the arc length:
 
 * ``rho`` is cut into fixed panels of width ``h = 1 / family.panels_per_unit``; on each panel
   ``||c'||`` is sampled at the 8 Gauss-Legendre nodes, and ``L`` inside the panel is the
@@ -12,7 +12,8 @@ not smooth in ``z``), we invert the arc length:
 * ``rho_k`` solves ``L(rho_k) = v t_k`` to machine precision (one Chebyshev step from a
   third-order inverse Taylor guess off the previous step, accepted where its error bound is
   below round-off, else Halley steps safeguarded by bisection);
-* the position sensitivity is ``ds/dz = dc/dz - c'(rho) / L'(rho) * dL/dz`` (MODEL.md), with
+* the position sensitivity (docs/model.md#position-sensitivity) is
+  ``ds/dz = dc/dz - c'(rho) / L'(rho) * dL/dz``, with
   ``L'`` and ``dL/dz`` the exact derivatives of the ``L`` computed here, so the gradient is the
   exact derivative of the positions the code returns.
 

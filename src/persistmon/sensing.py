@@ -1,4 +1,4 @@
-"""Detection models (thesis eq. 3.46 and MODEL.md's joint detection).
+"""Detection models (thesis eq. 3.46 and the joint detection of docs/model.md#joint-detection).
 
 One agent at distance ``D`` from a target detects it with probability
 ``p(D) = max(0, 1 - D / r)``; agents detect independently, so the joint probability is

@@ -1,14 +1,14 @@
 """Uncertainty dynamics, the cost J and its exact gradient in the agents' positions.
 
-Discrete time (MODEL.md), with ``P_{m,k}`` the joint detection at ``t_k``:
+Discrete time (docs/model.md#discrete-time), with ``P_{m,k}`` the joint detection at ``t_k``:
 
 * Lindley recursion with the trapezoid rule in P,
   ``Q_{m,k+1} = max(0, Q_{m,k} + dt (A_m - B (P_{m,k} + P_{m,k+1}) / 2))`` (eq. 3.9: Q never
   goes negative and stays at 0 while ``A_m <= B P_m``); second order in dt, and the scheme of
-  REFERENCE.md's independent values;
+  the independent values of docs/model.md#reference-values;
 * trapezoid rule ``J = dt sum_m (Q_{m,0}/2 + Q_{m,1} + ... + Q_{m,K-1} + Q_{m,K}/2)`` (eq. 3.10).
 
-The gradient is the IPA of MODEL.md computed in reverse: ``grad Q`` resets to 0 where the
+The gradient is the IPA of docs/model.md#reverse-pass: ``grad Q`` resets to 0 where the
 max clips (eq. 3.40-3.41), so ``dJ/dQ_{m,k} = lam_{m,k}`` obeys
 ``lam_{m,k} = dt w_k + lam_{m,k+1} [not clipped at k+1]``, and ``P_{m,k}`` enters the steps
 into ``k`` and ``k+1``: ``dJ/dP_{m,k} = -B dt/2 (mu_{m,k} + mu_{m,k+1})`` with
