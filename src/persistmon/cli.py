@@ -9,21 +9,107 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
+import signal
 import sys
+import tempfile
+import threading
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
-from .errors import ScenarioError
+from .errors import DegenerateTrajectoryError, ScenarioError
 from .scenario import Scenario, default_scenario_path, load_scenario
 
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports Ctrl-C
+EXIT_TERMINATED = 143  # 128 + SIGTERM
 
 
 class UsageError(Exception):
     """A wrong option or input file given on the command line."""
+
+
+class _Terminated(BaseException):
+    """SIGTERM, raised in the main thread by :func:`_on_sigterm`. A ``BaseException`` like
+    ``KeyboardInterrupt``, so no ``except Exception`` holds it up on its way to :func:`main`
+    (and the optimizer ends its worker processes as it passes)."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    raise _Terminated()
+
+
+def safe_folder_name(name: str) -> str:
+    """A folder name made from a scenario's ``name`` (``runs/<name>`` without ``--out``):
+    letters, digits, ``.``, ``_`` and ``-`` are kept, every run of other characters (``/``
+    among them) becomes one ``-``, and leading or trailing ``.`` and ``-`` are dropped, so the
+    name is never empty, ``.``, ``..``, hidden or a path outside ``runs/``; at most 100
+    characters; ``"scenario"`` if nothing is left."""
+    text = re.sub(r"[^A-Za-z0-9._-]+", "-", name).strip(".-")[:100].strip(".-")
+    return text or "scenario"
+
+
+#: folders :func:`_output_dir` created in this run, parents first (removed again by
+#: :func:`main` if the command fails and leaves them empty)
+_created: list[Path] = []
+
+
+def _output_dir(path: Path, *, given: bool, file: str | None = None) -> Path:
+    """Make the output folder ``path`` and prove a file can be written there (a probe file
+    written and removed), before any work is done; otherwise a :class:`UsageError` of one line
+    naming ``--out`` (``given``: the user's; else the default), the path and the reason.
+    ``file``: the file the user named with ``--out`` (``animate``) whose folder ``path`` is."""
+    shown = file if file is not None else str(path)
+    where = f"--out {shown}" if given else f"{shown} (the default --out)"
+    if file is not None and Path(file).is_dir():
+        raise UsageError(f"{where}: is a folder, give the name of the file to write")
+    the_folder = "the folder" if file is None else f"its folder {path}"
+    missing = []
+    for folder in (path, *path.parents):
+        if folder.is_dir():
+            break
+        if folder.exists() or folder.is_symlink():  # a file, or a dangling link
+            if folder == path and file is None:
+                raise UsageError(f"{where}: is a file, not a folder")
+            kind = "a broken link" if not folder.exists() else "a file"
+            raise UsageError(f"{where}: cannot make {the_folder}: {folder} is {kind}, "
+                             "not a folder")
+        missing.append(folder)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"{where}: cannot make {the_folder}: {exc.strerror or exc}") from None
+    _created.extend(reversed(missing))
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".persistmon-probe-", dir=path)
+    except OSError as exc:
+        raise UsageError(f"{where}: cannot write a file in {path}: {exc.strerror or exc}"
+                         ) from None
+    try:
+        os.close(fd)
+    finally:
+        os.unlink(probe)
+    return path
+
+
+def _run_folder(args: argparse.Namespace, scn: Scenario, suffix: str = "") -> Path:
+    """The output folder of a command: ``--out``, else ``runs/<safe name><suffix>``, checked
+    by :func:`_output_dir`."""
+    if args.out:
+        return _output_dir(Path(args.out), given=True)
+    return _output_dir(Path("runs") / f"{safe_folder_name(scn.name)}{suffix}", given=False)
+
+
+def _remove_created() -> None:
+    """Remove the folders :func:`_output_dir` made that are still empty (a failed run)."""
+    while _created:
+        try:
+            _created.pop().rmdir()
+        except OSError:  # not empty (a result was written), or gone
+            pass
 
 
 class _Parser(argparse.ArgumentParser):
@@ -154,9 +240,7 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     from .optimize import _DEFAULTS, optimize
 
     scn = _scenario(args.scenario)
-    out = Path(args.out) if args.out else Path("runs") / scn.name
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"{out}: --out must be a folder (it is a file)")
+    out = _run_folder(args, scn)
     _, n_starts, _, _ = _DEFAULTS.get(args.method, (args.method, 1, 100, False))
     starts = args.starts if args.starts is not None else n_starts
     workers = min(args.workers, starts)
@@ -183,6 +267,10 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
               "belief")
     print(f"method      {result.method}  ({len(result.starts)} start(s), seed {result.seed}, "
           f"{workers} worker(s))")
+    skipped = [s["label"] for s in result.starts if s.get("skipped")]
+    if skipped:
+        print(f"skipped     {len(skipped)} degenerate start(s): {', '.join(skipped)} (see "
+              "starts in result.json)")
     print(f"J           {result.cost:.6f}   (J/T {result.cost / T:.6f}; initial J "
           f"{result.initial_cost:.6f})")
     try:
@@ -216,11 +304,11 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
 
 
 def _cmd_baseline(args: argparse.Namespace) -> int:
+    scn = _scenario(args.scenario)
+    out = _run_folder(args, scn, f"-{args.kind}")
     from .compare import baseline
     from .plotting import plot_trajectories, plot_uncertainty
 
-    scn = _scenario(args.scenario)
-    out = Path(args.out) if args.out else Path("runs") / f"{scn.name}-{args.kind}"
     result = baseline(scn, args.kind, seed=args.seed)
     written = [result.write_json(out / "result.json"),
                plot_trajectories(result, out / "trajectories.png"),
@@ -235,10 +323,10 @@ def _cmd_baseline(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
+    scn = _scenario(args.scenario)
+    out = _run_folder(args, scn, "-compare")
     from .compare import compare
 
-    scn = _scenario(args.scenario)
-    out = Path(args.out) if args.out else Path("runs") / f"{scn.name}-compare"
     methods = [m.strip() for m in args.methods.split(",") if m.strip()] if args.methods else None
 
     def progress(name: str) -> None:
@@ -261,13 +349,11 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
+    scn = _scenario(args.scenario)
+    out = _run_folder(args, scn, "-simulate")
     from .online import simulate
     from .plotting import animate, plot_flown, plot_uncertainty
 
-    scn = _scenario(args.scenario)
-    out = Path(args.out) if args.out else Path("runs") / f"{scn.name}-simulate"
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"{out}: --out must be a folder (it is a file)")
     if args.explore != "auto":
         try:
             args.explore = float(args.explore)
@@ -319,6 +405,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_animate(args: argparse.Namespace) -> int:
+    out = Path(args.out) if args.out else Path(args.result).with_name("mission.gif")
+    _output_dir(out.parent, given=bool(args.out), file=str(out))
     from .plotting import animate
     from .results import ResultFileError, load_result
 
@@ -327,7 +415,6 @@ def _cmd_animate(args: argparse.Namespace) -> int:
         result = load_result(args.result, scn)
     except ResultFileError as exc:
         raise UsageError(str(exc)) from None
-    out = Path(args.out) if args.out else Path(args.result).with_name("mission.gif")
     path = animate(result, out, frames=args.frames, fps=args.fps)
     print(f"wrote {path}")
     return 0
@@ -482,8 +569,36 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _where(args: argparse.Namespace | None) -> str:
+    """The scenario file a command read (for one-line errors about its content)."""
+    path = getattr(args, "scenario", None)
+    if path is None and getattr(args, "result", None):
+        return str(args.result)
+    return str(path if path is not None else default_scenario_path())
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status (2: bad input, 130: Ctrl-C, 143:
+    SIGTERM). SIGTERM is handled like Ctrl-C while it runs (in the main thread)."""
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    _created.clear()
+    status = 1
+    try:
+        status = _main(argv)
+        return status
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+        if status != 0:
+            _remove_created()
+        _created.clear()
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
+    args = None
     try:
         args = parser.parse_args(argv)
         if getattr(args, "func", None) is None:
@@ -493,9 +608,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ScenarioError, UsageError) as exc:
         print(f"persistmon: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except DegenerateTrajectoryError as exc:
+        print(f"persistmon: error: {_where(args)}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     except KeyboardInterrupt:
         print("persistmon: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except _Terminated:
+        print("persistmon: interrupted", file=sys.stderr)
+        return EXIT_TERMINATED
     except BrokenPipeError:  # e.g. `persistmon optimize | head`
         sys.stderr.close()
         return 0

@@ -10,16 +10,20 @@ and seeded random starts, each descended by L-BFGS-B with a sensing-radius conti
 from __future__ import annotations
 
 import multiprocessing
+import signal
 import sys
+import threading
 import time
-from collections.abc import Callable
-from concurrent.futures import Executor, ProcessPoolExecutor
+from collections.abc import Callable, Iterator
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
 
 from .. import parallel
 from ..costs import feasibility
+from ..errors import DegenerateTrajectoryError
 from ..problem import Problem
 from ..results import Result
 from ..scenario import Scenario
@@ -64,22 +68,47 @@ def make_starts(problem: Problem, count: int, seed: int = 0, tours: bool = True
     """``count`` labelled starting points (internal coordinates): the scenario's own
     ``initial`` values if it gives them, tours through the targets (``tours``), then seeded
     random starts. The first start for ``count == 1`` is ``problem.initial(seed)``."""
+    return _make_starts(problem, count, seed, tours)[0]
+
+
+def _make_starts(problem: Problem, count: int, seed: int, tours: bool
+                 ) -> tuple[list[tuple[str, np.ndarray]], list[tuple[str, str]]]:
+    """:func:`make_starts`, and the ``(label, message)`` of the starts that could not be made
+    (a :class:`DegenerateTrajectoryError` while fitting the tours: random starts take their
+    places)."""
     out: list[tuple[str, np.ndarray]] = []
+    skipped: list[tuple[str, str]] = []
     if count <= 1 and not tours:
         given = all(a.initial for a in problem.scenario.agents)
-        return [("scenario initial" if given else f"random (seed {seed})", problem.initial(seed))]
+        return [("scenario initial" if given else f"random (seed {seed})",
+                 problem.initial(seed))], skipped
     if all(a.initial for a in problem.scenario.agents):
         out.append(("scenario initial", problem.initial(seed)))
     if tours:
         from ..starts import tour_starts
 
-        out.extend(tour_starts(problem, seed=seed))
+        try:
+            out.extend(tour_starts(problem, seed=seed))
+        except DegenerateTrajectoryError as exc:
+            skipped.append(("tour starts", str(exc)))
     seeds = _start_seeds(seed, max(count, 1))
     i = 0
     while len(out) < count:
         out.append((f"random (seed {seeds[i]})", problem.initial(seeds[i], use_scenario=False)))
         i += 1
-    return out[:max(count, 1)]
+    return out[:max(count, 1)], skipped
+
+
+def _degenerate(z0: np.ndarray, label: str, exc: DegenerateTrajectoryError) -> LocalResult:
+    """The stand-in result of a start skipped for a degenerate curve: never chosen, cost inf
+    (``null`` in ``result.json``), its reason in the message."""
+    return LocalResult(z=np.asarray(z0, dtype=float), cost=np.inf, history=[], snapshots=[],
+                       evaluations=0, message=f"skipped, degenerate start: {exc}",
+                       feasible=False, label=label, extra={"degenerate": True})
+
+
+def _is_degenerate(run: LocalResult) -> bool:
+    return bool(run.extra.get("degenerate"))
 
 
 #: how many times the penalty weights grow tenfold when a run ends infeasible
@@ -94,6 +123,10 @@ def _run_local(scenario: Scenario, method: str, z0: np.ndarray, iterations: int,
     A run that ends with no feasible iterate (outside the mission, in an obstacle, agents too
     close) is resumed from where it stopped with penalty weights ten times larger, up to
     :data:`PENALTY_ROUNDS` times: a penalty alone guarantees nothing, the final check does.
+
+    A start whose curve is degenerate (:class:`DegenerateTrajectoryError`: zero length, too
+    short to fly) returns a skipped result (:func:`_degenerate`) instead of raising; a resumed
+    round that becomes degenerate ends the run with the rounds before it.
     """
     problem = Problem(scenario)
     options = dict(options)
@@ -105,7 +138,13 @@ def _run_local(scenario: Scenario, method: str, z0: np.ndarray, iterations: int,
     for _ in range(PENALTY_ROUNDS + 1):
         ctx = Context(problem, iterations=iterations, seed=seed, callback=callback,
                       options=options, start=index)
-        run = OPTIMIZERS[method](ctx, z)
+        try:
+            run = OPTIMIZERS[method](ctx, z)
+        except DegenerateTrajectoryError as exc:
+            if best is None:
+                return _degenerate(z0, label, exc)
+            best.message += f"; a resumed round was degenerate ({exc})"
+            break
         offset = history[-1]["iteration"] + 1 if history else 0
         for h in run.history:
             h["iteration"] += offset
@@ -145,10 +184,68 @@ def _run_local_alone(*job) -> LocalResult:
         return _run_local(*job)
 
 
+def _worker_init() -> None:
+    """Set up a worker process: Ctrl-C is the parent's to handle (a process-group SIGINT
+    would otherwise print a traceback from every worker), SIGTERM kills at once (the
+    parent's handlers are not inherited), and the signals :func:`_signals_held` held while
+    the worker was started are let through again."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
+
+
+@contextmanager
+def _signals_held() -> Iterator[None]:
+    """SIGINT and SIGTERM held back (delivered at the end of the block) while worker
+    processes are started, so that a forked worker never runs a moment with the parent's
+    handlers: it starts with them blocked, and :func:`_worker_init` ignores SIGINT and
+    unblocks them. Only in the main thread (the only one Python delivers signals to)."""
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not \
+            threading.main_thread():
+        yield
+        return
+    held = {signal.SIGINT, signal.SIGTERM}
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+#: seconds a worker is given to end after SIGTERM before it is killed
+_TERMINATE_GRACE = 0.5
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel the pool's pending starts and end its worker processes now (on Ctrl-C, SIGTERM
+    or an error in the parent), instead of waiting for the running starts to finish."""
+    if hasattr(pool, "terminate_workers"):  # Python >= 3.14
+        pool.terminate_workers()
+        return
+    # before 3.14 the executor has no public way to end its workers; its process table is
+    # read before shutdown() drops it
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in processes:
+        if proc.is_alive():
+            proc.terminate()
+    deadline = time.monotonic() + _TERMINATE_GRACE
+    for proc in processes:
+        proc.join(max(0.0, deadline - time.monotonic()))
+        if proc.is_alive():
+            proc.kill()
+            proc.join()
+
+
 def _map_local(scenario, method, starts, iterations, seeds, options, workers, executor,
                callback) -> list[LocalResult]:
     """Run every start; in order, whatever executes them, so the result never depends on
-    the number of workers."""
+    the number of workers.
+
+    On any exception in the parent (Ctrl-C, SIGTERM turned into an exception, a start that
+    raised) the pending starts are cancelled and, for the pool made here, its worker
+    processes are ended before the exception goes on: nothing keeps running."""
     jobs = [(scenario, method, z0, iterations, s, _start_options(method, label, options), i, label)
             for i, ((label, z0), s) in enumerate(zip(starts, seeds, strict=True))]
     if executor is None and workers <= 1:
@@ -157,11 +254,14 @@ def _map_local(scenario, method, starts, iterations, seeds, options, workers, ex
     if own:
         # JAX's runtime is multithreaded and must not be forked; start fresh workers then
         ctx = multiprocessing.get_context("forkserver") if "jax" in sys.modules else None
-        pool: Executor = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+        pool: Executor = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                             initializer=_worker_init)
     else:
         pool = executor
+    futures: list[Future] = []
     try:
-        futures = [pool.submit(_run_local_alone, *job) for job in jobs]
+        with _signals_held():
+            futures += [pool.submit(_run_local_alone, *job) for job in jobs]
         results = []
         for i, fut in enumerate(futures):
             res = fut.result()
@@ -170,10 +270,16 @@ def _map_local(scenario, method, starts, iterations, seeds, options, workers, ex
                 h = res.history[-1]
                 callback(Progress(i, h["iteration"], res.cost, h["gradient_norm"], h["step"],
                                   "done"))
-        return results
-    finally:
+    except BaseException:
+        for fut in futures:
+            fut.cancel()
         if own:
-            pool.shutdown()
+            assert isinstance(pool, ProcessPoolExecutor)
+            _stop_pool(pool)
+        raise
+    if own:
+        pool.shutdown()
+    return results
 
 
 def optimize(scenario: Scenario, method: str = "default", *, iterations: int | None = None,
@@ -220,22 +326,27 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
     if n_iter < 0:
         raise ValueError(f"iterations must be >= 0 (got {n_iter})")
     log: list[dict[str, Any]] = []
-    if method == "stochastic-comparison":
-        # sample set psi_y gives the incumbent, psi_z the candidates (thesis chapter 4)
-        start_list = make_starts(problem, n_starts + 1, seed, tours=False)
-        seeds = _start_seeds(seed + 1, len(start_list))
-        runs = _map_local(scenario, local, start_list, n_iter, seeds, options, workers, executor,
-                          callback)
+    stochastic = method == "stochastic-comparison"
+    # stochastic comparison: sample set psi_y gives the incumbent, psi_z the candidates
+    # (thesis chapter 4)
+    start_list, not_made = _make_starts(problem, n_starts + 1 if stochastic else n_starts, seed,
+                                        tours=tours and not stochastic)
+    seeds = _start_seeds(seed + 1, len(start_list))
+    runs = _map_local(scenario, local, start_list, n_iter, seeds, options, workers, executor,
+                      callback)
+    usable = [r for r in runs if not _is_degenerate(r)]
+    if not usable:
+        reasons = "; ".join(f"{r.label}: {r.message.removeprefix('skipped, degenerate start: ')}"
+                            for r in runs)
+        raise DegenerateTrajectoryError(
+            f"every start of the optimization is degenerate ({reasons})")
+    if stochastic:
         rng = np.random.default_rng(seed)
-        best, log = stochastic_comparison(problem, runs[0], runs[1:], rng,
+        best, log = stochastic_comparison(problem, usable[0], usable[1:], rng,
                                           repeats=int(options.get("repeats", 0)),
                                           noise=float(options.get("noise", 0.0)))
     else:
-        start_list = make_starts(problem, n_starts, seed, tours=tours)
-        seeds = _start_seeds(seed + 1, len(start_list))
-        runs = _map_local(scenario, local, start_list, n_iter, seeds, options, workers, executor,
-                          callback)
-        feasible = [r for r in runs if r.feasible] or runs
+        feasible = [r for r in usable if r.feasible] or usable
         best = min(feasible, key=lambda r: r.cost)  # min keeps the first of equals
     index = next(i for i, r in enumerate(runs) if r is best)
     z0 = start_list[index][1]
@@ -249,8 +360,12 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
         seconds=time.perf_counter() - t0, evaluations=sum(r.evaluations for r in runs),
         snapshots=[(i, problem.to_public(z)) for i, z in best.snapshots],
         starts=[{"index": i, "label": r.label, "cost": r.cost, "feasible": r.feasible,
-                 "iterations": len(r.history) - 1, "evaluations": r.evaluations,
-                 "message": r.message} for i, r in enumerate(runs)],
+                 "iterations": max(len(r.history) - 1, 0), "evaluations": r.evaluations,
+                 "message": r.message, **({"skipped": True} if _is_degenerate(r) else {})}
+                for i, r in enumerate(runs)]
+        + [{"index": None, "label": label, "cost": None, "feasible": False, "iterations": 0,
+            "evaluations": 0, "message": f"skipped, could not be made: {message}",
+            "skipped": True} for label, message in not_made],
         message=best.message,
         extra={"local_method": local, "chosen_start": index, "cost_function": cost,
                **({"comparisons": log} if log else {})},
