@@ -271,11 +271,13 @@ def _map_local(scenario, method, starts, iterations, seeds, options, workers, ex
                 callback(Progress(i, h["iteration"], res.cost, h["gradient_norm"], h["step"],
                                   "done"))
     except BaseException:
-        for fut in futures:
-            fut.cancel()
-        if own:
-            assert isinstance(pool, ProcessPoolExecutor)
-            _stop_pool(pool)
+        # a second Ctrl-C or a SIGTERM now waits until the workers are ended
+        with _signals_held():
+            for fut in futures:
+                fut.cancel()
+            if own:
+                assert isinstance(pool, ProcessPoolExecutor)
+                _stop_pool(pool)
         raise
     if own:
         pool.shutdown()
