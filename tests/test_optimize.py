@@ -113,3 +113,140 @@ def test_result_json_roundtrip(small, tmp_path):
     assert data["feasibility"]["inside_mission"] is True
     assert set(data["history"][0]) >= {"iteration", "cost", "gradient_norm", "step", "seconds"}
     assert not list(path.parent.glob(".*tmp"))
+
+
+# -- degenerate starts (issue 12) ----------------------------------------------------------------
+
+STRIP = """
+name = "strip"
+[mission]
+width = 45.0
+height = 1.0
+horizon = 40.0
+time_step = 0.1
+[uncertainty]
+growth_rate = 0.1
+reduction_rate = 3.0
+initial = 1.0
+""" + "".join(f"[[targets]]\nx = {x}\ny = 0.5\n" for x in (2.0, 10.0, 20.0, 30.0, 43.0)) + (
+    "[[agents]]\nsensing_radius = 1.0\nspeed = 1.0\ntrajectory = \"fourier\"\norder = 2\n" * 3)
+
+#: one Fourier agent whose scenario `initial` has zero amplitudes: a curve of zero length
+ZERO = """
+name = "zero"
+[mission]
+width = 6.0
+height = 6.0
+horizon = 10.0
+time_step = 0.05
+[uncertainty]
+growth_rate = 0.1
+reduction_rate = 3.0
+initial = 1.0
+[[targets]]
+x = 2.0
+y = 2.0
+[[targets]]
+x = 4.0
+y = 4.0
+[[agents]]
+sensing_radius = 1.0
+speed = 1.0
+trajectory = "fourier"
+order = 1
+initial = { ax_0 = 3.0, ay_0 = 3.0, ax_1 = 0.0, ay_1 = 0.0 }
+"""
+
+
+@pytest.fixture(scope="module")
+def strip(tmp_path_factory):
+    """A long thin strip, its targets on one line, three Fourier agents: the default's
+    "partitioned (fitted to targets)" start gives an agent a zero-amplitude curve."""
+    path = tmp_path_factory.mktemp("strip") / "strip.toml"
+    path.write_text(STRIP)
+    return pm.load_scenario(path)
+
+
+def test_a_degenerate_start_is_skipped_and_reported(strip):
+    import json
+
+    res = optimize(strip, iterations=5, starts=4, workers=1)
+    by_label = {s["label"]: s for s in res.starts}
+    skipped = by_label["partitioned (fitted to targets)"]
+    assert skipped["skipped"] is True
+    assert skipped["feasible"] is False
+    assert skipped["cost"] == np.inf
+    assert "degenerate" in skipped["message"]
+    # the best of the others
+    others = [s for s in res.starts if not s.get("skipped")]
+    assert others
+    assert res.cost == min(s["cost"] for s in others if s["feasible"])
+    assert res.starts[res.extra["chosen_start"]]["label"] != skipped["label"]
+    assert np.isfinite(res.cost) and res.feasible
+    # valid JSON: the skipped start's cost is null, not Infinity
+    data = json.loads(json.dumps(res.to_dict(), allow_nan=False))
+    (stored,) = [s for s in data["starts"] if s["label"] == skipped["label"]]
+    assert stored["cost"] is None and stored["skipped"] is True
+
+
+def test_a_degenerate_start_gives_the_same_result_on_workers(strip):
+    a = optimize(strip, iterations=3, starts=4, workers=1)
+    b = optimize(strip, iterations=3, starts=4, workers=2)
+    np.testing.assert_array_equal(a.parameters, b.parameters)
+    assert [s["message"] for s in a.starts] == [s["message"] for s in b.starts]
+
+
+def test_a_start_that_cannot_be_made_is_skipped(strip, monkeypatch):
+    import persistmon.starts
+
+    def degenerate(*args, **kwargs):
+        raise pm.DegenerateTrajectoryError("the fourier curve has zero length (got 0)")
+
+    monkeypatch.setattr(persistmon.starts, "tour_starts", degenerate)
+    res = optimize(strip, iterations=3, starts=2, workers=1)
+    assert [s["label"].split(" ")[0] for s in res.starts] == ["random", "random", "tour"]
+    tours = res.starts[-1]
+    assert tours["skipped"] is True and tours["cost"] is None and not tours["feasible"]
+    assert "zero length" in tours["message"]
+    assert np.isfinite(res.cost)
+
+
+def test_every_start_degenerate_is_one_clear_error(tmp_path):
+    path = tmp_path / "zero.toml"
+    path.write_text(ZERO)
+    scn = pm.load_scenario(path)
+    with pytest.raises(pm.DegenerateTrajectoryError, match="every start .* is degenerate "
+                       r"\(scenario initial: the fourier curve"):
+        optimize(scn, "lbfgsb", iterations=3)
+
+
+def _one_line(capsys, *words):
+    captured = capsys.readouterr()
+    assert "Traceback" not in captured.err
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
+    for word in words:
+        assert word in lines[0], lines[0]
+    return lines[0]
+
+
+def test_cli_degenerate_input_is_one_line_exit_2(tmp_path, capsys):
+    from persistmon.cli import main
+
+    zero = tmp_path / "zero.toml"
+    zero.write_text(ZERO)
+    assert main(["evaluate", str(zero)]) == 2
+    _one_line(capsys, "persistmon: error: ", str(zero), "fourier curve")
+    out = tmp_path / "run"
+    assert main(["optimize", str(zero), "--method", "lbfgsb", "--iterations", "2", "--quiet",
+                 "--out", str(out)]) == 2
+    _one_line(capsys, "persistmon: error: ", str(zero), "every start")
+    assert not out.exists()  # the folder made for the run is removed again
+    # 1e6 steps of the thesis' Fourier agents need more panels than the cap
+    text = open("examples/thesis-multi-agent.toml").read()
+    text = text.replace("horizon = 100.0", "horizon = 1e5").replace("time_step = 0.01",
+                                                                    "time_step = 0.1")
+    long = tmp_path / "long.toml"
+    long.write_text(text)
+    assert main(["evaluate", str(long)]) == 2
+    _one_line(capsys, "persistmon: error: ", str(long), "fourier curve")
