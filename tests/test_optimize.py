@@ -250,3 +250,50 @@ def test_cli_degenerate_input_is_one_line_exit_2(tmp_path, capsys):
     long.write_text(text)
     assert main(["evaluate", str(long)]) == 2
     _one_line(capsys, "persistmon: error: ", str(long), "fourier curve")
+
+
+# -- an exception in the parent ends the pool's workers at once (issue 12) ---------------------
+
+def _sleeper(ctx, z0):
+    """A local "search": start 0 ends at once (or raises, ``fail``); the others sleep, then
+    leave a marker file, which they never reach if their worker is ended."""
+    import time
+    from pathlib import Path
+
+    from persistmon.optimize import LocalResult
+
+    if ctx.start == 0:
+        if ctx.options.get("fail"):
+            raise RuntimeError("start 0 failed")
+    else:
+        time.sleep(ctx.options["sleep"])
+        (Path(ctx.options["markers"]) / str(ctx.start)).write_text("finished")
+    return LocalResult(z=np.asarray(z0, dtype=float), cost=1.0, snapshots=[], evaluations=1,
+                       history=[{"iteration": 0, "cost": 1.0, "gradient_norm": 0.0,
+                                 "step": 0.0}])
+
+
+@pytest.mark.parametrize("where", ["a worker raises", "Ctrl-C in the parent"])
+def test_an_exception_ends_the_pending_starts_and_their_workers(small, tmp_path, monkeypatch,
+                                                                where):
+    import multiprocessing
+    import sys
+
+    from persistmon.optimize.base import DESCRIPTIONS
+
+    monkeypatch.setitem(OPTIMIZERS, "test-sleeper", _sleeper)
+    monkeypatch.setitem(DESCRIPTIONS, "test-sleeper", "test only")
+    # forked workers inherit the registration (with JAX loaded they would be started fresh)
+    monkeypatch.delitem(sys.modules, "jax", raising=False)
+
+    def interrupt(progress):
+        raise KeyboardInterrupt
+
+    fail = where == "a worker raises"
+    with pytest.raises(RuntimeError if fail else KeyboardInterrupt):
+        optimize(small, "test-sleeper", starts=5, workers=2, seed=0,
+                 callback=None if fail else interrupt,
+                 options={"fail": fail, "sleep": 30.0, "markers": str(tmp_path)})
+    assert multiprocessing.active_children() == []
+    # no sleeping start lived to its end (the old pool waited for every one of them)
+    assert list(tmp_path.iterdir()) == []
