@@ -570,7 +570,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _where(args: argparse.Namespace | None) -> str:
-    """The scenario file a command read (for one-line errors about its content)."""
+    """The file whose content a one-line error is about: ``evaluate --params``' result file,
+    else the scenario file a command read (``animate``: the result naming it)."""
+    if getattr(args, "params", None):
+        return str(args.params)
     path = getattr(args, "scenario", None)
     if path is None and getattr(args, "result", None):
         return str(args.result)
