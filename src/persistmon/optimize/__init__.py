@@ -20,6 +20,7 @@ from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from .. import parallel
 from ..costs import feasibility
@@ -27,14 +28,17 @@ from ..errors import DegenerateTrajectoryError
 from ..problem import Problem
 from ..results import Result
 from ..scenario import Scenario
-from . import alternatives, continuation, descent, lbfgs  # noqa: F401  (register the methods)
+from . import alternatives, continuation, descent, lbfgs, schedule  # noqa: F401  (register)
 from .base import DESCRIPTIONS, OPTIMIZERS, Context, LocalResult, Progress, register
 from .stochastic import stochastic_comparison
 
 #: methods that :func:`optimize` accepts besides the local ones
 GLOBAL_METHODS = {
     "default": "multi-start from target tours and random starts, L-BFGS-B with a "
-               "sensing-radius continuation (no step size, no hand-picked start)",
+               "sensing-radius continuation, raced on a coarse time grid (the better half "
+               "goes on, the best two are polished on the scenario's grid)",
+    "default-v1": "the default until 0.x: every start descended to the end on the "
+                  "scenario's own grid (kept for comparison, bench/time_to_plan.py)",
     "stochastic-comparison": "thesis chapter 4: local descents from two seeded sample sets, "
                              "incumbent replaced with probability P[J(candidate) < J(incumbent)]",
 }
@@ -45,6 +49,7 @@ COSTS = ("uncertainty", "point-to-point", "nearest-point")
 #: (local method, starts, iterations, tour starts) when the user gives none
 _DEFAULTS = {
     "default": ("continuation", 8, 150, True),
+    "default-v1": ("continuation", 8, 150, True),
     "stochastic-comparison": ("lbfgsb", 8, 60, False),
 }
 
@@ -128,6 +133,15 @@ def _run_local(scenario: Scenario, method: str, z0: np.ndarray, iterations: int,
     short to fly) returns a skipped result (:func:`_degenerate`) instead of raising; a resumed
     round that becomes degenerate ends the run with the rounds before it.
     """
+    # L-BFGS-B's small matrix products on a multithreaded BLAS cost more in waking its
+    # threads than in arithmetic (about 2 ms per iteration on 2 busy cores, 0.1 ms on one)
+    with threadpool_limits(1, user_api="blas"):
+        return _run_local_blas1(scenario, method, z0, iterations, seed, options, index, label,
+                                callback)
+
+
+def _run_local_blas1(scenario, method, z0, iterations, seed, options, index, label, callback
+                     ) -> LocalResult:
     problem = Problem(scenario)
     options = dict(options)
     best: LocalResult | None = None
@@ -239,15 +253,17 @@ def _stop_pool(pool: ProcessPoolExecutor) -> None:
 
 
 def _map_local(scenario, method, starts, iterations, seeds, options, workers, executor,
-               callback) -> list[LocalResult]:
+               callback, indices=None) -> list[LocalResult]:
     """Run every start; in order, whatever executes them, so the result never depends on
     the number of workers.
 
     On any exception in the parent (Ctrl-C, SIGTERM turned into an exception, a start that
     raised) the pending starts are cancelled and, for the pool made here, its worker
-    processes are ended before the exception goes on: nothing keeps running."""
+    processes are ended before the exception goes on: nothing keeps running. ``indices``
+    numbers the starts in progress reports (default 0, 1, ...)."""
+    indices = list(range(len(starts))) if indices is None else list(indices)
     jobs = [(scenario, method, z0, iterations, s, _start_options(method, label, options), i, label)
-            for i, ((label, z0), s) in enumerate(zip(starts, seeds, strict=True))]
+            for i, (label, z0), s in zip(indices, starts, seeds, strict=True)]
     if executor is None and workers <= 1:
         return [_run_local(*job, callback=callback) for job in jobs]
     own = executor is None
@@ -268,8 +284,8 @@ def _map_local(scenario, method, starts, iterations, seeds, options, workers, ex
             results.append(res)
             if callback is not None and res.history:
                 h = res.history[-1]
-                callback(Progress(i, h["iteration"], res.cost, h["gradient_norm"], h["step"],
-                                  "done"))
+                callback(Progress(indices[i], h["iteration"], res.cost, h["gradient_norm"],
+                                  h["step"], "done"))
     except BaseException:
         # a second Ctrl-C or a SIGTERM now waits until the workers are ended
         with _signals_held():
@@ -331,11 +347,17 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
     stochastic = method == "stochastic-comparison"
     # stochastic comparison: sample set psi_y gives the incumbent, psi_z the candidates
     # (thesis chapter 4)
-    start_list, not_made = _make_starts(problem, n_starts + 1 if stochastic else n_starts, seed,
+    # the default makes its starts on the grid it races them on (the same parameters)
+    maker = Problem(schedule.coarse_scenario(scenario)) if method == "default" else problem
+    start_list, not_made = _make_starts(maker, n_starts + 1 if stochastic else n_starts, seed,
                                         tours=tours and not stochastic)
     seeds = _start_seeds(seed + 1, len(start_list))
-    runs = _map_local(scenario, local, start_list, n_iter, seeds, options, workers, executor,
-                      callback)
+    if method == "default":
+        runs = schedule.race(scenario, start_list, seeds, options, n_iter, _map_local, workers,
+                             executor, callback)
+    else:
+        runs = _map_local(scenario, local, start_list, n_iter, seeds, options, workers,
+                          executor, callback)
     usable = [r for r in runs if not _is_degenerate(r)]
     if not usable:
         reasons = "; ".join(f"{r.label}: {r.message.removeprefix('skipped, degenerate start: ')}"
@@ -363,7 +385,8 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
         snapshots=[(i, problem.to_public(z)) for i, z in best.snapshots],
         starts=[{"index": i, "label": r.label, "cost": r.cost, "feasible": r.feasible,
                  "iterations": max(len(r.history) - 1, 0), "evaluations": r.evaluations,
-                 "message": r.message, **({"skipped": True} if _is_degenerate(r) else {})}
+                 "message": r.message, **({"skipped": True} if _is_degenerate(r) else {}),
+                 **{k: r.extra[k] for k in ("coarse_evaluations", "round") if k in r.extra}}
                 for i, r in enumerate(runs)]
         + [{"index": None, "label": label, "cost": None, "feasible": False, "iterations": 0,
             "evaluations": 0, "message": f"skipped, could not be made: {message}",

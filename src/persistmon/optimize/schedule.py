@@ -1,0 +1,144 @@
+"""The default's schedule: race the starts on a coarse time grid, polish the best on the
+scenario's own.
+
+Most of the evaluations of a multi-start go to starts that end far from the best, and on the
+missions of the thesis J on a grid of ``dt = 0.05`` tracks J on ``dt = 0.01`` closely (the
+agents move a twentieth of a sensing radius per coarse step). So the default:
+
+1. descends every start on the coarse grid for a third of the iteration budget (the
+   sensing-radius continuation for random starts, as before);
+2. keeps the better half (successive halving) and descends it on for the rest of the budget,
+   still on the coarse grid;
+3. polishes the :data:`POLISHED` best on the scenario's own grid with L-BFGS-B; the J
+   reported is the fine one, of the best feasible point on the fine grid.
+
+A start stopped early is reported with the fine J of where it stopped. Every round runs its
+starts in order on the same executor as before, and each start's result depends only on its
+own inputs, so the result is the same for any number of workers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from ..costs import feasibility
+from ..problem import Problem
+from ..scenario import Scenario
+from .base import LocalResult
+
+#: the coarse step, in units of the time an agent takes to fly its sensing radius
+#: (``min_n r_n / v_n``): 0.05 s on the thesis missions (r = 1, v = 1)
+COARSE_FRACTION = 0.05
+#: a coarse grid is used only if its step is at least this many times the scenario's
+COARSE_MIN_RATIO = 2.0
+#: share of the iteration budget of the first round (every start)
+FIRST_SHARE = 1.0 / 3.0
+#: share of the iteration budget of the second round (the better half), on the coarse grid
+SECOND_SHARE = 2.0 / 3.0
+#: share of the iteration budget of the polish on the fine grid
+POLISH_SHARE = 1.0 / 3.0
+#: how many starts are polished on the scenario's own grid
+POLISHED = 2
+
+
+def coarse_scenario(scenario: Scenario) -> Scenario:
+    """The scenario on the coarse time grid (the same simulated horizon ``K dt``), or the
+    scenario itself if its grid is already about as coarse."""
+    m = scenario.mission
+    radius = np.array([a.sensing_radius for a in scenario.agents], dtype=float)
+    speed = np.array([a.speed for a in scenario.agents], dtype=float)
+    step = COARSE_FRACTION * float(np.min(radius / speed))
+    if step < COARSE_MIN_RATIO * m.time_step:
+        return scenario
+    horizon = m.steps * m.time_step
+    steps = max(1, int(round(horizon / step)))
+    return dataclasses.replace(scenario, mission=dataclasses.replace(
+        m, time_step=horizon / steps, horizon=horizon))
+
+
+def _rank(runs: list[LocalResult], alive: list[int]) -> list[int]:
+    """``alive`` best first: feasible before infeasible, then by J; ties keep the start
+    order (a stable sort), so the ranking never depends on who computed what."""
+    return sorted(alive, key=lambda i: (not runs[i].feasible, runs[i].cost))
+
+
+def _chain(first: LocalResult, then: LocalResult, stage: str) -> LocalResult:
+    """``then`` continued from ``first``: one history, the evaluations of both, the best
+    of the two (``then``'s if it is on another grid: ``stage`` names it)."""
+    offset = first.history[-1]["iteration"] + 1 if first.history else 0
+    for h in then.history:
+        h["iteration"] += offset
+        h["stage"] = f"{stage} {h.get('stage', '')}".strip()
+    then.history = first.history + then.history
+    then.snapshots = first.snapshots + [(i + offset, z) for i, z in then.snapshots]
+    then.evaluations += first.evaluations
+    then.extra = {**first.extra, **then.extra}
+    return then
+
+
+def race(scenario: Scenario, starts: list[tuple[str, np.ndarray]], seeds: list[int],
+         options: dict[str, Any], iterations: int, map_local: Callable[..., list[LocalResult]],
+         workers: int, executor, callback) -> list[LocalResult]:
+    """Every start's :class:`LocalResult` (in start order, costs and feasibility on the
+    scenario's own grid) after the schedule of the module docstring. ``map_local`` is
+    :func:`persistmon.optimize._map_local`."""
+    coarse = coarse_scenario(scenario)
+    on_coarse = coarse is not scenario
+    n = len(starts)
+    first = max(1, int(round(FIRST_SHARE * iterations)))
+    polish = max(1, int(round(POLISH_SHARE * iterations))) if on_coarse else 0
+    second = (max(0, int(round(SECOND_SHARE * iterations))) if on_coarse
+              else iterations - first)
+
+    def run(scn, method, idx, z, its):
+        return map_local(scn, method, [(starts[i][0], z[i]) for i in idx], its,
+                         [seeds[i] for i in idx], options, workers, executor, callback,
+                         indices=idx)
+
+    everyone = list(range(n))
+    runs: list[LocalResult] = run(coarse, "continuation", everyone,
+                                  [z for _, z in starts], first)
+    for r in runs:
+        r.extra["round"] = 1
+        r.extra["coarse_evaluations"] = r.evaluations if on_coarse else 0
+    usable = [i for i in everyone if not r_degenerate(runs[i])]
+    alive = _rank(runs, usable)[:max(1, (len(usable) + 1) // 2)]
+    if second > 0 and alive:
+        more = run(coarse, "lbfgsb", alive, {i: runs[i].z for i in alive}, second)
+        for i, r in zip(alive, more, strict=True):
+            if r_degenerate(r):  # a continued run that became degenerate keeps round 1's
+                continue
+            r.extra["round"] = 2
+            r.extra["coarse_evaluations"] = (runs[i].extra["coarse_evaluations"]
+                                             + (r.evaluations if on_coarse else 0))
+            runs[i] = _chain(runs[i], r, "")
+        alive = _rank(runs, alive)
+    if on_coarse and alive:
+        alive = alive[:POLISHED]
+        fine = run(scenario, "lbfgsb", alive, {i: runs[i].z for i in alive}, polish)
+        for i, r in zip(alive, fine, strict=True):
+            if r_degenerate(r):
+                continue
+            r.extra["round"] = runs[i].extra["round"]
+            r.extra["polished"] = True
+            r.extra["coarse_evaluations"] = runs[i].extra["coarse_evaluations"]
+            runs[i] = _chain(runs[i], r, "fine")
+    if on_coarse:
+        problem = Problem(scenario)
+        for r in runs:
+            if r.extra.get("polished") or r_degenerate(r):
+                continue
+            # stopped on the coarse grid: its J and feasibility on the scenario's own
+            pos = problem.positions(r.z)
+            r.cost = problem.cost(r.z)
+            r.feasible = bool(feasibility(problem, pos)["feasible"])
+            r.message = f"stopped after round {r.extra['round']} (coarse grid); {r.message}"
+    return runs
+
+
+def r_degenerate(run: LocalResult) -> bool:
+    return bool(run.extra.get("degenerate"))
