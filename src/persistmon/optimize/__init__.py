@@ -35,10 +35,12 @@ from .stochastic import stochastic_comparison
 #: methods that :func:`optimize` accepts besides the local ones
 GLOBAL_METHODS = {
     "default": "multi-start from target tours and random starts, L-BFGS-B with a "
-               "sensing-radius continuation, raced on a coarse time grid (the better half "
-               "goes on, the best two are polished on the scenario's grid)",
-    "default-v1": "the default until 0.x: every start descended to the end on the "
-                  "scenario's own grid (kept for comparison, bench/time_to_plan.py)",
+               "sensing-radius continuation, raced: a third of the budget for every start, "
+               "then the full budget for the better half (no step size, no hand-picked start)",
+    "default-coarse": "the default with its two rounds on a coarse time grid (dt = 0.05 on "
+                      "the thesis missions) and the best two polished on the scenario's",
+    "default-v1": "the default before successive halving: every start descended to the end "
+                  "(kept for comparison, bench/time_to_plan.py)",
     "stochastic-comparison": "thesis chapter 4: local descents from two seeded sample sets, "
                              "incumbent replaced with probability P[J(candidate) < J(incumbent)]",
 }
@@ -50,6 +52,7 @@ COSTS = ("uncertainty", "point-to-point", "nearest-point")
 _DEFAULTS = {
     "default": ("continuation", 8, 150, True),
     "default-v1": ("continuation", 8, 150, True),
+    "default-coarse": ("continuation", 8, 150, True),
     "stochastic-comparison": ("lbfgsb", 8, 60, False),
 }
 
@@ -347,14 +350,13 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
     stochastic = method == "stochastic-comparison"
     # stochastic comparison: sample set psi_y gives the incumbent, psi_z the candidates
     # (thesis chapter 4)
-    # the default makes its starts on the grid it races them on (the same parameters)
-    maker = Problem(schedule.coarse_scenario(scenario)) if method == "default" else problem
-    start_list, not_made = _make_starts(maker, n_starts + 1 if stochastic else n_starts, seed,
-                                        tours=tours and not stochastic)
+    with threadpool_limits(1, user_api="blas"):  # see _run_local
+        start_list, not_made = _make_starts(problem, n_starts + 1 if stochastic else n_starts,
+                                            seed, tours=tours and not stochastic)
     seeds = _start_seeds(seed + 1, len(start_list))
-    if method == "default":
+    if method in ("default", "default-coarse"):
         runs = schedule.race(scenario, start_list, seeds, options, n_iter, _map_local, workers,
-                             executor, callback)
+                             executor, callback, coarse=method == "default-coarse")
     else:
         runs = _map_local(scenario, local, start_list, n_iter, seeds, options, workers,
                           executor, callback)

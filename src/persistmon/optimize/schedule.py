@@ -1,20 +1,26 @@
-"""The default's schedule: race the starts on a coarse time grid, polish the best on the
-scenario's own.
+"""The default's schedule: race the starts (successive halving), optionally on a coarse
+time grid.
 
-Most of the evaluations of a multi-start go to starts that end far from the best, and on the
-missions of the thesis J on a grid of ``dt = 0.05`` tracks J on ``dt = 0.01`` closely (the
-agents move a twentieth of a sensing radius per coarse step). So the default:
+Most of the evaluations of a multi-start went to starts that end far from the best. The
+default (``"default"``):
 
-1. descends every start on the coarse grid for a third of the iteration budget (the
-   sensing-radius continuation for random starts, as before);
-2. keeps the better half (successive halving) and descends it on for the rest of the budget,
-   still on the coarse grid;
-3. polishes the :data:`POLISHED` best on the scenario's own grid with L-BFGS-B; the J
-   reported is the fine one, of the best feasible point on the fine grid.
+1. descends every start for :data:`FIRST_SHARE` of the iteration budget (the sensing-radius
+   continuation for random starts, as before);
+2. keeps the better half (feasible first, then the lower J; ties by start order) and
+   descends it on for :data:`SECOND_SHARE` of the budget more.
 
-A start stopped early is reported with the fine J of where it stopped. Every round runs its
-starts in order on the same executor as before, and each start's result depends only on its
-own inputs, so the result is the same for any number of workers.
+``"default-coarse"`` runs both rounds on a coarse grid (a step of :data:`COARSE_FRACTION`
+of the time an agent flies its sensing radius: ``dt = 0.05`` on the thesis missions, whose
+``dt`` is 0.01) and polishes the :data:`POLISHED` best on the scenario's own grid; the J
+reported is the fine one. J on the coarse grid tracks J on the fine one at the same point
+(5.1: 3,072.2 against 3,072.4), but the coarse J is rougher (the detections are counted in
+steps five times longer), and L-BFGS-B stops in other, mostly worse, local minima: from
+thesis 5.1's own start it ends at 3,152 at ``dt = 0.05`` and 3,059 at 0.025 against 2,775
+at 0.01. So the default keeps the scenario's grid; bench/time_to_plan.py measures both.
+
+A start stopped early is reported with its J on the scenario's grid where it stopped. Every
+round runs its starts in start order on the executor, and each start's result depends only
+on its own inputs, so the result is the same for any number of workers.
 """
 
 from __future__ import annotations
@@ -38,7 +44,7 @@ COARSE_MIN_RATIO = 2.0
 #: share of the iteration budget of the first round (every start)
 FIRST_SHARE = 1.0 / 3.0
 #: share of the iteration budget of the second round (the better half), on the coarse grid
-SECOND_SHARE = 2.0 / 3.0
+SECOND_SHARE = 1.0
 #: share of the iteration budget of the polish on the fine grid
 POLISH_SHARE = 1.0 / 3.0
 #: how many starts are polished on the scenario's own grid
@@ -82,17 +88,16 @@ def _chain(first: LocalResult, then: LocalResult, stage: str) -> LocalResult:
 
 def race(scenario: Scenario, starts: list[tuple[str, np.ndarray]], seeds: list[int],
          options: dict[str, Any], iterations: int, map_local: Callable[..., list[LocalResult]],
-         workers: int, executor, callback) -> list[LocalResult]:
+         workers: int, executor, callback, coarse: bool = False) -> list[LocalResult]:
     """Every start's :class:`LocalResult` (in start order, costs and feasibility on the
     scenario's own grid) after the schedule of the module docstring. ``map_local`` is
     :func:`persistmon.optimize._map_local`."""
-    coarse = coarse_scenario(scenario)
-    on_coarse = coarse is not scenario
+    grid = coarse_scenario(scenario) if coarse else scenario
+    on_coarse = grid is not scenario
     n = len(starts)
     first = max(1, int(round(FIRST_SHARE * iterations)))
     polish = max(1, int(round(POLISH_SHARE * iterations))) if on_coarse else 0
-    second = (max(0, int(round(SECOND_SHARE * iterations))) if on_coarse
-              else iterations - first)
+    second = max(0, int(round(SECOND_SHARE * iterations)))
 
     def run(scn, method, idx, z, its):
         return map_local(scn, method, [(starts[i][0], z[i]) for i in idx], its,
@@ -100,7 +105,7 @@ def race(scenario: Scenario, starts: list[tuple[str, np.ndarray]], seeds: list[i
                          indices=idx)
 
     everyone = list(range(n))
-    runs: list[LocalResult] = run(coarse, "continuation", everyone,
+    runs: list[LocalResult] = run(grid, "continuation", everyone,
                                   [z for _, z in starts], first)
     for r in runs:
         r.extra["round"] = 1
@@ -108,7 +113,7 @@ def race(scenario: Scenario, starts: list[tuple[str, np.ndarray]], seeds: list[i
     usable = [i for i in everyone if not r_degenerate(runs[i])]
     alive = _rank(runs, usable)[:max(1, (len(usable) + 1) // 2)]
     if second > 0 and alive:
-        more = run(coarse, "lbfgsb", alive, {i: runs[i].z for i in alive}, second)
+        more = run(grid, "lbfgsb", alive, {i: runs[i].z for i in alive}, second)
         for i, r in zip(alive, more, strict=True):
             if r_degenerate(r):  # a continued run that became degenerate keeps round 1's
                 continue
@@ -127,16 +132,17 @@ def race(scenario: Scenario, starts: list[tuple[str, np.ndarray]], seeds: list[i
             r.extra["polished"] = True
             r.extra["coarse_evaluations"] = runs[i].extra["coarse_evaluations"]
             runs[i] = _chain(runs[i], r, "fine")
-    if on_coarse:
-        problem = Problem(scenario)
-        for r in runs:
-            if r.extra.get("polished") or r_degenerate(r):
-                continue
-            # stopped on the coarse grid: its J and feasibility on the scenario's own
-            pos = problem.positions(r.z)
+    problem = Problem(scenario) if on_coarse else None
+    last = max((r.extra.get("round", 1) for r in runs), default=1)
+    for r in runs:
+        if r.extra.get("polished") or r_degenerate(r):
+            continue
+        if problem is not None:  # stopped on the coarse grid: J, feasibility on the fine one
             r.cost = problem.cost(r.z)
-            r.feasible = bool(feasibility(problem, pos)["feasible"])
-            r.message = f"stopped after round {r.extra['round']} (coarse grid); {r.message}"
+            r.feasible = bool(feasibility(problem, problem.positions(r.z))["feasible"])
+        if r.extra["round"] < last or problem is not None:
+            where = " (coarse grid)" if problem is not None else ""
+            r.message = f"stopped after round {r.extra['round']}{where}; {r.message}"
     return runs
 
 
