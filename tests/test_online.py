@@ -463,6 +463,12 @@ def test_review_fixes(tmp_path, capsys):
     capsys.readouterr()
     assert main(["evaluate", str(scn_path), "--params", str(out / "result.json")]) == 2
     assert "last re-plan" in capsys.readouterr().err
+    # the run folder holds the scenario it used: an edited source file does not matter, an
+    # edited copy is refused
     scn_path.write_text(SMALL.replace("horizon = 24.0", "horizon = 24.0 "), encoding="utf-8")
+    assert main(["animate", str(out / "result.json"), "--frames", "2"]) == 0
+    copy = out / "result.scenario.toml"
+    copy.write_text(copy.read_text(encoding="utf-8") + "\n", encoding="utf-8")
+    capsys.readouterr()
     assert main(["animate", str(out / "result.json")]) == 2
     assert "changed since" in capsys.readouterr().err

@@ -2,7 +2,8 @@
 
 The parameter vector ``x`` is flat float64: agent 0's public parameters, then agent 1's, ...,
 named by :func:`parameter_names`. Fourier parameters are in the thesis' amplitude-and-phase
-form (eq. 3.3-3.4).
+form (eq. 3.3-3.4). A vector of the wrong shape, or with a NaN or infinite value, is a
+``ValueError`` that names the first bad parameter.
 """
 
 from __future__ import annotations
@@ -33,13 +34,13 @@ def initial_parameters(scenario: Scenario, seed: int | None = 0) -> NDArray[np.f
 def cost(scenario: Scenario, x: ArrayLike) -> float:
     """``J = int_0^T sum_m Q_m dt`` (eq. 3.10) of the trajectories with parameters ``x``."""
     prob = _problem(scenario)
-    return prob.cost(prob.to_internal(np.asarray(x, dtype=float)))
+    return prob.cost(prob.to_internal(prob.check_public(x)))
 
 
 def cost_and_gradient(scenario: Scenario, x: ArrayLike) -> tuple[float, NDArray[np.float64]]:
     """``J`` and its exact gradient in ``x`` (IPA, MODEL.md); ``g.shape == x.shape``."""
     prob = _problem(scenario)
-    x = np.asarray(x, dtype=float)
+    x = prob.check_public(x)
     J, gz = prob.cost_and_gradient(prob.to_internal(x))
     return J, prob.gradient_to_public(x, gz)
 
@@ -47,10 +48,10 @@ def cost_and_gradient(scenario: Scenario, x: ArrayLike) -> tuple[float, NDArray[
 def positions(scenario: Scenario, x: ArrayLike) -> NDArray[np.float64]:
     """Agent positions at ``t_k = k dt``, shape ``(N, K+1, 2)``, ``K = round(T/dt)``."""
     prob = _problem(scenario)
-    return prob.positions(prob.to_internal(np.asarray(x, dtype=float)))
+    return prob.positions(prob.to_internal(prob.check_public(x)))
 
 
 def simulate_uncertainty(scenario: Scenario, x: ArrayLike) -> NDArray[np.float64]:
     """Every target's uncertainty ``Q_m(t_k)``, shape ``(K+1, M)``."""
     prob = _problem(scenario)
-    return prob.uncertainty(prob.to_internal(np.asarray(x, dtype=float)))
+    return prob.uncertainty(prob.to_internal(prob.check_public(x)))

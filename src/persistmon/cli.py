@@ -7,7 +7,7 @@ on stderr and exits with status 2, without a traceback.
 from __future__ import annotations
 
 import argparse
-import json
+import math
 import os
 import sys
 from collections.abc import Sequence
@@ -30,56 +30,54 @@ class _Parser(argparse.ArgumentParser):
     """argparse, but a usage error is one line (and exit status 2)."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        raise UsageError(f"{self.prog}: {message}")
+        # main() prints "persistmon: error: " before it: name only the subcommand here
+        command = self.prog.partition(" ")[2]
+        raise UsageError(f"{command}: {message}" if command else message)
 
 
 def _scenario(path: str | None) -> Scenario:
     return load_scenario(path if path is not None else default_scenario_path())
 
 
-def _params_from_result(path: str, scenario: Scenario) -> np.ndarray:
-    """The public parameter vector stored in a ``result.json``, checked against the scenario."""
-    from .api import parameter_names
+def _plural(count: int, word: str) -> str:
+    return f"{count} {word}{'' if count == 1 else 's'}"
 
-    try:
-        with open(path, encoding="utf-8") as fh:
-            data = json.load(fh)
-    except OSError as exc:
-        raise UsageError(f"{path}: cannot read result file ({exc.strerror})") from None
-    except json.JSONDecodeError as exc:
-        raise UsageError(f"{path}: not a JSON file ({exc.msg} at line {exc.lineno})") from None
-    if not isinstance(data, dict) or "parameters" not in data:
-        raise UsageError(f"{path}: parameters is missing (not a persistmon result?)")
-    if data.get("method") == "simulate":
-        raise UsageError(f"{path}: a simulate result's parameters are its last re-plan's, from "
-                         "where the agents were then, not a plan for the whole mission")
-    names = parameter_names(scenario)
-    stored = data.get("parameter_names")
-    try:
-        values = np.array(data["parameters"], dtype=float)
-    except (TypeError, ValueError):
-        raise UsageError(f"{path}: parameters must be a list of numbers") from None
-    if values.shape != (len(names),):
-        raise UsageError(f"{path}: parameters has {values.size} values, the scenario needs "
-                         f"{len(names)}")
-    if stored is not None and list(stored) != names:
-        raise UsageError(f"{path}: parameter_names do not match the scenario's")
-    if not np.all(np.isfinite(values)):
-        raise UsageError(f"{path}: parameters must be finite numbers")
-    return values
+
+def _feasibility_line(feas: dict) -> str:
+    """What ``costs.feasibility`` found, in one line."""
+    details = [f"inside mission: {feas['inside_mission']}"]
+    if feas.get("min_obstacle_clearance") is not None:
+        details.append(f"min obstacle clearance {feas['min_obstacle_clearance']:.4g}")
+    if feas.get("min_agent_separation") is not None and feas.get("min_separation"):
+        details.append(f"min separation {feas['min_agent_separation']:.4g} "
+                       f"(needs {feas['min_separation']:g})")
+    if feas.get("max_acceleration_ratio") is not None:
+        details.append(f"max acceleration {feas['max_acceleration_ratio']:.3g} x the limit")
+    return f"{'yes' if feas['feasible'] else 'NO'}  ({'; '.join(details)})"
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    from .api import cost_and_gradient, initial_parameters
+    from .api import cost_and_gradient, initial_parameters, positions
+    from .costs import feasibility
+    from .problem import Problem
+    from .results import ResultFileError, dumps, result_parameters
 
-    scn = _scenario(args.scenario)
     if args.params is not None:
-        x = _params_from_result(args.params, scn)
+        # the result's own scenario (beside it, else its recorded path) unless one is given
+        scn = load_scenario(args.scenario) if args.scenario else None
+        try:
+            x, result = result_parameters(args.params, scn,
+                                          ignore_scenario_mismatch=args.ignore_scenario_mismatch)
+        except ResultFileError as exc:
+            raise UsageError(str(exc)) from None
+        scn = result.scenario
         origin = args.params
     else:
+        scn = _scenario(args.scenario)
         x = initial_parameters(scn, seed=args.seed)
         origin = f"initial parameters, seed {args.seed}"
     J, g = cost_and_gradient(scn, x)
+    feas = feasibility(Problem(scn), positions(scn, x))
     T = scn.mission.horizon
     summary = {
         "scenario": scn.name,
@@ -88,21 +86,48 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         "cost": J,
         "mean_uncertainty": J / T,
         "gradient_norm": float(np.linalg.norm(g)),
+        "feasible": feas["feasible"],
+        "feasibility": feas,
     }
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(dumps(summary, indent=2))
     else:
         m = scn.mission
         print(f"scenario    {scn.name}  ({summary['path']})")
         moving = sum(t.motion is not None for t in scn.targets)
-        print(f"mission     {m.width:g} x {m.height:g}, {len(scn.targets)} targets"
+        print(f"mission     {m.width:g} x {m.height:g}, {_plural(len(scn.targets), 'target')}"
               f"{f' ({moving} moving)' if moving else ''}, "
-              f"{len(scn.agents)} agents, T = {T:g} s, dt = {m.time_step:g} s")
+              f"{_plural(len(scn.agents), 'agent')}, T = {T:g} s, dt = {m.time_step:g} s")
         print(f"parameters  {origin}")
         print(f"J           {J:.6f}")
         print(f"J/T         {J / T:.6f}")
         print(f"|grad J|    {summary['gradient_norm']:.6g}")
+        print(f"feasible    {_feasibility_line(feas)}")
     return 0
+
+
+def _seed(text: str) -> int:
+    """argparse type: a seed, an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0 (got {text!r})") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0 (got {value})")
+    return value
+
+
+def _explore(text: str) -> float | str:
+    """argparse type of ``--explore``: ``auto`` or a finite number >= 0."""
+    if text == "auto":
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0 or auto (got {text!r})")
+    return value
 
 
 def _positive_int(minimum: int):
@@ -351,9 +376,13 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("scenario", nargs="?", metavar="SCENARIO",
                     help="scenario TOML file (default: the embedded thesis-multi-agent example)")
     ev.add_argument("--params", metavar="RESULT.json",
-                    help="evaluate the parameters stored in this result.json instead")
-    ev.add_argument("--seed", type=int, default=0,
+                    help="evaluate the parameters stored in this result.json instead (on "
+                         "the scenario beside it unless SCENARIO is given)")
+    ev.add_argument("--seed", type=_seed, default=0,
                     help="seed of the initial parameters when --params is not given (default 0)")
+    ev.add_argument("--ignore-scenario-mismatch", action="store_true",
+                    help="evaluate --params even when the result was made for another "
+                         "scenario than SCENARIO (same parameter names)")
     ev.add_argument("--json", action="store_true", help="print the numbers as JSON")
     ev.set_defaults(func=_cmd_evaluate)
 
@@ -380,7 +409,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="iterations per local search (default depends on the method)")
     op.add_argument("--starts", type=_positive_int(1), metavar="K",
                     help="number of starting points (default: 8 for default, else 1)")
-    op.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    op.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
     op.add_argument("--workers", type=_positive_int(1), default=os.cpu_count() or 1,
                     metavar="W",
                     help="worker processes for the starts (default: the number of cores); "
@@ -402,7 +431,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "tour per agent over its share of the targets; lawnmower: a "
                          "boustrophedon sweep (default tsp)")
     bl.add_argument("--out", metavar="DIR", help="output folder (default runs/<name>-<kind>)")
-    bl.add_argument("--seed", type=int, default=0, help="seed of the target partition")
+    bl.add_argument("--seed", type=_seed, default=0, help="seed of the target partition")
     bl.set_defaults(func=_cmd_baseline)
 
     cp = sub.add_parser(
@@ -418,7 +447,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="comma-separated methods and baselines (default: all)")
     cp.add_argument("--iterations", type=_positive_int(0), metavar="N",
                     help="iterations per local search (default depends on the method)")
-    cp.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    cp.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
     cp.add_argument("--workers", type=_positive_int(1), default=os.cpu_count() or 1,
                     metavar="W", help="worker processes for multi-start methods")
     cp.add_argument("--quiet", action="store_true", help="print only the table")
@@ -440,7 +469,7 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--replan-every", type=_positive_float, metavar="SECONDS",
                     help="also re-plan every SECONDS of mission time (default: only when "
                          "something is learned)")
-    sm.add_argument("--explore", default="auto", metavar="RATE",
+    sm.add_argument("--explore", type=_explore, default="auto", metavar="RATE",
                     help="growth rate the planner gives every cell of the mission no agent "
                          "has sensed yet, so the plans go where hidden targets may be, at "
                          "the price of time away from the known targets; 0: no exploration "
@@ -453,7 +482,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="starting points of the first and full-knowledge plans (default 8)")
     sm.add_argument("--replan-iterations", type=_positive_int(0), default=60, metavar="N",
                     help="L-BFGS-B iterations of each re-plan from its warm start (default 60)")
-    sm.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    sm.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
     sm.add_argument("--workers", type=_positive_int(1), default=os.cpu_count() or 1,
                     metavar="W", help="worker processes for the multi-start plans")
     sm.add_argument("--no-reference", action="store_true",
@@ -471,7 +500,8 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("result", metavar="RESULT.json", help="a result.json of optimize, "
                     "baseline or simulate")
     an.add_argument("--scenario", metavar="SCENARIO",
-                    help="the scenario file (default: the path stored in the result)")
+                    help="the scenario file (default: the copy written beside the result, "
+                         "else the path stored in it)")
     an.add_argument("--out", metavar="FILE.gif",
                     help="output file (default: mission.gif next to the result)")
     an.add_argument("--frames", type=_positive_int(2), default=120, metavar="N",

@@ -105,6 +105,29 @@ class Problem:
         """Public parameter names, ``agent{n}.{name}``."""
         return [f"agent{n}.{p}" for n, f in enumerate(self.families) for p in f.get_public_names()]
 
+    def check_public(self, x: object) -> Array:
+        """``x`` as this problem's public parameter vector (float64, shape ``(n,)``, ``n =
+        len(public_names)``), refused with a ``ValueError`` naming the first bad parameter."""
+        arr = np.asarray(x)
+        if arr.dtype.kind not in "iuf":
+            try:
+                if arr.dtype.kind in "bcUSV":
+                    raise TypeError(f"dtype {arr.dtype}")
+                arr = arr.astype(float)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"parameters must be real numbers ({exc})") from None
+        arr = arr.astype(float, copy=False)
+        n = len(self.public_names)
+        if arr.shape != (n,):
+            raise ValueError(f"parameters must have shape ({n},), one value per "
+                             f"parameter_names entry (got shape {arr.shape})")
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if bad.size:
+            i = int(bad[0])
+            raise ValueError(f"parameter {self.public_names[i]} (index {i}) must be finite "
+                             f"(got {arr[i]!r}){f'; {bad.size} are not' if bad.size > 1 else ''}")
+        return arr
+
     def bounds(self) -> tuple[Array, Array]:
         lo, hi = zip(*(f.bounds(self.width, self.height) for f in self.families), strict=True)
         return np.concatenate(lo), np.concatenate(hi)

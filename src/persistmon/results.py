@@ -1,20 +1,39 @@
-"""The result of a run, and its JSON form (``persistmon-result/1``), written atomically."""
+"""The result of a run, and its JSON form (``persistmon-result/1``), written atomically.
+
+A run folder is self-contained: :meth:`Result.write_json` writes the scenario it used beside
+``result.json`` (``result.scenario.toml``: the scenario file's exact bytes, so its recorded
+sha256 matches, or a TOML rendering of a scenario that was built in code), and
+:func:`load_result` finds it there first. Reading a result is here and only here: every field
+a reader uses is checked, and a wrong one is a :class:`ResultFileError` whose one-line message
+names the file and the field.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
+import math
+import numbers
 import os
+import re
 import tempfile
+import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
+from .errors import ScenarioError
 from .scenario import Scenario
 
 FORMAT = "persistmon-result/1"
+#: the scenario copy beside ``<stem>.json`` is ``<stem>.scenario.toml``
+SCENARIO_SUFFIX = ".scenario.toml"
+#: the largest result file read back (a result of a long mission is tens of MB)
+MAX_RESULT_BYTES = 1 << 30
 
 
 @dataclass
@@ -56,11 +75,19 @@ class Result:
     def feasible(self) -> bool:
         return bool(self.feasibility.get("feasible", True))
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self, scenario_copy: str | None = None,
+                scenario_sha256: str | None = None) -> dict[str, Any]:
+        """The JSON form, non-finite numbers as ``null`` (strict JSON). ``scenario_copy``: the
+        name of the scenario file written beside the result, its sha256 ``scenario_sha256``
+        (default: the scenario source file's)."""
         src = self.scenario.source
-        return {
+        sha = scenario_sha256 if scenario_sha256 is not None else _sha256(src)
+        info: dict[str, Any] = {"name": self.scenario.name, "path": src, "sha256": sha}
+        if scenario_copy is not None:
+            info["copy"] = scenario_copy
+        return _plain({
             "format": FORMAT,
-            "scenario": {"name": self.scenario.name, "path": src, "sha256": _sha256(src)},
+            "scenario": info,
             "method": self.method,
             "seed": self.seed,
             "cost": self.cost,
@@ -69,20 +96,37 @@ class Result:
             "parameters": [float(v) for v in self.parameters],
             "parameter_names": list(self.parameter_names),
             "initial_parameters": [float(v) for v in self.initial_parameters],
-            "history": [_plain(h) for h in self.history],
+            "history": self.history,
             "trajectory": {"time_step": self.time_step,
-                           "positions": np.round(self.positions, 10).tolist()},
-            "feasibility": _plain(self.feasibility),
+                           "positions": np.round(self.positions, 10)},
+            "feasibility": self.feasibility,
             "timing": {"seconds": self.seconds, "evaluations": self.evaluations},
-            "starts": [_plain(s) for s in self.starts],
+            "starts": self.starts,
             "message": self.message,
-            **({"extra": _plain(self.extra)} if self.extra else {}),
-            **({"events": _plain(self.events)} if self.events else {}),
-        }
+            **({"extra": self.extra} if self.extra else {}),
+            **({"events": self.events} if self.events else {}),
+        })
 
     def write_json(self, path: str | Path) -> Path:
-        """Write ``result.json`` atomically (a temporary file renamed into place)."""
-        return write_atomic(path, json.dumps(self.to_dict(), indent=1).encode())
+        """Write ``result.json`` and, first, the scenario it used beside it
+        (``result.scenario.toml``), each atomically (a temporary file renamed into place).
+        Returns the result's path."""
+        path = Path(path)
+        copy = path.stem + SCENARIO_SUFFIX
+        text = scenario_bytes(self.scenario)
+        write_atomic(path.parent / copy, text)
+        data = self.to_dict(scenario_copy=copy, scenario_sha256=hashlib.sha256(text).hexdigest())
+        return write_atomic(path, dumps(data, indent=1).encode())
+
+    def write(self, folder: str | Path) -> Path:
+        """Write ``folder/result.json`` and ``folder/result.scenario.toml``; see
+        :meth:`write_json`."""
+        return self.write_json(Path(folder) / "result.json")
+
+
+def dumps(obj: Any, **kwargs: Any) -> str:
+    """Strict JSON (``allow_nan=False``): numpy values made plain, non-finite numbers ``null``."""
+    return json.dumps(_plain(obj), allow_nan=False, **kwargs)
 
 
 def _sha256(path: str | None) -> str | None:
@@ -96,7 +140,7 @@ def _sha256(path: str | None) -> str | None:
 
 def _plain(obj: Any) -> Any:
     """JSON-ready copy: numpy scalars and arrays to Python, non-finite floats to None."""
-    if isinstance(obj, dict):
+    if isinstance(obj, Mapping):
         return {str(k): _plain(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
         return [_plain(v) for v in obj]
@@ -108,7 +152,7 @@ def _plain(obj: Any) -> Any:
         return int(obj)
     if isinstance(obj, float | np.floating):
         v = float(obj)
-        return v if np.isfinite(v) else None
+        return v if math.isfinite(v) else None
     return obj
 
 
@@ -131,64 +175,450 @@ def write_atomic(path: str | Path, data: bytes) -> Path:
     return path
 
 
+# -- the scenario beside a result --------------------------------------------------------------
+
+def _same_scenario(a: Scenario, b: Scenario) -> bool:
+    """Whether two scenarios describe the same mission (their name and source aside)."""
+    return (dataclasses.replace(a, name="", source=None)
+            == dataclasses.replace(b, name="", source=None))
+
+
+def _parse_bytes(raw: bytes, source: str) -> Scenario | None:
+    from .scenario import parse_scenario
+
+    try:
+        return parse_scenario(tomllib.loads(raw.decode("utf-8")), source)
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError, ScenarioError):
+        return None
+
+
+def scenario_bytes(scenario: Scenario) -> bytes:
+    """The scenario as a TOML file: its source file's exact bytes when they still describe
+    this scenario, else :func:`scenario_toml`."""
+    if scenario.source:
+        try:
+            raw = Path(scenario.source).read_bytes()
+        except OSError:
+            raw = None
+        if raw is not None:
+            parsed = _parse_bytes(raw, scenario.source)
+            if parsed is not None and _same_scenario(parsed, scenario):
+                return raw
+    return scenario_toml(scenario).encode("utf-8")
+
+
+_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
+def _toml_string(text: str) -> str:
+    # JSON's escapes are TOML's (ensure_ascii=False: no surrogate pairs); DEL must be escaped
+    return json.dumps(text, ensure_ascii=False).replace("\x7f", "\\u007F")
+
+
+def _toml_key(key: str) -> str:
+    return key if _BARE_KEY.match(key) else _toml_string(key)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool | np.bool_):
+        return "true" if value else "false"
+    if isinstance(value, numbers.Integral):
+        return str(int(value))
+    if isinstance(value, numbers.Real):
+        v = float(value)
+        return repr(v) if math.isfinite(v) else ("nan" if v != v else ("inf" if v > 0 else "-inf"))
+    if isinstance(value, str):
+        return _toml_string(value)
+    if isinstance(value, Mapping):
+        return "{ " + ", ".join(f"{_toml_key(str(k))} = {_toml_value(v)}"
+                                for k, v in value.items()) + " }" if value else "{}"
+    if isinstance(value, list | tuple | np.ndarray):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {type(value).__name__} as TOML")
+
+
+def scenario_toml(scenario: Scenario) -> str:
+    """A TOML file that :func:`~persistmon.scenario.load_scenario` reads back as
+    ``scenario`` (every target written out, with its own growth rate and initial value)."""
+    m = scenario.mission
+    lines = [f"name = {_toml_string(scenario.name)}"]
+    if scenario.description:
+        lines.append(f"description = {_toml_string(scenario.description)}")
+    lines += ["", "[mission]", f"width = {_toml_value(m.width)}",
+              f"height = {_toml_value(m.height)}", f"horizon = {_toml_value(m.horizon)}",
+              f"time_step = {_toml_value(m.time_step)}",
+              f"min_separation = {_toml_value(m.min_separation)}"]
+    default_growth = (scenario.targets[0].growth_rate if scenario.targets
+                      else scenario.reduction_rate / 2)
+    lines += ["", "[uncertainty]", f"growth_rate = {_toml_value(default_growth)}",
+              f"reduction_rate = {_toml_value(scenario.reduction_rate)}"]
+    lines += ["", "[sensing]", f"line_of_sight = {_toml_value(scenario.line_of_sight)}"]
+    for t in scenario.targets:
+        lines += ["", "[[targets]]", f"x = {_toml_value(t.x)}", f"y = {_toml_value(t.y)}",
+                  f"growth_rate = {_toml_value(t.growth_rate)}",
+                  f"initial = {_toml_value(t.initial)}", f"known = {_toml_value(t.known)}"]
+        if t.believed_growth_rate is not None:
+            lines.append(f"believed_growth_rate = {_toml_value(t.believed_growth_rate)}")
+        if t.motion is not None:
+            mo = t.motion
+            motion: dict[str, Any] = {"kind": mo.kind}
+            if mo.kind == "linear":
+                motion["velocity"] = mo.velocity
+            else:
+                motion.update(center=mo.center, period=mo.period)
+            lines.append(f"motion = {_toml_value(motion)}")
+    for a in scenario.agents:
+        lines += ["", "[[agents]]", f"sensing_radius = {_toml_value(a.sensing_radius)}",
+                  f"speed = {_toml_value(a.speed)}", f"trajectory = {_toml_value(a.trajectory)}"]
+        lines += [f"{_toml_key(str(k))} = {_toml_value(v)}" for k, v in a.options.items()]
+        if a.initial:
+            lines.append(f"initial = {_toml_value(dict(a.initial))}")
+        for key in ("max_acceleration", "start", "start_heading"):
+            if getattr(a, key) is not None:
+                lines.append(f"{key} = {_toml_value(getattr(a, key))}")
+    for o in scenario.obstacles:
+        lines += ["", "[[obstacles]]", f"x = {_toml_value(o.x)}", f"y = {_toml_value(o.y)}",
+                  f"radius = {_toml_value(o.radius)}", f"known = {_toml_value(o.known)}"]
+    return "\n".join(lines) + "\n"
+
+
+# -- reading a result back ---------------------------------------------------------------------
+
 class ResultFileError(ValueError):
-    """A ``result.json`` that cannot be read back (one-line message naming the file)."""
+    """A ``result.json`` that cannot be read back (one-line message naming the file and the
+    field)."""
 
 
-def load_result(path: str | Path, scenario: Scenario | None = None) -> Result:
-    """Read a ``persistmon-result/1`` file back into a :class:`Result` (for plots and
-    animations). The scenario is loaded from the path the result names unless given."""
+_MISSING = object()
+
+
+def _show(value: Any) -> str:
+    text = " ".join(repr(value).splitlines())
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+class _Fields:
+    """Checks the fields of one result file; a wrong one is a one-line
+    :class:`ResultFileError` ``<file>: <field> <problem> (got <value>)``."""
+
+    def __init__(self, path: Path):
+        self.path = path
+
+    def fail(self, name: str, problem: str, value: Any = _MISSING) -> NoReturn:
+        got = "" if value is _MISSING else f" (got {_show(value)})"
+        raise ResultFileError(" ".join(f"{self.path}: {name} {problem}{got}".split("\n")))
+
+    def table(self, data: Mapping[str, Any], key: str, name: str | None = None,
+              required: bool = False) -> dict[str, Any]:
+        name = name or key
+        value = data.get(key, _MISSING)
+        if value is _MISSING or value is None:
+            if required:
+                self.fail(name, "is missing")
+            return {}
+        if not isinstance(value, dict):
+            self.fail(name, "must be an object", value)
+        return value
+
+    def text(self, data: Mapping[str, Any], key: str, name: str | None = None,
+             default: str | None = "") -> str | None:
+        value = data.get(key, default)
+        if value is not None and not isinstance(value, str):
+            self.fail(name or key, "must be a string", value)
+        return value
+
+    def number(self, data: Mapping[str, Any], key: str, name: str | None = None, *,
+               finite: bool = False, minimum: float | None = None,
+               required: bool = False) -> float:
+        """A number; ``null`` (how non-finite numbers are written) reads as NaN."""
+        name = name or key
+        value = data.get(key, _MISSING)
+        if value is _MISSING and required:
+            self.fail(name, "is missing")
+        if value is _MISSING or value is None:
+            if finite or minimum is not None:
+                self.fail(name, "must be a finite number", value if value is None else _MISSING)
+            return math.nan
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            self.fail(name, "must be a number", value)
+        v = float(value)
+        if (finite or minimum is not None) and not math.isfinite(v):
+            self.fail(name, "must be a finite number", value)
+        if minimum is not None and v < minimum:
+            self.fail(name, f"must be >= {minimum:g}", value)
+        return v
+
+    def integer(self, value: Any, name: str, lo: int = 0, hi: int | None = None) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            self.fail(name, "must be an integer", value)
+        if value < lo or (hi is not None and value > hi):
+            self.fail(name, f"must be an integer in [{lo}, {hi}]" if hi is not None
+                      else f"must be an integer >= {lo}", value)
+        return value
+
+    def items(self, data: Mapping[str, Any], key: str, name: str | None = None) -> list[Any]:
+        value = data.get(key, [])
+        if value is None:
+            return []
+        if not isinstance(value, list):
+            self.fail(name or key, "must be a list", value)
+        return value
+
+    def vector(self, data: Mapping[str, Any], key: str, sizes: tuple[int, ...]) -> np.ndarray:
+        """A list of finite numbers whose length is one of ``sizes``."""
+        values = self.items(data, key)
+        for i, v in enumerate(values):
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+                self.fail(f"{key}[{i}]", "must be a finite number", v)
+        if len(values) not in sizes:
+            need = " or ".join(str(s) for s in sizes)
+            self.fail(key, f"has {len(values)} values, the scenario needs {need}")
+        return np.array(values, dtype=float).reshape(-1)
+
+
+def _read_json(path: Path) -> Any:
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_RESULT_BYTES + 1)
+    except OSError as exc:
+        raise ResultFileError(f"{path}: cannot read result file ({exc.strerror or exc})"
+                              ) from None
+    if len(raw) > MAX_RESULT_BYTES:
+        raise ResultFileError(f"{path}: not a result file (larger than "
+                              f"{MAX_RESULT_BYTES >> 20} MB)")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ResultFileError(f"{path}: not a JSON file (not UTF-8 text: byte "
+                              f"{exc.start})") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ResultFileError(f"{path}: not a JSON file ({exc.msg} at line {exc.lineno}, "
+                              f"column {exc.colno})") from None
+    except RecursionError:
+        raise ResultFileError(f"{path}: not a result file (nested too deeply)") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise ResultFileError(f"{path}: not a JSON file ({' '.join(str(exc).split())})"
+                              ) from None
+
+
+def _find_scenario(fields: _Fields, path: Path, info: Mapping[str, Any]) -> Scenario:
+    """The scenario of a result: the copy beside it, else the recorded path (checked against
+    the recorded sha256)."""
     from .scenario import load_scenario
 
+    name = fields.text(info, "name", "scenario.name", default=None)
+    src = fields.text(info, "path", "scenario.path", default=None)
+    stored = fields.text(info, "sha256", "scenario.sha256", default=None)
+    if stored is not None and not re.fullmatch(r"[0-9a-f]{64}", stored):
+        fields.fail("scenario.sha256", "must be 64 hexadecimal digits", stored)
+    copy = fields.text(info, "copy", "scenario.copy", default=None)
+    if copy is not None and (not copy or Path(copy).name != copy):
+        fields.fail("scenario.copy", "must be a file name beside the result", copy)
+    beside = path.parent / (copy or path.stem + SCENARIO_SUFFIX)
+    candidates = [(beside, "scenario.copy")] if beside.is_file() else []
+    if src:
+        candidates += [(c, "scenario.path") for c in (Path(src), path.parent / src)
+                       if c.is_file()]
+    if not candidates:
+        where = f"scenario.path {src!r} does not exist" if src else "scenario.path is missing"
+        raise ResultFileError(f"{path}: {where} and there is no {beside.name} beside it; "
+                              "give the scenario file")
+    found, what = candidates[0]
+    if stored and _sha256(str(found)) != stored:
+        raise ResultFileError(f"{path}: scenario.sha256: {found} changed since the result "
+                              "was written; give the scenario file to use it anyway")
+    scenario = load_scenario(found)
+    if what == "scenario.copy" and name is not None:  # a copy without `name` is named "scenario"
+        scenario = dataclasses.replace(scenario, name=name)
+    return scenario
+
+
+def _check_match(path: Path, info: Mapping[str, Any], scenario: Scenario) -> None:
+    """Refuse a result that was made for another scenario than ``scenario``."""
+    stored = info.get("sha256")
+    text = scenario_bytes(scenario)
+    if stored and hashlib.sha256(text).hexdigest() == stored:
+        return
+    ours = f"{scenario.name!r} ({scenario.source or 'built in code'})"
+    theirs = f"{info.get('name')!r}"
+    if stored:
+        copy = path.parent / (info.get("copy") or path.stem + SCENARIO_SUFFIX)
+        try:
+            recorded = _parse_bytes(copy.read_bytes(), str(copy))
+        except OSError:
+            recorded = None
+        if recorded is not None and _same_scenario(recorded, scenario):
+            return  # the same mission written differently
+        theirs += f", sha256 {stored[:12]}..."
+    elif info.get("name") == scenario.name:
+        return  # nothing else to compare with: the parameter names are checked next
+    raise ResultFileError(f"{path}: scenario: the result was made for scenario {theirs}, not "
+                          f"for {ours}; give --ignore-scenario-mismatch to use it anyway")
+
+
+def load_result(path: str | Path, scenario: Scenario | None = None, *,
+                check_scenario: bool = False) -> Result:
+    """Read a ``persistmon-result/1`` file back into a :class:`Result` (for plots, animations
+    and ``evaluate --params``).
+
+    Args:
+        path: the result file.
+        scenario: the scenario to read it with; by default the copy written beside the
+            result, else the scenario file whose path the result records (unchanged since).
+        check_scenario: with ``scenario`` given, refuse a result that was made for another
+            scenario (by the recorded sha256 or, lacking one, name).
+
+    Raises:
+        ResultFileError: the file cannot be read or a field is wrong (one line naming the
+            file and the field); the scenario's own errors are ``ScenarioError``.
+    """
     path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ResultFileError(f"{path}: cannot read result file ({exc.strerror})") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ResultFileError(f"{path}: not a JSON file ({exc})") from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise ResultFileError(f"{path}: format must be {FORMAT!r} (not a persistmon result?)")
+    fields = _Fields(path)
+    data = _read_json(path)
+    if not isinstance(data, dict):
+        fields.fail("format", f"must be {FORMAT!r} (not a persistmon result?)")
+    if data.get("format") != FORMAT:
+        fields.fail("format", f"must be {FORMAT!r} (not a persistmon result?)",
+                    data.get("format"))
+    info = fields.table(data, "scenario")
     if scenario is None:
-        info = data.get("scenario")
-        src = info.get("path") if isinstance(info, dict) else None
-        if not src:
-            raise ResultFileError(f"{path}: scenario.path is missing; give the scenario file")
-        found = next((c for c in (Path(src), path.parent / src) if c.is_file()), None)
-        if found is None:
-            raise ResultFileError(f"{path}: scenario.path {src!r} does not exist; give the "
-                                  "scenario file")
-        stored = info.get("sha256")
-        if stored and _sha256(str(found)) != stored:
-            raise ResultFileError(f"{path}: scenario.sha256: {found} changed since the result "
-                                  "was written; give the scenario file to use it anyway")
-        scenario = load_scenario(found)
-    try:
-        traj = data["trajectory"]
-        positions = np.asarray(traj["positions"], dtype=float)
-        dt = float(traj["time_step"])
-    except (KeyError, TypeError, ValueError):
-        raise ResultFileError(f"{path}: trajectory.positions and trajectory.time_step must be "
-                              "given") from None
-    if not dt == scenario.mission.time_step:
-        raise ResultFileError(f"{path}: trajectory.time_step is {dt:g}, the scenario's "
-                              f"{scenario.mission.time_step:g}")
-    N = len(scenario.agents)
-    K = scenario.mission.steps
-    if positions.shape != (N, K + 1, 2):
-        raise ResultFileError(f"{path}: trajectory.positions has shape {positions.shape}, the "
-                              f"scenario needs ({N}, {K + 1}, 2)")
-    timing = data.get("timing") if isinstance(data.get("timing"), dict) else {}
+        scenario = _find_scenario(fields, path, info)
+    elif check_scenario:
+        _check_match(path, info, scenario)
+    from .problem import Problem
+
+    names = Problem(scenario).public_names
+    N, K = len(scenario.agents), scenario.mission.steps
+    method = fields.text(data, "method")
+    seed = data.get("seed")
+    seed = 0 if seed is None else fields.integer(seed, "seed")
+
+    stored_names = fields.items(data, "parameter_names")
+    if stored_names and stored_names != names:
+        for i, v in enumerate(stored_names):
+            if not isinstance(v, str):
+                fields.fail(f"parameter_names[{i}]", "must be a string", v)
+        fields.fail("parameter_names", f"do not match the scenario's ({len(stored_names)} "
+                    f"names, the scenario has {len(names)}: {', '.join(names[:3])}, ...)")
+    parameters = fields.vector(data, "parameters", (0, len(names)))
+    initial = fields.vector(data, "initial_parameters", (0, len(names)))
+
+    traj = fields.table(data, "trajectory", required=True)
+    dt = fields.number(traj, "time_step", "trajectory.time_step", finite=True, minimum=0,
+                       required=True)
+    if dt != scenario.mission.time_step:
+        fields.fail("trajectory.time_step", f"must be the scenario's "
+                    f"{scenario.mission.time_step:g}", traj["time_step"])
+    positions = _positions(fields, traj, scenario, (N, K + 1, 2))
+
+    history = fields.items(data, "history")
+    for i, h in enumerate(history):
+        if not isinstance(h, dict):
+            fields.fail(f"history[{i}]", "must be an object", h)
+        if "iteration" in h:
+            fields.integer(h["iteration"], f"history[{i}].iteration")
+        fields.number(h, "cost", f"history[{i}].cost")
+        if "feasible" in h and not isinstance(h["feasible"], bool):
+            fields.fail(f"history[{i}].feasible", "must be true or false", h["feasible"])
+        fields.text(h, "stage", f"history[{i}].stage")
+
+    feasibility = fields.table(data, "feasibility")
+    if "feasible" in feasibility and not isinstance(feasibility["feasible"], bool):
+        fields.fail("feasibility.feasible", "must be true or false", feasibility["feasible"])
+    violated = fields.items(feasibility, "violated", "feasibility.violated")
+    if not all(isinstance(v, str) for v in violated):
+        fields.fail("feasibility.violated", "must be a list of strings", violated)
+
+    timing = fields.table(data, "timing")
+    seconds = fields.number(timing, "seconds", "timing.seconds")
+    evaluations = timing.get("evaluations")
+    evaluations = 0 if evaluations is None else fields.integer(evaluations, "timing.evaluations")
+    events = fields.table(data, "events")
+    _check_events(fields, events, scenario, K)
     return Result(
-        scenario=scenario, method=str(data.get("method", "")), seed=int(data.get("seed") or 0),
-        cost=float(data.get("cost", np.nan)), initial_cost=float(data.get("initial_cost", np.nan)),
-        parameters=np.asarray(data.get("parameters", []), dtype=float),
-        parameter_names=list(data.get("parameter_names", [])),
-        initial_parameters=np.asarray(data.get("initial_parameters", []), dtype=float),
-        history=list(data.get("history", [])), positions=positions, time_step=dt,
-        feasibility=dict(data.get("feasibility") or {}),
-        seconds=float(timing.get("seconds") or 0.0),
-        evaluations=int(timing.get("evaluations") or 0),
-        message=str(data.get("message", "")), extra=dict(data.get("extra") or {}),
-        events=dict(data.get("events") or {}),
+        scenario=scenario, method=method or "", seed=seed,
+        cost=fields.number(data, "cost"), initial_cost=fields.number(data, "initial_cost"),
+        parameters=parameters, parameter_names=list(stored_names) or names,
+        initial_parameters=initial, history=list(history), positions=positions, time_step=dt,
+        feasibility=dict(feasibility), seconds=0.0 if math.isnan(seconds) else seconds,
+        evaluations=evaluations, message=fields.text(data, "message") or "",
+        extra=dict(fields.table(data, "extra")), events=dict(events),
     )
+
+
+def _positions(fields: _Fields, traj: Mapping[str, Any], scenario: Scenario,
+               shape: tuple[int, int, int]) -> np.ndarray:
+    """``trajectory.positions``: finite numbers of ``shape``, near the mission."""
+    name = "trajectory.positions"
+    if "positions" not in traj:
+        fields.fail(name, "is missing")
+    value = traj["positions"]
+    ok = (isinstance(value, list) and len(value) == shape[0]
+          and all(isinstance(a, list) and len(a) == shape[1] for a in value))
+    if ok:
+        for n, agent in enumerate(value):
+            for k, p in enumerate(agent):
+                if (not isinstance(p, list) or len(p) != 2 or not all(
+                        not isinstance(c, bool) and isinstance(c, numbers.Real)
+                        and math.isfinite(c) for c in p)):
+                    fields.fail(f"{name}[{n}][{k}]", "must be two finite numbers [x, y]", p)
+    else:
+        fields.fail(name, f"must be {shape[0]} agents x {shape[1]} steps x [x, y] (the "
+                    "scenario's agents and steps)", _MISSING)
+    pos = np.array(value, dtype=float)
+    m = scenario.mission
+    lo, hi = np.array([-m.width, -m.height]), np.array([2 * m.width, 2 * m.height])
+    far = np.any((pos < lo) | (pos > hi), axis=-1)
+    if far.any():
+        n, k = map(int, np.argwhere(far)[0])
+        fields.fail(f"{name}[{n}][{k}]", "is far outside the mission", value[n][k])
+    return pos
+
+
+def _check_events(fields: _Fields, events: Mapping[str, Any], scenario: Scenario,
+                  K: int) -> None:
+    """``events.replans[i].step`` and ``events.discoveries[i]`` ``kind``, ``index``, ``step``."""
+    for i, r in enumerate(fields.items(events, "replans", "events.replans")):
+        if not isinstance(r, dict):
+            fields.fail(f"events.replans[{i}]", "must be an object", r)
+        if "step" not in r:
+            fields.fail(f"events.replans[{i}].step", "is missing")
+        fields.integer(r["step"], f"events.replans[{i}].step", 0, K)
+    counts = {"target": len(scenario.targets), "obstacle": len(scenario.obstacles)}
+    for i, d in enumerate(fields.items(events, "discoveries", "events.discoveries")):
+        at = f"events.discoveries[{i}]"
+        if not isinstance(d, dict):
+            fields.fail(at, "must be an object", d)
+        kind = d.get("kind")
+        if kind not in counts:
+            fields.fail(f"{at}.kind", 'must be "target" or "obstacle"', kind)
+        for key in ("index", "step"):
+            if key not in d:
+                fields.fail(f"{at}.{key}", "is missing")
+        if counts[kind] == 0:
+            fields.fail(f"{at}.index", f"names a {kind}, the scenario has none", d["index"])
+        fields.integer(d["index"], f"{at}.index", 0, counts[kind] - 1)
+        fields.integer(d["step"], f"{at}.step", 0, K)
+
+
+def result_parameters(path: str | Path, scenario: Scenario | None = None, *,
+                      ignore_scenario_mismatch: bool = False) -> tuple[np.ndarray, Result]:
+    """The public parameter vector a result stores, for evaluating it again (``evaluate
+    --params``), and the result (its ``scenario`` the one to evaluate on).
+
+    Raises:
+        ResultFileError: as :func:`load_result`; also a result without parameters
+            (baselines), a closed-loop (``simulate``) result, or one of another scenario
+            than the ``scenario`` given (unless ``ignore_scenario_mismatch``).
+    """
+    result = load_result(path, scenario, check_scenario=not ignore_scenario_mismatch)
+    if result.method == "simulate":
+        raise ResultFileError(f"{path}: method: a simulate result's parameters are its last "
+                              "re-plan's, from where the agents were then, not a plan for the "
+                              "whole mission")
+    if result.parameters.size == 0:
+        raise ResultFileError(f"{path}: parameters is empty (a {result.method or 'baseline'} "
+                              "result has positions only)")
+    return result.parameters, result
