@@ -283,7 +283,7 @@ def test_cli_bad_input_is_one_line(tmp_path, capsys):
     assert main(["simulate", "--replan-every", "x"]) == 2
     assert "\n" not in capsys.readouterr().err.strip()
     assert main(["simulate", "--explore", "lots"]) == 2
-    assert "--explore must be a number" in capsys.readouterr().err
+    assert "--explore: must be a finite number >= 0 or auto" in capsys.readouterr().err
     hidden = SMALL.replace("growth_rate = 0.3\nknown = false", "growth_rate = 0.3")
     hidden = hidden.replace("[[targets]]\n", "[[targets]]\nknown = false\n")
     path = tmp_path / "none.toml"

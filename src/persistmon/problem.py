@@ -125,7 +125,7 @@ class Problem:
         if bad.size:
             i = int(bad[0])
             raise ValueError(f"parameter {self.public_names[i]} (index {i}) must be finite "
-                             f"(got {arr[i]!r}){f'; {bad.size} are not' if bad.size > 1 else ''}")
+                             f"(got {float(arr[i])!r}){f'; {bad.size} are not' if bad.size > 1 else ''}")
         return arr
 
     def bounds(self) -> tuple[Array, Array]:

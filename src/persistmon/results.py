@@ -339,9 +339,9 @@ class _Fields:
             if finite or minimum is not None:
                 self.fail(name, "must be a finite number", value if value is None else _MISSING)
             return math.nan
-        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        v = _real(value)
+        if v is None:
             self.fail(name, "must be a number", value)
-        v = float(value)
         if (finite or minimum is not None) and not math.isfinite(v):
             self.fail(name, "must be a finite number", value)
         if minimum is not None and v < minimum:
@@ -368,12 +368,33 @@ class _Fields:
         """A list of finite numbers whose length is one of ``sizes``."""
         values = self.items(data, key)
         for i, v in enumerate(values):
-            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+            if not _finite(v):
                 self.fail(f"{key}[{i}]", "must be a finite number", v)
         if len(values) not in sizes:
             need = " or ".join(str(s) for s in sizes)
             self.fail(key, f"has {len(values)} values, the scenario needs {need}")
         return np.array(values, dtype=float).reshape(-1)
+
+
+def _real(value: Any) -> float | None:
+    """``value`` as a float if it is a JSON number (an integer too large for a float is
+    infinite), else None."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return None
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf if value > 0 else -math.inf
+
+
+def _finite(value: Any) -> bool:
+    v = _real(value)
+    return v is not None and math.isfinite(v)
+
+
+def _parse_int(text: str) -> int | float:
+    # an integer too long for int() (Python refuses more than 4300 digits) is a float, inf
+    return int(text) if len(text) <= 4000 else float(text)
 
 
 def _read_json(path: Path) -> Any:
@@ -392,7 +413,7 @@ def _read_json(path: Path) -> Any:
         raise ResultFileError(f"{path}: not a JSON file (not UTF-8 text: byte "
                               f"{exc.start})") from None
     try:
-        return json.loads(text)
+        return json.loads(text, parse_int=_parse_int)
     except json.JSONDecodeError as exc:
         raise ResultFileError(f"{path}: not a JSON file ({exc.msg} at line {exc.lineno}, "
                               f"column {exc.colno})") from None
@@ -560,13 +581,12 @@ def _positions(fields: _Fields, traj: Mapping[str, Any], scenario: Scenario,
     if ok:
         for n, agent in enumerate(value):
             for k, p in enumerate(agent):
-                if (not isinstance(p, list) or len(p) != 2 or not all(
-                        not isinstance(c, bool) and isinstance(c, numbers.Real)
-                        and math.isfinite(c) for c in p)):
+                if (not isinstance(p, list) or len(p) != 2
+                        or not all(_finite(c) for c in p)):
                     fields.fail(f"{name}[{n}][{k}]", "must be two finite numbers [x, y]", p)
     else:
-        fields.fail(name, f"must be {shape[0]} agents x {shape[1]} steps x [x, y] (the "
-                    "scenario's agents and steps)", _MISSING)
+        fields.fail(name, f"must be a nested list of shape {shape} (the scenario's agents, "
+                    "steps, and x and y)")
     pos = np.array(value, dtype=float)
     m = scenario.mission
     lo, hi = np.array([-m.width, -m.height]), np.array([2 * m.width, 2 * m.height])
@@ -586,19 +606,23 @@ def _check_events(fields: _Fields, events: Mapping[str, Any], scenario: Scenario
         if "step" not in r:
             fields.fail(f"events.replans[{i}].step", "is missing")
         fields.integer(r["step"], f"events.replans[{i}].step", 0, K)
-    counts = {"target": len(scenario.targets), "obstacle": len(scenario.obstacles)}
+    counts = {"target": len(scenario.targets), "growth_rate": len(scenario.targets),
+              "obstacle": len(scenario.obstacles)}
     for i, d in enumerate(fields.items(events, "discoveries", "events.discoveries")):
         at = f"events.discoveries[{i}]"
         if not isinstance(d, dict):
             fields.fail(at, "must be an object", d)
         kind = d.get("kind")
+        if not isinstance(kind, str):
+            fields.fail(f"{at}.kind", "must be a string", kind)
         if kind not in counts:
-            fields.fail(f"{at}.kind", 'must be "target" or "obstacle"', kind)
+            continue  # not drawn
         for key in ("index", "step"):
             if key not in d:
                 fields.fail(f"{at}.{key}", "is missing")
         if counts[kind] == 0:
-            fields.fail(f"{at}.index", f"names a {kind}, the scenario has none", d["index"])
+            what = "an obstacle" if kind == "obstacle" else "a target"
+            fields.fail(f"{at}.index", f"names {what}, the scenario has none", d["index"])
         fields.integer(d["index"], f"{at}.index", 0, counts[kind] - 1)
         fields.integer(d["step"], f"{at}.step", 0, K)
 
