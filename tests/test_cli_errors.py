@@ -146,6 +146,17 @@ def test_parameter_names_of_the_wrong_type_are_named(run, tmp_path, capsys):
                                       "list (got 5)")
 
 
+def test_evaluate_params_that_cannot_be_flown_is_one_line(run, capsys):
+    data = json.loads((run / "run" / "result.json").read_text())
+    names = data["parameter_names"]
+    for amplitude in ("agent0.ax_1", "agent0.ay_1"):
+        data["parameters"][names.index(amplitude)] = 0.0
+    bad = run / "run" / "flat.json"
+    bad.write_text(json.dumps(data))
+    assert main(["evaluate", "--params", str(bad)]) == 2
+    assert error_line(capsys).startswith(f"persistmon: error: {bad}: parameters: ")
+
+
 def test_evaluate_params_uses_the_results_scenario(run, capsys):
     assert main(["evaluate", "--params", str(run / "run" / "result.json")]) == 0
     out = capsys.readouterr().out

@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 import persistmon as pm
-from persistmon.errors import ScenarioError
+from persistmon.errors import DegenerateTrajectoryError, ScenarioError
 from persistmon.optimize import optimize
 from persistmon.plotting import animate
 from persistmon.results import ResultFileError, load_result, result_parameters
@@ -49,6 +49,9 @@ x = 3.0
 y = 1.0
 radius = 0.3
 """
+
+#: the top-level keys whose values ``animate`` draws (None: the whole file)
+DRAWN = {None, "format", "scenario", "method", "cost", "initial_cost", "trajectory", "events"}
 
 #: keys a reader may look at, also where the valid file has none (so garbage is added there)
 EXTRA_KEYS = ("events", "extra", "timing", "feasibility", "history", "seed", "method")
@@ -83,15 +86,21 @@ def check_readers(path: Path, field: str | None) -> None:
         res = load_result(path)
     except (ResultFileError, ScenarioError) as exc:
         _one_line_naming(exc, path, field)
+        event("load_result refused")
     else:
+        event("load_result read")
         assert res.positions.shape == (1, 41, 2)
-        animate(res, path.with_name("check.gif"), frames=2, fps=1)
+        if field in DRAWN:  # (matplotlib is slow: only where what is drawn was changed)
+            animate(res, path.with_name("check.gif"), frames=2, fps=1)
     try:
         x, res = result_parameters(path)
     except (ResultFileError, ScenarioError) as exc:
         _one_line_naming(exc, path, field)
     else:
-        J, g = pm.cost_and_gradient(res.scenario, x)
+        try:
+            J, g = pm.cost_and_gradient(res.scenario, x)
+        except DegenerateTrajectoryError:  # evaluate names the file and parameters (tested)
+            return
         assert math.isfinite(J) and g.shape == x.shape
 
 

@@ -43,6 +43,11 @@ def _plural(count: int, word: str) -> str:
     return f"{count} {word}{'' if count == 1 else 's'}"
 
 
+def _fixed(value: float) -> str:
+    """Six decimals, or six significant digits for a number too large for that."""
+    return f"{value:.6f}" if abs(value) < 1e12 else f"{value:.6g}"
+
+
 def _feasibility_line(feas: dict) -> str:
     """What ``costs.feasibility`` found, in one line."""
     details = [f"inside mission: {feas['inside_mission']}"]
@@ -59,6 +64,7 @@ def _feasibility_line(feas: dict) -> str:
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from .api import cost_and_gradient, initial_parameters, positions
     from .costs import feasibility
+    from .errors import DegenerateTrajectoryError
     from .problem import Problem
     from .results import ResultFileError, dumps, result_parameters
 
@@ -76,7 +82,12 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         scn = _scenario(args.scenario)
         x = initial_parameters(scn, seed=args.seed)
         origin = f"initial parameters, seed {args.seed}"
-    J, g = cost_and_gradient(scn, x)
+    try:
+        J, g = cost_and_gradient(scn, x)
+    except DegenerateTrajectoryError as exc:
+        if args.params is None:
+            raise
+        raise UsageError(f"{args.params}: parameters: {exc}") from None
     feas = feasibility(Problem(scn), positions(scn, x))
     T = scn.mission.horizon
     summary = {
@@ -99,8 +110,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
               f"{f' ({moving} moving)' if moving else ''}, "
               f"{_plural(len(scn.agents), 'agent')}, T = {T:g} s, dt = {m.time_step:g} s")
         print(f"parameters  {origin}")
-        print(f"J           {J:.6f}")
-        print(f"J/T         {J / T:.6f}")
+        print(f"J           {_fixed(J)}")
+        print(f"J/T         {_fixed(J / T)}")
         print(f"|grad J|    {summary['gradient_norm']:.6g}")
         print(f"feasible    {_feasibility_line(feas)}")
     return 0

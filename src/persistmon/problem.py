@@ -124,8 +124,9 @@ class Problem:
         bad = np.flatnonzero(~np.isfinite(arr))
         if bad.size:
             i = int(bad[0])
+            more = f"; {bad.size} values are not" if bad.size > 1 else ""
             raise ValueError(f"parameter {self.public_names[i]} (index {i}) must be finite "
-                             f"(got {float(arr[i])!r}){f'; {bad.size} are not' if bad.size > 1 else ''}")
+                             f"(got {float(arr[i])!r}){more}")
         return arr
 
     def bounds(self) -> tuple[Array, Array]:
