@@ -135,6 +135,13 @@ def test_binary_params_file_is_one_line(tmp_path, capsys):
     assert error_line(capsys).startswith(f"persistmon: error: {bad}: not a JSON file")
 
 
+@pytest.mark.skipif(not Path("/dev/zero").exists(), reason="needs /dev/zero")
+def test_an_endless_params_file_is_refused_at_once(capsys):
+    assert main(["evaluate", "--params", "/dev/zero"]) == 2
+    assert error_line(capsys) == ("persistmon: error: /dev/zero: not a JSON file (it does not "
+                                  "begin with '{')")
+
+
 def test_parameter_names_of_the_wrong_type_are_named(run, tmp_path, capsys):
     data = json.loads((run / "run" / "result.json").read_text())
     data["parameter_names"] = 5

@@ -400,7 +400,10 @@ def _parse_int(text: str) -> int | float:
 def _read_json(path: Path) -> Any:
     try:
         with open(path, "rb") as fh:
-            raw = fh.read(MAX_RESULT_BYTES + 1)
+            raw = fh.read(1 << 16)
+            if raw.lstrip()[:1] not in (b"{", b""):  # binary data or a stream like /dev/zero
+                raise ResultFileError(f"{path}: not a JSON file (it does not begin with '{{')")
+            raw += fh.read(MAX_RESULT_BYTES + 1 - len(raw))
     except OSError as exc:
         raise ResultFileError(f"{path}: cannot read result file ({exc.strerror or exc})"
                               ) from None
