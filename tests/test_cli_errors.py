@@ -286,6 +286,20 @@ def test_a_scenario_built_in_code_is_written_as_toml(tmp_path):
     assert dataclasses.replace(res.scenario, source=None) == scn
 
 
+def test_a_scenario_toml_cannot_hold_still_writes_the_result(tmp_path):
+    import tomllib
+    from types import MappingProxyType
+
+    scn = parse_scenario(tomllib.loads(TINY))
+    res = optimize(scn, "lbfgsb", iterations=1)
+    agent = dataclasses.replace(scn.agents[0], options=MappingProxyType({"order": 1,
+                                                                          "tag": {1, 2}}))
+    res.scenario = dataclasses.replace(scn, agents=(agent,))
+    path = res.write(tmp_path / "run")
+    assert "copy" not in json.loads(path.read_text())["scenario"]
+    assert [p.name for p in path.parent.iterdir()] == ["result.json"]
+
+
 def test_an_edited_source_is_not_copied(tmp_path):
     """The copy is the scenario that was used, not the file as it is now."""
     src = tmp_path / "tiny.toml"

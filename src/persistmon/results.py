@@ -112,8 +112,11 @@ class Result:
         (``result.scenario.toml``), each atomically (a temporary file renamed into place).
         Returns the result's path."""
         path = Path(path)
+        try:
+            text = scenario_bytes(self.scenario)
+        except TypeError:  # a scenario built in code with options TOML cannot hold
+            return write_atomic(path, dumps(self.to_dict(), indent=1).encode())
         copy = path.stem + SCENARIO_SUFFIX
-        text = scenario_bytes(self.scenario)
         write_atomic(path.parent / copy, text)
         data = self.to_dict(scenario_copy=copy, scenario_sha256=hashlib.sha256(text).hexdigest())
         return write_atomic(path, dumps(data, indent=1).encode())
