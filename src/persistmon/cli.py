@@ -385,7 +385,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "initial parameters or for the parameters stored in a result file.",
     )
     ev.add_argument("scenario", nargs="?", metavar="SCENARIO",
-                    help="scenario TOML file (default: the embedded thesis-multi-agent example)")
+                    help="scenario TOML file (default: with --params the result's own, else "
+                         "the embedded thesis-multi-agent example)")
     ev.add_argument("--params", metavar="RESULT.json",
                     help="evaluate the parameters stored in this result.json instead (on "
                          "the scenario beside it unless SCENARIO is given)")
