@@ -8,8 +8,10 @@ an exact gradient in the trajectory parameters (pymoo's ``_evaluate(x, out)`` in
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -17,6 +19,7 @@ from numba import njit
 from .motion import Motion
 from .trajectories.base import Array
 from .uncertainty import cost_and_position_gradient, cost_from_positions
+from .workspace import Workspace, take, work_kw
 
 
 class CostTerm(ABC):
@@ -40,11 +43,12 @@ class Coverage(CostTerm):
     radius_scale: float = 1.0
     name: str = "uncertainty"
 
-    def evaluate(self, problem, positions, gradient):
+    def evaluate(self, problem, positions, gradient, work: Workspace | None = None):
+        """J and (if ``gradient``) ``dJ/ds``, ``work``'s array if a workspace is given."""
         args, kw = problem.sensing(self.radius_scale)
         if not gradient:
             return cost_from_positions(positions, *args, **kw), None
-        return cost_and_position_gradient(positions, *args, **kw)
+        return cost_and_position_gradient(positions, *args, **kw, work=work)
 
 
 @dataclass(frozen=True)
@@ -302,6 +306,12 @@ class AccelerationPenalty(CostTerm):
 
 @dataclass
 class ObjectiveValue:
+    """One evaluation of an :class:`Objective`: the weighted sum, its gradient in the internal
+    parameters, every term's value by name, and the positions and motions it was computed
+    on. From an objective built with ``reuse=True``, ``positions`` and ``motions`` are views
+    of its workspace, valid until the objective evaluates again (copy what you keep);
+    ``value``, ``gradient`` and ``parts`` are always the caller's."""
+
     value: float
     gradient: Array | None
     parts: dict[str, float]
@@ -309,36 +319,137 @@ class ObjectiveValue:
     motions: tuple[Motion, ...] = field(repr=False, default=())
 
 
+def evaluate_terms(problem, terms: Sequence[tuple[float, CostTerm]], z: Array, gradient: bool,
+                   work: Workspace | None) -> ObjectiveValue:
+    """``sum_i w_i term_i`` at ``z`` and its exact gradient: fly, weigh the terms' position
+    gradients, one pullback (terms of weight 0 are skipped). The motions, the positions and
+    the intermediates are ``work``'s if given (the same names as
+    :meth:`Problem.cost_and_gradient <persistmon.problem.Problem.cost_and_gradient>` uses),
+    else fresh; the gradient is always a fresh array."""
+    motions = problem.fly(z, work)
+    pos = take(work, "positions", (len(motions), problem.steps + 1, 2))
+    np.stack([m.position for m in motions], out=pos)
+    total = 0.0
+    parts: dict[str, float] = {}
+    live = [(w, term) for w, term in terms if w != 0.0]
+    G = None
+    if gradient and not (len(live) == 1 and live[0][0] == 1.0):
+        G = take(work, "objective_G", pos.shape)
+        G.fill(0.0)
+    for w, term in live:
+        v, g = term.evaluate(problem, pos, gradient, **work_kw(term, "evaluate", work))
+        parts[term.name] = v
+        total += w * v
+        if gradient:
+            if G is None:  # one term of weight 1: its gradient as it is
+                G = g
+            else:
+                G += w * g
+    if gradient and G is None:  # no live term
+        G = take(work, "objective_G", pos.shape)
+        G.fill(0.0)
+    grad = problem.pullback(motions, G, work) if gradient else None
+    return ObjectiveValue(total, grad, parts, pos, motions)
+
+
 class Objective:
     """``sum_i w_i term_i`` of a :class:`~persistmon.problem.Problem`'s trajectories, with its
-    exact gradient in the internal parameters; counts evaluations."""
+    exact gradient in the internal parameters; counts evaluations.
 
-    def __init__(self, problem, terms: Sequence[tuple[float, CostTerm]]):
+    With ``reuse=True`` (the optimizers' objectives) every evaluation takes its per-step
+    arrays from the objective's own :class:`~persistmon.workspace.Workspace` instead of fresh
+    memory: the returned positions and motions then live until the next evaluation of this
+    objective (see :class:`ObjectiveValue`). Not for two threads at once."""
+
+    def __init__(self, problem, terms: Sequence[tuple[float, CostTerm]], *, reuse: bool = False):
         self.problem = problem
         self.terms = list(terms)
         self.evaluations = 0
+        self.work = Workspace() if reuse else None
 
     def evaluate(self, z: Array, gradient: bool = True) -> ObjectiveValue:
         self.evaluations += 1
-        motions = self.problem.fly(z)
-        pos = np.stack([m.position for m in motions])
-        total = 0.0
-        parts: dict[str, float] = {}
-        G = np.zeros_like(pos) if gradient else None
-        for w, term in self.terms:
-            if w == 0.0:
-                continue
-            v, g = term.evaluate(self.problem, pos, gradient)
-            parts[term.name] = v
-            total += w * v
-            if gradient:
-                G += w * g
-        grad = self.problem.pullback(motions, G) if gradient else None
-        return ObjectiveValue(total, grad, parts, pos, motions)
+        return evaluate_terms(self.problem, self.terms, z, gradient, self.work)
 
     def value_and_gradient(self, z: Array) -> tuple[float, Array]:
         ev = self.evaluate(z, True)
         return ev.value, ev.gradient
+
+
+# --------------------------------------------------------------------------------------
+# the cost registry: what ``optimize(cost=...)`` and ``--cost`` choose from
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class CostSpec:
+    """A cost the optimizers can minimize, registered by name (:func:`register_cost`).
+
+    ``make(options, radius_scale)`` builds its :class:`CostTerm` from the cost's options (the
+    declared defaults with the caller's over them) and the continuation's sensing-radius
+    scale (a cost may ignore it). ``scaled``: the term is in other units than J, so the
+    optimizers weigh it to equal J at the start (the penalties are priced in units of J).
+    ``alias_of_method``: the name is kept for compatibility only and selects that method
+    (deprecated); such an entry has no ``make``."""
+
+    name: str
+    description: str
+    make: Callable[[Mapping[str, Any], float], CostTerm] | None
+    options: Mapping[str, Any] = field(default_factory=dict)
+    scaled: bool = True
+    alias_of_method: str | None = None
+
+    def term(self, options: Mapping[str, Any] | None = None,
+             radius_scale: float = 1.0) -> CostTerm:
+        """The cost term, ``options`` over the declared defaults."""
+        if self.make is None:
+            raise ValueError(f"{self.name!r} is not a cost: use method {self.alias_of_method!r}")
+        opts = {k: v for k, v in (options or {}).items() if k in self.options}
+        return self.make({**self.options, **opts}, float(radius_scale))
+
+
+#: name -> :class:`CostSpec`, in registration order (``--cost``'s choices)
+COSTS: dict[str, CostSpec] = {}
+
+
+def register_cost(name: str, description: str, *, options: Mapping[str, Any] | None = None,
+                  scaled: bool = True):
+    """Register ``make(options, radius_scale) -> CostTerm`` as the cost ``name`` (the way
+    :func:`persistmon.optimize.register` registers a method); ``options`` the option names
+    it accepts with their defaults."""
+
+    def deco(make):
+        COSTS[name] = CostSpec(name, description, make, MappingProxyType(dict(options or {})),
+                               scaled)
+        return make
+
+    return deco
+
+
+@register_cost("uncertainty", "J, the integral of the total uncertainty (eq. 3.10)",
+               scaled=False)
+def _uncertainty(options: Mapping[str, Any], radius_scale: float) -> CostTerm:
+    return Coverage(radius_scale)
+
+
+@register_cost("nearest-point", "sum over targets of the closest approach term "
+                                "(eq. 3.47-3.52; option aggregate='worst' for the max)",
+               options={"aggregate": "sum"})
+def _nearest_point(options: Mapping[str, Any], radius_scale: float) -> CostTerm:
+    aggregate = str(options["aggregate"])
+    if aggregate not in ("sum", "worst"):
+        raise ValueError(f"option aggregate must be 'sum' or 'worst' (got {aggregate!r})")
+    return NearestPoint(aggregate)
+
+
+#: section 5.2's one-target-at-a-time update was once offered as a cost; it is an update
+#: rule (the method ``point-to-point``), and the cost name stays only as a deprecated alias
+COSTS["point-to-point"] = CostSpec(
+    "point-to-point", "deprecated alias of the method point-to-point (an update rule, not a "
+                      "cost)", None, MappingProxyType({}), False, "point-to-point")
+
+
+def cost_names() -> list[str]:
+    """The registered costs (deprecated aliases left out)."""
+    return [n for n, c in COSTS.items() if c.alias_of_method is None]
 
 
 def inside_mission(problem, positions: Array, tol: float = 1e-9) -> tuple[bool, float]:

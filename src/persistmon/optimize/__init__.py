@@ -12,6 +12,7 @@ from __future__ import annotations
 import multiprocessing
 import sys
 import time
+import warnings
 from collections.abc import Callable
 from concurrent.futures import Executor, ProcessPoolExecutor
 from typing import Any
@@ -19,12 +20,22 @@ from typing import Any
 import numpy as np
 
 from .. import parallel
-from ..costs import feasibility
+from ..costs import COSTS, CostSpec, cost_names, feasibility, register_cost
 from ..problem import Problem
 from ..results import Result
 from ..scenario import Scenario
 from . import alternatives, continuation, descent, lbfgs  # noqa: F401  (register the methods)
-from .base import DESCRIPTIONS, OPTIMIZERS, Context, LocalResult, Progress, register
+from .base import (
+    COMMON_OPTIONS,
+    DESCRIPTIONS,
+    OPTIMIZERS,
+    OPTIONS,
+    Context,
+    LocalResult,
+    Progress,
+    check_options,
+    register,
+)
 from .stochastic import stochastic_comparison
 
 #: methods that :func:`optimize` accepts besides the local ones
@@ -35,8 +46,12 @@ GLOBAL_METHODS = {
                              "incumbent replaced with probability P[J(candidate) < J(incumbent)]",
 }
 
-#: the costs :func:`optimize` can minimize
-COSTS = ("uncertainty", "point-to-point", "nearest-point")
+#: the global methods' own options (besides their local method's): the stochastic
+#: comparison's noisy comparisons (see :mod:`persistmon.optimize.stochastic`)
+GLOBAL_OPTIONS = {
+    "default": {},
+    "stochastic-comparison": {"repeats": 0, "noise": 0.0},
+}
 
 #: (local method, starts, iterations, tour starts) when the user gives none
 _DEFAULTS = {
@@ -52,6 +67,16 @@ def method_names() -> list[str]:
 
 def describe(name: str) -> str:
     return GLOBAL_METHODS.get(name) or DESCRIPTIONS[name]
+
+
+def method_options(method: str) -> dict[str, Any]:
+    """The options ``method`` accepts and their defaults (``None``: chosen at run time),
+    :data:`~persistmon.optimize.base.COMMON_OPTIONS` included, the cost's options not."""
+    if method in GLOBAL_METHODS:
+        own = {**OPTIONS[_DEFAULTS[method][0]], **GLOBAL_OPTIONS[method]}
+    else:
+        own = dict(OPTIONS[method])
+    return {**COMMON_OPTIONS, **own}
 
 
 def _start_seeds(seed: int, count: int) -> list[int]:
@@ -192,25 +217,37 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
             ``Client.get_executor()``) to run the starts on.
         callback: called with a :class:`Progress` after every iteration (in-process runs)
             or every finished start (parallel runs).
-        options: method options (``eta``, ``epsilon``, ``stages``, ``repeats``, ``noise``...).
-        cost: ``"uncertainty"`` (J, eq. 3.10), ``"nearest-point"`` (eq. 3.47-3.52; option
-            ``aggregate="worst"``) or ``"point-to-point"`` (section 5.2's cycling update).
-            The reported ``cost`` is always J; the optimized objective is in ``history``.
+        options: the method's options (:func:`method_options` lists them with their
+            defaults, e.g. ``eta``, ``epsilon``, ``stages``, ``repeats``, ``noise``), and the
+            cost's (``aggregate`` for ``nearest-point``). An unknown option is a
+            ``ValueError`` that lists the known ones.
+        cost: a name from :func:`persistmon.costs.cost_names`: ``"uncertainty"`` (J,
+            eq. 3.10, the default) or ``"nearest-point"`` (eq. 3.47-3.52; option
+            ``aggregate="worst"``). The reported ``cost`` is always J; the optimized
+            objective is in ``history``. ``"point-to-point"`` is a deprecated alias of
+            ``method="point-to-point"`` (section 5.2's update rule, which descends J): it
+            warns (``FutureWarning``) and runs that method on J.
     """
     if method not in method_names():
         raise ValueError(f"unknown method {method!r}; choose one of: {', '.join(method_names())}")
-    if cost not in COSTS:
-        raise ValueError(f"unknown cost {cost!r}; choose one of: {', '.join(COSTS)}")
-    if cost == "point-to-point":
-        # section 5.2: the uncertainty gradient one target at a time is an update rule
-        if method not in ("default", "point-to-point"):
-            raise ValueError("cost 'point-to-point' is the thesis' cycling update: use it with "
-                             "method 'point-to-point' (or the default)")
-        method = "point-to-point"
+    spec = COSTS.get(cost)
+    if spec is None:
+        raise ValueError(f"unknown cost {cost!r}; choose one of: {', '.join(cost_names())}")
+    if spec.alias_of_method is not None:
+        alias = spec.alias_of_method
+        if method not in ("default", alias):
+            raise ValueError(f"cost {cost!r} is not a cost but the update rule of method "
+                             f"{alias!r}: use method={alias!r} (--method {alias}) with cost "
+                             "'uncertainty'")
+        warnings.warn(f"cost {cost!r} is a deprecated alias of method {alias!r} (an update "
+                      f"rule, not a cost): use method={alias!r} (--method {alias}); it "
+                      "descends J", FutureWarning, stacklevel=2)
+        method, cost = alias, "uncertainty"
     t0 = time.perf_counter()
     options = dict(options or {})
-    if cost == "nearest-point":
-        options["cost"] = "nearest-point"
+    check_options(method, options, cost, accepted=method_options(method))
+    if cost != "uncertainty":
+        options["cost"] = cost
     problem = Problem(scenario)
     local, n_starts, n_iter, tours = _DEFAULTS.get(method, (method, 1, 100, False))
     n_starts = int(starts) if starts is not None else n_starts
@@ -227,9 +264,9 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
         runs = _map_local(scenario, local, start_list, n_iter, seeds, options, workers, executor,
                           callback)
         rng = np.random.default_rng(seed)
+        own = {**GLOBAL_OPTIONS[method], **options}
         best, log = stochastic_comparison(problem, runs[0], runs[1:], rng,
-                                          repeats=int(options.get("repeats", 0)),
-                                          noise=float(options.get("noise", 0.0)))
+                                          repeats=int(own["repeats"]), noise=float(own["noise"]))
     else:
         start_list = make_starts(problem, n_starts, seed, tours=tours)
         seeds = _start_seeds(seed + 1, len(start_list))
@@ -250,13 +287,15 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
         snapshots=[(i, problem.to_public(z)) for i, z in best.snapshots],
         starts=[{"index": i, "label": r.label, "cost": r.cost, "feasible": r.feasible,
                  "iterations": len(r.history) - 1, "evaluations": r.evaluations,
-                 "message": r.message} for i, r in enumerate(runs)],
+                 "message": r.message, "ended_normally": r.ended_normally}
+                for i, r in enumerate(runs)],
         message=best.message,
         extra={"local_method": local, "chosen_start": index, "cost_function": cost,
-               **({"comparisons": log} if log else {})},
+               "ended_normally": best.ended_normally, **({"comparisons": log} if log else {})},
     )
 
 
-__all__ = ["COSTS", "DESCRIPTIONS", "GLOBAL_METHODS", "OPTIMIZERS", "Context", "LocalResult",
-           "Progress",
-           "describe", "make_starts", "method_names", "optimize", "register"]
+__all__ = ["COMMON_OPTIONS", "COSTS", "DESCRIPTIONS", "GLOBAL_METHODS", "GLOBAL_OPTIONS",
+           "OPTIMIZERS", "OPTIONS", "Context", "CostSpec", "LocalResult", "Progress",
+           "cost_names", "describe", "make_starts", "method_names", "method_options",
+           "optimize", "register", "register_cost"]

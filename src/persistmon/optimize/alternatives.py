@@ -1,7 +1,9 @@
 """Alternatives to the IPA gradient, for the comparison study.
 
-* ``lbfgsb-fd``: the L-BFGS-B of ``lbfgsb`` with the gradient from central finite differences
-  of the same objective (:func:`fd_gradient`, ``2P`` value evaluations per gradient);
+* ``lbfgsb-fd``: the L-BFGS-B of ``lbfgsb`` (the one driver,
+  :func:`persistmon.optimize.lbfgs.run_lbfgsb`) with the gradient from central finite
+  differences of the same objective (:func:`fd_gradient`, ``2P`` value evaluations per
+  gradient);
 * ``lbfgsb-jax``: the same L-BFGS-B with ``jax.value_and_grad`` of the same discretized J
   and penalties (Fourier agents only; ``pip install 'persistmon[jax]'``);
 * ``cmaes``: CMA-ES (the ``cma`` package), gradient-free, on the same internal parameters and
@@ -22,13 +24,13 @@ import time
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize
 
 from ..costs import (
     AccelerationPenalty,
     Coverage,
     MissionBoundary,
     Objective,
+    ObjectiveValue,
     ObstaclePenalty,
     SeparationPenalty,
     acceleration_limits,
@@ -37,6 +39,7 @@ from ..costs import (
 from ..errors import DegenerateTrajectoryError
 from ..problem import Problem
 from .base import Context, LocalResult, finish, register
+from .lbfgs import run_lbfgsb
 
 JAX_HINT = "lbfgsb-jax needs JAX: pip install 'persistmon[jax]'"
 
@@ -68,86 +71,30 @@ def fd_gradient(objective: Objective, z: np.ndarray, h: float = 1e-6) -> np.ndar
 
 
 # --------------------------------------------------------------------------------------
-# one L-BFGS-B driver for any gradient
+# L-BFGS-B on the finite-difference gradient
 # --------------------------------------------------------------------------------------
-def _run_lbfgsb_with(ctx: Context, z0: np.ndarray, obj: Objective, value_and_gradient,
-                     stage: str):
-    """L-BFGS-B exactly as :func:`persistmon.optimize.lbfgs.run_lbfgsb` (bounds, options,
-    trace, degenerate-curve fallback), with ``value_and_gradient(z, evs) -> (value,
-    gradient)`` supplying the derivative. The trace records the true J of every iterate,
-    evaluated by the engine (``obj``), unless ``value_and_gradient`` left that evaluation in
-    the dict ``evs`` (keyed by ``z.tobytes()``)."""
-    iterations = ctx.iterations
-    trace = ctx.trace()
-    z0 = ctx.project(np.asarray(z0, dtype=float))
-    cache: dict[bytes, tuple[float, np.ndarray]] = {}
-    evs: dict[bytes, Any] = {}
-    counts = {"gradients": 0, "trace_evaluations": 0}
-
-    def engine_eval(z):
-        key = z.tobytes()
-        ev = evs.get(key)
-        if ev is None:
-            ev = obj.evaluate(z, False)
-            counts["trace_evaluations"] += 1
-            evs.clear()
-            evs[key] = ev
-        return ev
-
-    ev0 = engine_eval(z0)
-    fallback = 10.0 * abs(ev0.value) + 1.0
-
-    def fun(z):
-        key = z.tobytes()
-        hit = cache.get(key)
-        if hit is None:
-            try:
-                value, grad = value_and_gradient(z, evs)
-            except DegenerateTrajectoryError:
-                return fallback, np.zeros_like(z)
-            counts["gradients"] += 1
-            if not (np.isfinite(value) and np.all(np.isfinite(grad))):
-                return fallback, np.zeros_like(z)
-            hit = (float(value), np.asarray(grad, dtype=float))
-            cache.clear()
-            cache[key] = hit
-        return hit
-
-    v0, g0 = fun(z0)
-    last = {"z": z0}
-    trace.record(z0, ctx.true_cost(ev0), np.linalg.norm(g0), 0.0, ev0.positions, stage, v0)
-
-    def callback(xk):
-        ev = engine_eval(np.asarray(xk, dtype=float))
-        value, grad = fun(np.asarray(xk, dtype=float))
-        step = float(np.linalg.norm(xk - last["z"]))
-        last["z"] = np.array(xk)
-        trace.record(xk, ctx.true_cost(ev), np.linalg.norm(grad), step, ev.positions, stage,
-                     value)
-
-    if iterations <= 0:
-        return z0, trace, counts, "no iterations"
-    res = minimize(fun, z0, jac=True, method="L-BFGS-B",
-                   bounds=list(zip(ctx.lower, ctx.upper, strict=True)), callback=callback,
-                   options={"maxiter": iterations, "maxcor": 20, "ftol": 1e-12, "gtol": 1e-9})
-    return np.asarray(res.x), trace, counts, str(res.message)
+FD = {"fd_step": 1e-6, "radius_scale": 1.0}
 
 
 @register("lbfgsb-fd", "L-BFGS-B as lbfgsb, gradient by central finite differences "
-                       "(2P evaluations per gradient; option fd_step, default 1e-6)")
+                       "(2P evaluations per gradient; option fd_step, default 1e-6)", options=FD)
 def lbfgsb_fd(ctx: Context, z0: np.ndarray) -> LocalResult:
-    h = float(ctx.options.get("fd_step", 1e-6))
-    obj = ctx.objective(radius_scale=float(ctx.options.get("radius_scale", 1.0)), z_scale=z0)
+    opts = ctx.settings(FD)
+    h = float(opts["fd_step"])
+    radius_scale = float(opts["radius_scale"])
+    obj = ctx.objective(radius_scale=radius_scale, z_scale=z0)
 
-    def value_and_gradient(z, evs):
+    def value_and_gradient(z):
+        grad = fd_gradient(obj, z, h)
+        # the value last: its evaluation (which the trace reuses) is the objective's latest
         ev = obj.evaluate(z, False)
-        evs.clear()
-        evs[z.tobytes()] = ev  # the trace reuses it
-        return ev.value, fd_gradient(obj, z, h)
+        return ev.value, grad, ev
 
-    z, trace, counts, message = _run_lbfgsb_with(ctx, z0, obj, value_and_gradient, "lbfgsb-fd")
-    res = finish(ctx, trace, z, obj.evaluations, message, label="lbfgsb-fd")
-    res.extra = {"gradients": counts["gradients"], "fd_step": h,
+    run = run_lbfgsb(ctx, z0, obj, value_and_gradient, radius_scale=radius_scale,
+                     stage="lbfgsb-fd")
+    res = finish(ctx, run.trace, run.z, obj.evaluations, run.message, label="lbfgsb-fd",
+                 ended_normally=run.ended_normally)
+    res.extra = {"gradients": run.gradients, "fd_step": h,
                  "evaluations_per_gradient": 2 * ctx.problem.size + 1}
     return res
 
@@ -423,22 +370,28 @@ class JaxObjective:
         raise DegenerateTrajectoryError("could not size the arc-length table")  # pragma: no cover
 
 
+JAX = {"radius_scale": 1.0}
+
+
 @register("lbfgsb-jax", "L-BFGS-B as lbfgsb, gradient by jax.value_and_grad of the same "
                         "discretized J and penalties (Fourier agents; pip install "
-                        "'persistmon[jax]')")
+                        "'persistmon[jax]')", options=JAX)
 def lbfgsb_jax(ctx: Context, z0: np.ndarray) -> LocalResult:
     if ctx.cost_name != "uncertainty":
         raise ValueError(f"lbfgsb-jax minimizes J only (got cost {ctx.cost_name!r})")
-    obj = ctx.objective(radius_scale=float(ctx.options.get("radius_scale", 1.0)), z_scale=z0)
+    radius_scale = float(ctx.settings(JAX)["radius_scale"])
+    obj = ctx.objective(radius_scale=radius_scale, z_scale=z0)
     jobj = JaxObjective(ctx.problem, obj.terms, z0)
 
-    def value_and_gradient(z, evs):
+    def value_and_gradient(z):
         value, grad, _, _ = jobj.evaluate(z)
-        return value, grad
+        return value, grad, None  # the trace's J and positions: the engine's evaluation
 
-    z, trace, counts, message = _run_lbfgsb_with(ctx, z0, obj, value_and_gradient, "lbfgsb-jax")
-    res = finish(ctx, trace, z, jobj.calls + obj.evaluations, message, label="lbfgsb-jax")
-    res.extra = {"gradients": counts["gradients"], "jax_calls": jobj.calls,
+    run = run_lbfgsb(ctx, z0, obj, value_and_gradient, radius_scale=radius_scale,
+                     stage="lbfgsb-jax")
+    res = finish(ctx, run.trace, run.z, jobj.calls + obj.evaluations, run.message,
+                 label="lbfgsb-jax", ended_normally=run.ended_normally)
+    res.extra = {"gradients": run.gradients, "jax_calls": jobj.calls,
                  "engine_evaluations": obj.evaluations, "compilations": jobj.compilations}
     return res
 
@@ -451,21 +404,33 @@ def cma_seed(seed: int) -> int:
     return int(np.random.SeedSequence(int(seed)).generate_state(1)[0] % (2**31 - 2)) + 1
 
 
+CMAES = {"sigma0": 0.05, "popsize": None, "radius_scale": 1.0}
+
+
 @register("cmaes", "CMA-ES (package cma), gradient-free, on the same parameters and penalized "
                    "objective; iterations = generations (options sigma0 in units of each "
-                   "parameter's box width, default 0.05; popsize)")
+                   "parameter's box width, default 0.05; popsize, default cma's)",
+          options=CMAES)
 def cmaes(ctx: Context, z0: np.ndarray) -> LocalResult:
     import cma
 
     p = ctx.problem
+    opts_in = ctx.settings(CMAES)
     lo, hi = ctx.lower, ctx.upper
     span = np.where(hi > lo, hi - lo, 1.0)
-    obj = ctx.objective(radius_scale=float(ctx.options.get("radius_scale", 1.0)), z_scale=z0)
+    radius_scale = float(opts_in["radius_scale"])
+    obj = ctx.objective(radius_scale=radius_scale, z_scale=z0)
     trace = ctx.trace()
     z0 = ctx.project(np.asarray(z0, dtype=float))
     ev0 = obj.evaluate(z0, False)
     fallback = 10.0 * abs(ev0.value) + 1.0
-    trace.record(z0, ctx.true_cost(ev0), 0.0, 0.0, ev0.positions, "cmaes", ev0.value)
+    trace.record(z0, ctx.true_cost(ev0, radius_scale), 0.0, 0.0, ev0.positions, "cmaes",
+                 ev0.value)
+
+    def kept(ev):
+        """What the trace needs of the best point, copied: the objective's next evaluation
+        reuses its arrays."""
+        return ObjectiveValue(ev.value, None, dict(ev.parts), ev.positions.copy())
 
     def to_z(u):
         return ctx.project(lo + np.asarray(u, dtype=float) * span)
@@ -487,12 +452,12 @@ def cmaes(ctx: Context, z0: np.ndarray) -> LocalResult:
         "bounds": [0.0, 1.0], "seed": cma_seed(ctx.seed), "maxiter": max(ctx.iterations, 1),
         "verbose": -9, "verb_log": 0, "verb_disp": 0, "tolfun": 1e-12, "tolx": 1e-12,
     }
-    if "popsize" in ctx.options:
-        opts["popsize"] = int(ctx.options["popsize"])
-    sigma0 = float(ctx.options.get("sigma0", 0.05))
+    if opts_in["popsize"] is not None:
+        opts["popsize"] = int(opts_in["popsize"])
+    sigma0 = float(opts_in["sigma0"])
     u0 = np.clip((z0 - lo) / span, 0.0, 1.0)
     best = {"value": ev0.value if feasibility(p, ev0.positions)["feasible"] else fallback,
-            "z": z0, "ev": ev0}
+            "z": z0, "ev": kept(ev0)}
     message = "no iterations"
     if ctx.iterations > 0:
         state = np.random.get_state()  # cma seeds numpy's global generator: put it back
@@ -507,14 +472,14 @@ def cmaes(ctx: Context, z0: np.ndarray) -> LocalResult:
                     v, ev = rank_value(z)
                     values.append(v)
                     if ev is not None and v < best["value"]:
-                        best = {"value": v, "z": z, "ev": ev}
+                        best = {"value": v, "z": z, "ev": kept(ev)}
                 es.tell(cands, values)
                 new_mean = to_z(es.mean)
                 step = float(np.linalg.norm(new_mean - mean))
                 mean = new_mean
                 ev = best["ev"]
-                trace.record(best["z"], ctx.true_cost(ev), 0.0, step, ev.positions, "cmaes",
-                             ev.value)
+                trace.record(best["z"], ctx.true_cost(ev, radius_scale), 0.0, step,
+                             ev.positions, "cmaes", ev.value)
             message = ("; ".join(f"{k}: {v}" for k, v in es.stop().items())
                        or f"reached {ctx.iterations} generations")
         finally:

@@ -1,20 +1,22 @@
-"""What every optimizer shares: the registry, the per-iteration trace, and the standard
-objective (coverage J plus the mission-boundary penalty)."""
+"""What every optimizer shares: the registry (with the options each method accepts), the
+per-iteration trace, and the standard objective (the chosen cost plus the penalties that keep
+a plan feasible)."""
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
 from ..costs import (
+    COSTS,
     AccelerationPenalty,
     Coverage,
     MissionBoundary,
-    NearestPoint,
     Objective,
     ObstacleAvoidance,
     ObstaclePenalty,
@@ -33,18 +35,52 @@ ACCELERATION_MARGIN = 0.05
 OPTIMIZERS: dict[str, Callable[..., LocalResult]] = {}
 #: name -> one-line description (for ``--help`` and docs)
 DESCRIPTIONS: dict[str, str] = {}
+#: name -> the options the method accepts and their defaults (``None``: chosen at run time,
+#: see the method), besides :data:`COMMON_OPTIONS`
+OPTIONS: dict[str, Mapping[str, Any]] = {}
+
+#: options every method accepts: they shape the objective all methods share
+#: (:meth:`Context.objective`): the penalty weights' factor, and the weight (in units of the
+#: start's J) of the thesis' obstacle term (eq. 3.53-3.56), 0 for none
+COMMON_OPTIONS: Mapping[str, Any] = MappingProxyType({"penalty_scale": 1.0,
+                                                      "obstacle_weight": 0.0})
 
 
-def register(name: str, description: str):
-    """Register an optimizer under ``name`` (Nevergrad-style registry)."""
+def register(name: str, description: str, options: Mapping[str, Any] | None = None):
+    """Register an optimizer under ``name`` (Nevergrad-style registry), with the options it
+    accepts and their defaults (``None``: chosen at run time); the method reads them with
+    :meth:`Context.settings`. Every method also accepts :data:`COMMON_OPTIONS`."""
 
     def deco(fn):
         OPTIMIZERS[name] = fn
         DESCRIPTIONS[name] = description
+        OPTIONS[name] = MappingProxyType(dict(options or {}))
         fn.optimizer_name = name
+        fn.options = OPTIONS[name]
         return fn
 
     return deco
+
+
+def _show(value: Any) -> str:
+    return "auto" if value is None else repr(value)
+
+
+def check_options(method: str, options: Mapping[str, Any], cost: str = "uncertainty",
+                  accepted: Mapping[str, Any] | None = None) -> None:
+    """Raise ``ValueError`` naming every unknown option and listing the known ones (the
+    method's, :data:`COMMON_OPTIONS` and the cost's), the way scipy's ``minimize`` reports
+    unknown solver options. ``accepted``: the method's own options if it is not in
+    :data:`OPTIONS` (a global method)."""
+    own = OPTIONS[method] if accepted is None else accepted
+    known = {**COMMON_OPTIONS, **own, **COSTS[cost].options}
+    unknown = [k for k in options if k not in known]
+    if unknown:
+        listing = ", ".join(f"{k} (default {_show(v)})" for k, v in sorted(known.items()))
+        what = "option" if len(unknown) == 1 else "options"
+        hint = "; the cost is optimize()'s cost= argument" if "cost" in unknown else ""
+        raise ValueError(f"unknown {what} {', '.join(map(repr, unknown))} for method "
+                         f"{method!r} with cost {cost!r}; known options: {listing}{hint}")
 
 
 @dataclass
@@ -73,6 +109,9 @@ class LocalResult:
     label: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
     z_last: Array | None = None  # the last iterate (where a resumed run continues)
+    #: the search converged or used its budget (False: it stopped on a failure, e.g. a line
+    #: search that found no decrease or a degenerate curve); ``Result.success`` reads it
+    ended_normally: bool = True
 
 
 class Trace:
@@ -127,8 +166,14 @@ class Context:
 
     @property
     def cost_name(self) -> str:
-        """The cost being minimized: ``uncertainty`` (J, default) or ``nearest-point``."""
+        """The cost being minimized: a name of :data:`persistmon.costs.COSTS` (``optimize``
+        passes it as the internal option ``cost``; default ``uncertainty``, J)."""
         return str(self.options.get("cost", "uncertainty"))
+
+    def settings(self, declared: Mapping[str, Any]) -> dict[str, Any]:
+        """The run's options: :data:`COMMON_OPTIONS` and the method's ``declared`` defaults
+        (what it was registered with) with the given options over them."""
+        return {**COMMON_OPTIONS, **declared, **self.options}
 
     def objective(self, radius_scale: float = 1.0, boundary_weight: float | None = None,
                   z_scale: Array | None = None) -> Objective:
@@ -138,23 +183,25 @@ class Context:
         ``options["penalty_scale"]``."""
         p = self.problem
         w = self.boundary_weight(z_scale) if boundary_weight is None else boundary_weight
-        w *= float(self.options.get("penalty_scale", 1.0))
+        opts = self.settings({})
+        w *= float(opts["penalty_scale"])
         size = min(p.width, p.height)
         margin = 1e-3 * size
-        if self.cost_name == "nearest-point":
-            main = NearestPoint(str(self.options.get("aggregate", "sum")))
-            # scale the nearest-point cost to the size of J, so the penalties weigh the same
+        spec = COSTS[self.cost_name]
+        main = spec.term(self.options, radius_scale)
+        if spec.scaled:
+            # scale the cost to the size of J, so the penalties weigh the same
             ref = p.cost(z_scale) if z_scale is not None else 1.0
             value = main.evaluate(p, p.positions(z_scale), False)[0] if z_scale is not None else 1.0
             main_weight = ref / max(value, 1e-3 * len(p.targets), 1e-12)
         else:
-            main, main_weight = Coverage(radius_scale), 1.0
+            main_weight = 1.0
         terms = [(main_weight, main), (w, MissionBoundary(margin))]
         if len(p.obstacles):
             terms.append((w, ObstaclePenalty(margin)))
             # the thesis' obstacle term (eq. 3.53-3.56) as part of one weighted objective:
             # options["obstacle_weight"] = eta, in units of the start's cost J
-            eta = float(self.options.get("obstacle_weight", 0.0))
+            eta = float(opts["obstacle_weight"])
             if eta > 0:
                 ref = p.cost(z_scale) if z_scale is not None else 1.0
                 terms.append((eta * ref, ObstacleAvoidance()))
@@ -165,7 +212,9 @@ class Context:
             # acceleration term is in units of the limit: the same price for a 1% excess
             scale = (0.01 * size) ** 2 / 0.01 ** 2
             terms.append((w * scale, AccelerationPenalty(ACCELERATION_MARGIN)))
-        return Objective(p, terms)
+        # every optimizer uses an evaluation at once or copies what it keeps: the per-step
+        # arrays come from the objective's own workspace
+        return Objective(p, terms, reuse=True)
 
     def true_cost(self, ev, radius_scale: float = 1.0) -> float:
         """The coverage J of an evaluated point (re-evaluated when the objective is another
@@ -192,7 +241,7 @@ class Context:
 
 
 def finish(ctx: Context, trace: Trace, z_last: Array, evaluations: int, message: str,
-           label: str = "") -> LocalResult:
+           label: str = "", ended_normally: bool = True) -> LocalResult:
     """The run's result: the best feasible iterate (the start is feasible), or the last."""
     if trace.best_z is not None:
         z, J, feasible = trace.best_z, trace.best_cost, True
@@ -202,4 +251,4 @@ def finish(ctx: Context, trace: Trace, z_last: Array, evaluations: int, message:
         feasible = feasibility(ctx.problem, ctx.problem.positions(z))["feasible"]
     return LocalResult(z=z, cost=float(J), history=trace.history, snapshots=trace.snapshots,
                        evaluations=evaluations, message=message, feasible=feasible, label=label,
-                       z_last=np.array(z_last, dtype=float))
+                       z_last=np.array(z_last, dtype=float), ended_normally=ended_normally)

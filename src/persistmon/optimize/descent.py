@@ -32,16 +32,23 @@ def _penalty_gradient(ctx: Context, obj: Objective, ev) -> np.ndarray:
     return ctx.problem.pullback(ev.motions, G)
 
 
+#: the step-size rules' options: the step ``eta`` (default: 0.15 in parameter units for the
+#: normalized rules, else the step that moves the parameters by 0.1 at the start) and the
+#: stopping gradient norm ``epsilon`` (default: 1e-6 times the start's)
+STEP_RULE = {"eta": None, "epsilon": None}
+
+
 def _descend(ctx: Context, z0: np.ndarray, rule: str) -> LocalResult:
-    opts = ctx.options
+    opts = ctx.settings(STEP_RULE)
     obj = ctx.objective(z_scale=z0)
     trace = ctx.trace()
     z = ctx.project(np.asarray(z0, dtype=float))
     ev = obj.evaluate(z)
     g = ev.gradient
     g0 = float(np.linalg.norm(g))
-    eps = float(opts.get("epsilon", 1e-6 * max(g0, 1e-300)))
-    eta = opts.get("eta")
+    eps = opts["epsilon"]
+    eps = float(1e-6 * max(g0, 1e-300) if eps is None else eps)
+    eta = opts["eta"]
     if eta is None:
         # the normalized rules take eta in parameter units (thesis: 0.1 to 0.2); the raw
         # rules scale it so the first step moves the parameters by 0.1
@@ -51,6 +58,7 @@ def _descend(ctx: Context, z0: np.ndarray, rule: str) -> LocalResult:
     trace.record(z, ctx.true_cost(ev), g0, 0.0, ev.positions, rule, ev.value)
     M = len(ctx.problem.targets)
     message = f"reached {ctx.iterations} iterations"
+    ended_normally = True
     for it in range(ctx.iterations):
         gnorm = float(np.linalg.norm(g))
         if gnorm < eps:
@@ -83,43 +91,55 @@ def _descend(ctx: Context, z0: np.ndarray, rule: str) -> LocalResult:
             ev = obj.evaluate(z_new)
         except DegenerateTrajectoryError as exc:
             message = f"stopped: {exc}"
+            ended_normally = False
             break
         step = float(np.linalg.norm(z_new - z))
         z, g = z_new, ev.gradient
         trace.record(z, ctx.true_cost(ev), float(np.linalg.norm(g)), step, ev.positions, rule,
                      ev.value)
-    return finish(ctx, trace, z, obj.evaluations, message, label=rule)
+    return finish(ctx, trace, z, obj.evaluations, message, label=rule,
+                  ended_normally=ended_normally)
 
 
-@register("gd-fixed", "thesis: gradient descent with a fixed step eta (eq. 3.45)")
+@register("gd-fixed", "thesis: gradient descent with a fixed step eta (eq. 3.45)",
+          options=STEP_RULE)
 def gd_fixed(ctx: Context, z0: np.ndarray) -> LocalResult:
     return _descend(ctx, z0, "fixed")
 
 
-@register("gd-decay", "thesis: eta multiplied by 0.1 after every iteration (section 3.6)")
+@register("gd-decay", "thesis: eta multiplied by 0.1 after every iteration (section 3.6)",
+          options=STEP_RULE)
 def gd_decay(ctx: Context, z0: np.ndarray) -> LocalResult:
     return _descend(ctx, z0, "decay")
 
 
-@register("gd-normalized", "thesis: normalized gradient, eta in [0.1, 0.2] (section 3.6)")
+@register("gd-normalized", "thesis: normalized gradient, eta in [0.1, 0.2] (section 3.6)",
+          options=STEP_RULE)
 def gd_normalized(ctx: Context, z0: np.ndarray) -> LocalResult:
     return _descend(ctx, z0, "normalized")
 
 
-@register("gd-per-target", "thesis: one eta_m per target, grad J = sum eta_m grad J_m (eq. 3.57)")
+@register("gd-per-target", "thesis: one eta_m per target, grad J = sum eta_m grad J_m (eq. 3.57)",
+          options=STEP_RULE)
 def gd_per_target(ctx: Context, z0: np.ndarray) -> LocalResult:
     return _descend(ctx, z0, "per-target")
 
 
-@register("point-to-point", "thesis: one target's gradient per update, cycling (section 5.2)")
+@register("point-to-point", "thesis: one target's gradient per update, cycling (section 5.2)",
+          options=STEP_RULE)
 def point_to_point(ctx: Context, z0: np.ndarray) -> LocalResult:
     return _descend(ctx, z0, "point-to-point")
 
 
-@register("armijo", "steepest descent with a backtracking (Armijo) line search, no step size")
+#: Armijo's options: the first trial step in parameter units, and the sensing-radius scale
+ARMIJO = {"initial_step": 0.1, "radius_scale": 1.0}
+
+
+@register("armijo", "steepest descent with a backtracking (Armijo) line search, no step size",
+          options=ARMIJO)
 def armijo(ctx: Context, z0: np.ndarray) -> LocalResult:
-    opts = ctx.options
-    radius_scale = float(opts.get("radius_scale", 1.0))
+    opts = ctx.settings(ARMIJO)
+    radius_scale = float(opts["radius_scale"])
     obj = ctx.objective(radius_scale=radius_scale, z_scale=z0)
     trace = ctx.trace()
     z = ctx.project(np.asarray(z0, dtype=float))
@@ -129,9 +149,10 @@ def armijo(ctx: Context, z0: np.ndarray) -> LocalResult:
         return ctx.true_cost(e, radius_scale)
 
     trace.record(z, true_J(ev), np.linalg.norm(g), 0.0, ev.positions, "armijo", ev.value)
-    s = float(opts.get("initial_step", 0.1))  # step length in parameter units
+    s = float(opts["initial_step"])  # step length in parameter units
     c1 = 1e-4
     message = f"reached {ctx.iterations} iterations"
+    ended_normally = True
     for _ in range(ctx.iterations):
         gnorm = float(np.linalg.norm(g))
         if gnorm == 0.0:
@@ -151,46 +172,54 @@ def armijo(ctx: Context, z0: np.ndarray) -> LocalResult:
                 break
             s *= 0.5
         if not accepted or np.linalg.norm(dz) == 0.0:
+            # as scipy's ABNORMAL_TERMINATION_IN_LNSRCH: not a success
             message = "line search found no decrease (a local minimum or a kink)"
+            ended_normally = False
             break
         step = float(np.linalg.norm(dz))
         z, ev, f, g = z_new, ev_new, ev_new.value, ev_new.gradient
         trace.record(z, true_J(ev), np.linalg.norm(g), step, ev.positions, "armijo", ev.value)
         s *= 2.0
-    return finish(ctx, trace, z, obj.evaluations, message, label="armijo")
+    return finish(ctx, trace, z, obj.evaluations, message, label="armijo",
+                  ended_normally=ended_normally)
+
+
+GD_OBSTACLE = {"eta1": None, "eta2": None, "eta3": 0.5}
 
 
 @register("gd-obstacle", "thesis: sigma -= eta3 eta1 grad J1 + (1 - eta3) eta2 grad J2, J2 the "
-                         "obstacle term (eq. 3.53-3.56)")
+                         "obstacle term (eq. 3.53-3.56)", options=GD_OBSTACLE)
 def gd_obstacle(ctx: Context, z0: np.ndarray) -> LocalResult:
     """The thesis' combined update with the coverage cost J1 (and the feasibility penalties)
     and the obstacle term J2. Unless given, eta1 and eta2 normalize their gradients (steps of
     0.15 in parameter units) and eta3 = 0.5."""
-    opts = ctx.options
+    opts = ctx.settings(GD_OBSTACLE)
     obj1 = ctx.objective(z_scale=z0)
-    obj2 = Objective(ctx.problem, [(1.0, ObstacleAvoidance())])
-    eta3 = float(opts.get("eta3", 0.5))
+    obj2 = Objective(ctx.problem, [(1.0, ObstacleAvoidance())], reuse=True)
+    eta3 = float(opts["eta3"])
     trace = ctx.trace()
     z = ctx.project(np.asarray(z0, dtype=float))
     ev1 = obj1.evaluate(z)
     trace.record(z, ctx.true_cost(ev1), np.linalg.norm(ev1.gradient), 0.0, ev1.positions,
                  "gd-obstacle", ev1.value)
     message = f"reached {ctx.iterations} iterations"
+    ended_normally = True
     for _ in range(ctx.iterations):
         g1 = ev1.gradient
         g2 = obj2.evaluate(z).gradient
         n1, n2 = float(np.linalg.norm(g1)), float(np.linalg.norm(g2))
-        eta1 = float(opts.get("eta1", 0.15 / n1 if n1 > 0 else 0.0))
-        eta2 = float(opts.get("eta2", 0.15 / n2 if n2 > 0 else 0.0))
+        eta1 = float(opts["eta1"] if opts["eta1"] is not None else 0.15 / n1 if n1 > 0 else 0.0)
+        eta2 = float(opts["eta2"] if opts["eta2"] is not None else 0.15 / n2 if n2 > 0 else 0.0)
         z_new = ctx.project(z - eta3 * eta1 * g1 - (1.0 - eta3) * eta2 * g2)
         try:
             ev1 = obj1.evaluate(z_new)
         except DegenerateTrajectoryError as exc:
             message = f"stopped: {exc}"
+            ended_normally = False
             break
         step = float(np.linalg.norm(z_new - z))
         z = z_new
         trace.record(z, ctx.true_cost(ev1), np.linalg.norm(ev1.gradient), step, ev1.positions,
                      "gd-obstacle", ev1.value)
     return finish(ctx, trace, z, obj1.evaluations + obj2.evaluations, message,
-                  label="gd-obstacle")
+                  label="gd-obstacle", ended_normally=ended_normally)

@@ -1,63 +1,146 @@
-"""L-BFGS-B (scipy) on the exact IPA gradient, within the families' bounds."""
+"""L-BFGS-B (scipy) within the families' bounds: one driver for every gradient.
+
+:func:`run_lbfgsb` runs scipy's L-BFGS-B on any value-and-gradient of the penalized objective
+(the exact IPA gradient by default; finite differences and JAX in
+:mod:`persistmon.optimize.alternatives`) and records the true J of every iterate in the
+trace. ``lbfgsb``, ``continuation``, ``lbfgsb-fd`` and ``lbfgsb-jax`` all run it.
+"""
 
 from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import minimize
 
-from .base import Context, LocalResult, finish, register
+from ..costs import Objective, ObjectiveValue
+from ..errors import DegenerateTrajectoryError
+from ..trajectories.base import Array
+from .base import Context, LocalResult, Trace, finish, register
+
+#: scipy's L-BFGS-B options besides ``maxiter``, the same whatever gives the gradient
+LBFGSB_OPTIONS = {"maxcor": 20, "ftol": 1e-12, "gtol": 1e-9}
+
+#: a gradient source: ``z -> (value, gradient, evaluation)``, the penalized objective's value
+#: and gradient at ``z`` and the engine's :class:`~persistmon.costs.ObjectiveValue` of ``z``
+#: if it made one on the way (None: the driver evaluates ``z`` for the trace when it needs it)
+Gradient = Callable[[Array], tuple[float, Array, ObjectiveValue | None]]
 
 
-def run_lbfgsb(ctx: Context, z0: np.ndarray, radius_scale: float = 1.0,
-               iterations: int | None = None,
-               trace=None, stage: str = "lbfgsb", boundary_weight: float | None = None):
-    """One L-BFGS-B run; returns (z, trace, evaluations, message)."""
+def ipa(objective: Objective) -> Gradient:
+    """The exact IPA gradient: the objective's own evaluation."""
+
+    def value_and_gradient(z: Array):
+        ev = objective.evaluate(z, True)
+        return ev.value, ev.gradient, ev
+
+    return value_and_gradient
+
+
+@dataclass
+class LbfgsbRun:
+    """What :func:`run_lbfgsb` returns."""
+
+    z: Array  # scipy's final point
+    trace: Trace
+    message: str
+    ended_normally: bool  # converged or reached the iteration limit (not a line-search failure)
+    gradients: int  # successful calls of the gradient source
+    trace_evaluations: int  # engine evaluations made only to record an iterate
+    evaluations: int  # the objective's evaluations, all told
+
+
+def run_lbfgsb(ctx: Context, z0: Array, objective: Objective | None = None,
+               gradient: Gradient | None = None, *, radius_scale: float = 1.0,
+               iterations: int | None = None, trace: Trace | None = None,
+               stage: str = "lbfgsb") -> LbfgsbRun:
+    """One L-BFGS-B run from ``z0`` (projected into the bounds) on ``objective`` (default:
+    ``ctx.objective(radius_scale)`` scaled at ``z0``) with the derivative from ``gradient``
+    (default: :func:`ipa`), at most ``iterations`` (default ``ctx.iterations``) iterations,
+    each recorded in ``trace`` (a new one by default) with its true J.
+
+    A point where a curve cannot be flown (:class:`~persistmon.errors.DegenerateTrajectoryError`)
+    or where the value or gradient is not finite gets the value ``10 |f(z0)| + 1`` and a
+    zero gradient, so the line search backs off; every other error propagates.
+    """
     iterations = ctx.iterations if iterations is None else int(iterations)
-    obj = ctx.objective(radius_scale=radius_scale, boundary_weight=boundary_weight, z_scale=z0)
+    obj = (ctx.objective(radius_scale=radius_scale, z_scale=z0) if objective is None
+           else objective)
+    source = ipa(obj) if gradient is None else gradient
     trace = ctx.trace() if trace is None else trace
     z0 = ctx.project(np.asarray(z0, dtype=float))
-    cache: dict[bytes, object] = {}
-    ev0 = obj.evaluate(z0)
+    # the last point the source evaluated: scipy asks for it again in the callback; an
+    # evaluation from a reusing objective is valid only until the next one, so it is the
+    # only one kept
+    point: dict = {}
+    counts = {"gradients": 0, "trace_evaluations": 0}
+
+    def evaluate(z: Array) -> dict:
+        key = z.tobytes()
+        if point.get("key") != key:
+            point.clear()
+            value, grad, ev = source(z)
+            counts["gradients"] += 1
+            point.update(key=key, value=float(value), gradient=np.asarray(grad, dtype=float),
+                         ev=ev)
+        return point
+
+    def engine(z: Array) -> ObjectiveValue:
+        """The engine's evaluation of ``z`` (for the trace)."""
+        evaluate(z)
+        if point["ev"] is None:
+            point["ev"] = obj.evaluate(z, False)
+            counts["trace_evaluations"] += 1
+        return point["ev"]
+
+    ev0 = engine(z0)  # a start that cannot be flown is an error, not a fallback
     fallback = 10.0 * abs(ev0.value) + 1.0
 
-    def fun(z):
-        key = z.tobytes()
-        ev = cache.get(key)
-        if ev is None:
-            try:
-                ev = obj.evaluate(z)
-            except Exception:  # degenerate curve: a large value makes the search back off
-                return fallback, np.zeros_like(z)
-            cache.clear()
-            cache[key] = ev
-        return ev.value, ev.gradient
+    def fun(z: Array):
+        try:
+            p = evaluate(z)
+        except DegenerateTrajectoryError:  # a large value makes the line search back off
+            return fallback, np.zeros_like(z)
+        if not (np.isfinite(p["value"]) and np.all(np.isfinite(p["gradient"]))):
+            return fallback, np.zeros_like(z)
+        return p["value"], p["gradient"]
 
-    def true_J(ev):
-        return ctx.true_cost(ev, radius_scale)
+    def record(z: Array, step: float) -> None:
+        value, grad = fun(z)
+        ev = engine(z)
+        trace.record(z, ctx.true_cost(ev, radius_scale), np.linalg.norm(grad), step,
+                     ev.positions, stage, value)
 
     last = {"z": z0}
-    trace.record(z0, true_J(ev0), np.linalg.norm(ev0.gradient), 0.0, ev0.positions, stage,
-                 ev0.value)
-    cache[z0.tobytes()] = ev0
+    record(z0, 0.0)
 
     def callback(xk):
-        ev = cache.get(xk.tobytes())
-        if ev is None:
-            ev = obj.evaluate(xk)
+        xk = np.asarray(xk, dtype=float)
         step = float(np.linalg.norm(xk - last["z"]))
         last["z"] = np.array(xk)
-        trace.record(xk, true_J(ev), np.linalg.norm(ev.gradient), step, ev.positions, stage,
-                     ev.value)
+        record(xk, step)
+
+    def done(z, message, ended_normally):
+        return LbfgsbRun(np.asarray(z, dtype=float), trace, message, ended_normally,
+                         counts["gradients"], counts["trace_evaluations"], obj.evaluations)
 
     if iterations <= 0:
-        return z0, trace, obj.evaluations, "no iterations"
+        return done(z0, "no iterations", True)
     res = minimize(fun, z0, jac=True, method="L-BFGS-B",
                    bounds=list(zip(ctx.lower, ctx.upper, strict=True)), callback=callback,
-                   options={"maxiter": iterations, "maxcor": 20, "ftol": 1e-12, "gtol": 1e-9})
-    return np.asarray(res.x), trace, obj.evaluations, str(res.message)
+                   options={"maxiter": iterations, **LBFGSB_OPTIONS})
+    # scipy's status: 0 converged, 1 iteration or evaluation limit, 2 line search failed
+    return done(res.x, str(res.message), int(res.status) in (0, 1))
 
 
-@register("lbfgsb", "L-BFGS-B (scipy) with the family bounds, from one start")
+LBFGSB = {"radius_scale": 1.0}
+
+
+@register("lbfgsb", "L-BFGS-B (scipy) with the family bounds, from one start "
+                    "(option radius_scale: widen every sensing radius)", options=LBFGSB)
 def lbfgsb(ctx: Context, z0: np.ndarray) -> LocalResult:
-    z, trace, evals, message = run_lbfgsb(ctx, z0, float(ctx.options.get("radius_scale", 1.0)))
-    return finish(ctx, trace, z, evals, message, label="lbfgsb")
+    opts = ctx.settings(LBFGSB)
+    run = run_lbfgsb(ctx, z0, radius_scale=float(opts["radius_scale"]))
+    return finish(ctx, run.trace, run.z, run.evaluations, run.message, label="lbfgsb",
+                  ended_normally=run.ended_normally)
