@@ -374,8 +374,8 @@ def build_parser() -> argparse.ArgumentParser:
     op.add_argument("--method", default="default", choices=names, metavar="NAME",
                     help="optimizer (default: default; see the list above)")
     op.add_argument("--cost", default="uncertainty", choices=COSTS, metavar="COST",
-                    help="what to minimize: uncertainty (J, default), point-to-point (one "
-                         "target's gradient per update), nearest-point (eq. 3.47)")
+                    help="what to minimize (default uncertainty): " + "; ".join(
+                        f"{n}: {c.description}" for n, c in COSTS.items()))
     op.add_argument("--iterations", type=_positive_int(0), metavar="N",
                     help="iterations per local search (default depends on the method)")
     op.add_argument("--starts", type=_positive_int(1), metavar="K",

@@ -430,8 +430,8 @@ def _uncertainty(options: Mapping[str, Any], radius_scale: float) -> CostTerm:
     return Coverage(radius_scale)
 
 
-@register_cost("nearest-point", "sum over targets of the closest approach term "
-                                "(eq. 3.47-3.52; option aggregate='worst' for the max)",
+@register_cost("nearest-point", "how close the agents come to each target, summed "
+                                "(eq. 3.47-3.52; option aggregate='worst': the largest)",
                options={"aggregate": "sum"})
 def _nearest_point(options: Mapping[str, Any], radius_scale: float) -> CostTerm:
     aggregate = str(options["aggregate"])
@@ -443,7 +443,7 @@ def _nearest_point(options: Mapping[str, Any], radius_scale: float) -> CostTerm:
 #: section 5.2's one-target-at-a-time update was once offered as a cost; it is an update
 #: rule (the method ``point-to-point``), and the cost name stays only as a deprecated alias
 COSTS["point-to-point"] = CostSpec(
-    "point-to-point", "deprecated alias of the method point-to-point (an update rule, not a "
+    "point-to-point", "deprecated alias of --method point-to-point (an update rule, not a "
                       "cost)", None, MappingProxyType({}), False, "point-to-point")
 
 

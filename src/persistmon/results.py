@@ -56,6 +56,42 @@ class Result:
     def feasible(self) -> bool:
         return bool(self.feasibility.get("feasible", True))
 
+    # -- the names of scipy.optimize.OptimizeResult (read-only views of the fields above;
+    # ``message`` is a field of its own: the chosen start's local search's message) --------
+    @property
+    def x(self) -> np.ndarray:
+        """The solution: the public parameters (:attr:`parameters`), as scipy's ``x``."""
+        return self.parameters
+
+    @property
+    def fun(self) -> float:
+        """The objective at :attr:`x`: the cost J (:attr:`cost`), as scipy's ``fun``. With
+        another ``cost=`` minimized, still J (that objective is in :attr:`history`)."""
+        return self.cost
+
+    @property
+    def success(self) -> bool:
+        """Whether the plan is feasible (:attr:`feasible`) and the chosen start's local search
+        ended normally: it converged or used its iteration budget (scipy's L-BFGS-B calls
+        the latter a failure; here the budget is the user's choice), and did not stop on a
+        failure such as a line search that found no decrease or a curve that cannot be
+        flown (see :attr:`message`). A baseline or a closed-loop run: :attr:`feasible`."""
+        return self.feasible and bool(self.extra.get("ended_normally", True))
+
+    @property
+    def nit(self) -> int:
+        """The iterations of the chosen start (as scipy's ``nit``): the entries of
+        :attr:`history` less the points its runs started from (marked ``start``: the start,
+        and each continuation stage or penalty round that resumed; at least the first)."""
+        starts = sum(1 for h in self.history if h.get("start"))
+        return max(len(self.history) - max(starts, 1), 0)
+
+    @property
+    def nfev(self) -> int:
+        """The evaluations of the objective over all starts (:attr:`evaluations`), as
+        scipy's ``nfev``."""
+        return self.evaluations
+
     def to_dict(self) -> dict[str, Any]:
         src = self.scenario.source
         return {

@@ -34,6 +34,7 @@ from .base import (
     LocalResult,
     Progress,
     check_options,
+    count_iterations,
     register,
 )
 from .stochastic import stochastic_comparison
@@ -286,7 +287,7 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
         seconds=time.perf_counter() - t0, evaluations=sum(r.evaluations for r in runs),
         snapshots=[(i, problem.to_public(z)) for i, z in best.snapshots],
         starts=[{"index": i, "label": r.label, "cost": r.cost, "feasible": r.feasible,
-                 "iterations": len(r.history) - 1, "evaluations": r.evaluations,
+                 "iterations": count_iterations(r.history), "evaluations": r.evaluations,
                  "message": r.message, "ended_normally": r.ended_normally}
                 for i, r in enumerate(runs)],
         message=best.message,

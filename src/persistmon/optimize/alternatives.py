@@ -425,7 +425,7 @@ def cmaes(ctx: Context, z0: np.ndarray) -> LocalResult:
     ev0 = obj.evaluate(z0, False)
     fallback = 10.0 * abs(ev0.value) + 1.0
     trace.record(z0, ctx.true_cost(ev0, radius_scale), 0.0, 0.0, ev0.positions, "cmaes",
-                 ev0.value)
+                 ev0.value, start=True)
 
     def kept(ev):
         """What the trace needs of the best point, copied: the objective's next evaluation

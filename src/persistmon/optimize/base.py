@@ -131,13 +131,17 @@ class Trace:
         self.iteration = 0
 
     def record(self, z: Array, cost: float, gradient_norm: float, step: float,
-               positions: Array, stage: str = "", objective: float | None = None) -> None:
+               positions: Array, stage: str = "", objective: float | None = None,
+               start: bool = False) -> None:
+        """Record one iterate; ``start``: the point a run (or a stage of one) starts from,
+        not an iteration (marked ``"start": True`` in the history, see :func:`iterations`)."""
         ok = feasibility(self.problem, positions)["feasible"]
         self.history.append({
             "iteration": self.iteration, "cost": float(cost),
             "gradient_norm": float(gradient_norm), "step": float(step),
             "seconds": time.perf_counter() - self.t0, "stage": stage, "feasible": ok,
             **({"objective": float(objective)} if objective is not None else {}),
+            **({"start": True} if start else {}),
         })
         self.snapshots.append((self.iteration, np.array(z, dtype=float)))
         if ok and cost < self.best_cost:
@@ -147,6 +151,13 @@ class Trace:
             self.callback(Progress(self.start, self.iteration, float(cost), float(gradient_norm),
                                    float(step), stage))
         self.iteration += 1
+
+
+def count_iterations(history: list[dict[str, Any]]) -> int:
+    """The iterations a history records: its entries less the points runs started from
+    (entries marked ``start``; at least the first)."""
+    starts = sum(1 for h in history if h.get("start"))
+    return max(len(history) - max(starts, 1), 0)
 
 
 class Context:

@@ -55,7 +55,7 @@ def _descend(ctx: Context, z0: np.ndarray, rule: str) -> LocalResult:
         normalized = rule in ("normalized", "per-target", "point-to-point")
         eta = 0.15 if normalized else 0.1 / max(g0, 1e-300)
     eta = float(eta)
-    trace.record(z, ctx.true_cost(ev), g0, 0.0, ev.positions, rule, ev.value)
+    trace.record(z, ctx.true_cost(ev), g0, 0.0, ev.positions, rule, ev.value, start=True)
     M = len(ctx.problem.targets)
     message = f"reached {ctx.iterations} iterations"
     ended_normally = True
@@ -148,7 +148,8 @@ def armijo(ctx: Context, z0: np.ndarray) -> LocalResult:
     def true_J(e):
         return ctx.true_cost(e, radius_scale)
 
-    trace.record(z, true_J(ev), np.linalg.norm(g), 0.0, ev.positions, "armijo", ev.value)
+    trace.record(z, true_J(ev), np.linalg.norm(g), 0.0, ev.positions, "armijo", ev.value,
+                 start=True)
     s = float(opts["initial_step"])  # step length in parameter units
     c1 = 1e-4
     message = f"reached {ctx.iterations} iterations"
@@ -201,7 +202,7 @@ def gd_obstacle(ctx: Context, z0: np.ndarray) -> LocalResult:
     z = ctx.project(np.asarray(z0, dtype=float))
     ev1 = obj1.evaluate(z)
     trace.record(z, ctx.true_cost(ev1), np.linalg.norm(ev1.gradient), 0.0, ev1.positions,
-                 "gd-obstacle", ev1.value)
+                 "gd-obstacle", ev1.value, start=True)
     message = f"reached {ctx.iterations} iterations"
     ended_normally = True
     for _ in range(ctx.iterations):

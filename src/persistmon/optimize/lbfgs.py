@@ -106,14 +106,14 @@ def run_lbfgsb(ctx: Context, z0: Array, objective: Objective | None = None,
             return fallback, np.zeros_like(z)
         return p["value"], p["gradient"]
 
-    def record(z: Array, step: float) -> None:
+    def record(z: Array, step: float, start: bool = False) -> None:
         value, grad = fun(z)
         ev = engine(z)
         trace.record(z, ctx.true_cost(ev, radius_scale), np.linalg.norm(grad), step,
-                     ev.positions, stage, value)
+                     ev.positions, stage, value, start=start)
 
     last = {"z": z0}
-    record(z0, 0.0)
+    record(z0, 0.0, start=True)
 
     def callback(xk):
         xk = np.asarray(xk, dtype=float)
