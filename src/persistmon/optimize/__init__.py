@@ -5,6 +5,13 @@ runs it from one or several starts (in parallel over any ``concurrent.futures.Ex
 keeps the best. ``"default"`` is the method that needs no tuning: starts from target tours
 and seeded random starts, each descended by L-BFGS-B with a sensing-radius continuation.
 ``"stochastic-comparison"`` is the thesis' chapter 4 global search.
+
+Every method declares the options it accepts with their defaults where it is registered
+(:func:`register`; :func:`method_options` lists them), and :func:`optimize` rejects any other
+option with a ``ValueError`` that lists the known ones. The cost comes from the registry
+:data:`COSTS` (:func:`register_cost`), by name, as the methods do. Every L-BFGS-B run goes
+through one driver, :func:`persistmon.optimize.lbfgs.run_lbfgsb`, whatever gives the
+gradient.
 """
 
 from __future__ import annotations

@@ -513,7 +513,7 @@ def gradient_comparison(problem: Problem, z: np.ndarray, h: float = 1e-6, repeat
     # J alone: the optimizers' terms with the penalties weighted 0, so JAX compiles the
     # function lbfgsb-jax uses (and reuses it)
     terms = Context(problem).objective(z_scale=z).terms
-    obj = Objective(problem, [(1.0, Coverage())] + [(0.0, t) for _, t in terms[1:]])
+    obj = Objective(problem, [(1.0, Coverage())] + [(0.0, t) for _, t in terms[1:]], reuse=True)
 
     def errors(g, ref):
         scale = np.linalg.norm(ref)

@@ -134,7 +134,8 @@ class Trace:
                positions: Array, stage: str = "", objective: float | None = None,
                start: bool = False) -> None:
         """Record one iterate; ``start``: the point a run (or a stage of one) starts from,
-        not an iteration (marked ``"start": True`` in the history, see :func:`iterations`)."""
+        not an iteration (marked ``"start": True`` in the history; see
+        :func:`count_iterations`)."""
         ok = feasibility(self.problem, positions)["feasible"]
         self.history.append({
             "iteration": self.iteration, "cost": float(cost),
