@@ -70,9 +70,9 @@ def run_lbfgsb(ctx: Context, z0: Array, objective: Objective | None = None,
     source = ipa(obj) if gradient is None else gradient
     trace = ctx.trace() if trace is None else trace
     z0 = ctx.project(np.asarray(z0, dtype=float))
-    # the last point the source evaluated: scipy asks for it again in the callback; an
-    # evaluation from a reusing objective is valid only until the next one, so it is the
-    # only one kept
+    # the last point the source evaluated, which scipy's callback mostly asks for again (an
+    # earlier point is evaluated anew): an evaluation of a reusing objective is valid only
+    # until its next one, so no other is kept
     point: dict = {}
     counts = {"gradients": 0, "trace_evaluations": 0}
 
