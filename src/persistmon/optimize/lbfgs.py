@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import minimize
+from threadpoolctl import ThreadpoolController
 
 from ..costs import Objective, ObjectiveValue
 from ..errors import DegenerateTrajectoryError
@@ -21,6 +22,20 @@ from .base import Context, LocalResult, Trace, finish, register
 
 #: scipy's L-BFGS-B options besides ``maxiter``, the same whatever gives the gradient
 LBFGSB_OPTIONS = {"maxcor": 20, "ftol": 1e-12, "gtol": 1e-9}
+
+_blas: ThreadpoolController | None = None
+
+
+def one_blas_thread():
+    """A context in which BLAS runs on one thread. L-BFGS-B calls BLAS on vectors and
+    ``maxcor``-square matrices, far too small for a thread pool, whose wake-ups and
+    spinning then cost more than the whole evaluation: on two busy cores
+    ``optimize(thesis-multi-agent, "lbfgsb")`` took 3x as long per evaluation (the same
+    numbers either way)."""
+    global _blas
+    if _blas is None:
+        _blas = ThreadpoolController()
+    return _blas.limit(limits=1, user_api="blas")
 
 #: a gradient source: ``z -> (value, gradient, evaluation)``, the penalized objective's value
 #: and gradient at ``z`` and the engine's :class:`~persistmon.costs.ObjectiveValue` of ``z``
@@ -127,9 +142,10 @@ def run_lbfgsb(ctx: Context, z0: Array, objective: Objective | None = None,
 
     if iterations <= 0:
         return done(z0, "no iterations", True)
-    res = minimize(fun, z0, jac=True, method="L-BFGS-B",
-                   bounds=list(zip(ctx.lower, ctx.upper, strict=True)), callback=callback,
-                   options={"maxiter": iterations, **LBFGSB_OPTIONS})
+    with one_blas_thread():
+        res = minimize(fun, z0, jac=True, method="L-BFGS-B",
+                       bounds=list(zip(ctx.lower, ctx.upper, strict=True)), callback=callback,
+                       options={"maxiter": iterations, **LBFGSB_OPTIONS})
     # scipy's status: 0 converged, 1 iteration or evaluation limit, 2 line search failed
     return done(res.x, str(res.message), int(res.status) in (0, 1))
 
