@@ -315,3 +315,25 @@ def test_a_failed_line_search_is_not_a_normal_end(tiny):
     assert "ABNORMAL" in run.message and not run.ended_normally
     good = lbfgs_module.run_lbfgsb(ctx, z0, obj)
     assert good.ended_normally and "ABNORMAL" not in good.message
+
+
+def test_driver_runs_blas_on_one_thread(tiny):
+    """scipy's L-BFGS-B (and the evaluations it calls) see one BLAS thread; outside, the
+    pools are as they were."""
+    from threadpoolctl import threadpool_info
+
+    before = [p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"]
+    ctx = Context(Problem(tiny), iterations=2)
+    z0 = ctx.problem.initial(0)
+    obj = ctx.objective(z_scale=z0)
+    inner = lbfgs_module.ipa(obj)
+    seen = []
+
+    def source(z):
+        seen.extend(p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas")
+        return inner(z)
+
+    lbfgs_module.run_lbfgsb(ctx, z0, obj, source)
+    assert seen[0] == before[0]  # the start is evaluated before the search
+    assert set(seen[len(before):]) == {1}
+    assert [p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"] == before
