@@ -30,7 +30,7 @@ def one_blas_thread():
     """A context in which BLAS runs on one thread. L-BFGS-B calls BLAS on vectors and
     ``maxcor``-square matrices, far too small for a thread pool, whose wake-ups and
     spinning then cost more than the whole evaluation: on two busy cores
-    ``optimize(thesis-multi-agent, "lbfgsb")`` took 3x as long per evaluation (the same
+    ``optimize(thesis-multi-agent, "lbfgsb")`` took 2.5x as long per evaluation (the same
     numbers either way)."""
     global _blas
     if _blas is None:
