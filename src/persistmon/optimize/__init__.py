@@ -5,6 +5,13 @@ runs it from one or several starts (in parallel over any ``concurrent.futures.Ex
 keeps the best. ``"default"`` is the method that needs no tuning: starts from target tours
 and seeded random starts, each descended by L-BFGS-B with a sensing-radius continuation.
 ``"stochastic-comparison"`` is the thesis' chapter 4 global search.
+
+Every method declares the options it accepts with their defaults where it is registered
+(:func:`register`; :func:`method_options` lists them), and :func:`optimize` rejects any other
+option with a ``ValueError`` that lists the known ones. The cost comes from the registry
+:data:`COSTS` (:func:`register_cost`), by name, as the methods do. Every L-BFGS-B run goes
+through one driver, :func:`persistmon.optimize.lbfgs.run_lbfgsb`, whatever gives the
+gradient.
 """
 
 from __future__ import annotations
@@ -14,6 +21,7 @@ import signal
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Callable, Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from contextlib import contextmanager
@@ -22,13 +30,24 @@ from typing import Any
 import numpy as np
 
 from .. import parallel
-from ..costs import feasibility
+from ..costs import COSTS, CostSpec, cost_names, feasibility, register_cost
 from ..errors import DegenerateTrajectoryError
 from ..problem import Problem
 from ..results import Result
 from ..scenario import Scenario
 from . import alternatives, continuation, descent, lbfgs  # noqa: F401  (register the methods)
-from .base import DESCRIPTIONS, OPTIMIZERS, Context, LocalResult, Progress, register
+from .base import (
+    COMMON_OPTIONS,
+    DESCRIPTIONS,
+    OPTIMIZERS,
+    OPTIONS,
+    Context,
+    LocalResult,
+    Progress,
+    check_options,
+    count_iterations,
+    register,
+)
 from .stochastic import stochastic_comparison
 
 #: methods that :func:`optimize` accepts besides the local ones
@@ -39,8 +58,12 @@ GLOBAL_METHODS = {
                              "incumbent replaced with probability P[J(candidate) < J(incumbent)]",
 }
 
-#: the costs :func:`optimize` can minimize
-COSTS = ("uncertainty", "point-to-point", "nearest-point")
+#: the global methods' own options (besides their local method's): the stochastic
+#: comparison's noisy comparisons (see :mod:`persistmon.optimize.stochastic`)
+GLOBAL_OPTIONS = {
+    "default": {},
+    "stochastic-comparison": {"repeats": 0, "noise": 0.0},
+}
 
 #: (local method, starts, iterations, tour starts) when the user gives none
 _DEFAULTS = {
@@ -56,6 +79,16 @@ def method_names() -> list[str]:
 
 def describe(name: str) -> str:
     return GLOBAL_METHODS.get(name) or DESCRIPTIONS[name]
+
+
+def method_options(method: str) -> dict[str, Any]:
+    """The options ``method`` accepts and their defaults (``None``: chosen at run time),
+    :data:`~persistmon.optimize.base.COMMON_OPTIONS` included, the cost's options not."""
+    if method in GLOBAL_METHODS:
+        own = {**OPTIONS[_DEFAULTS[method][0]], **GLOBAL_OPTIONS[method]}
+    else:
+        own = dict(OPTIONS[method])
+    return {**COMMON_OPTIONS, **own}
 
 
 def _start_seeds(seed: int, count: int) -> list[int]:
@@ -104,7 +137,8 @@ def _degenerate(z0: np.ndarray, label: str, exc: DegenerateTrajectoryError) -> L
     (``null`` in ``result.json``), its reason in the message."""
     return LocalResult(z=np.asarray(z0, dtype=float), cost=np.inf, history=[], snapshots=[],
                        evaluations=0, message=f"skipped, degenerate start: {exc}",
-                       feasible=False, label=label, extra={"degenerate": True})
+                       feasible=False, label=label, extra={"degenerate": True},
+                       ended_normally=False)
 
 
 def _is_degenerate(run: LocalResult) -> bool:
@@ -300,25 +334,37 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
             ``Client.get_executor()``) to run the starts on.
         callback: called with a :class:`Progress` after every iteration (in-process runs)
             or every finished start (parallel runs).
-        options: method options (``eta``, ``epsilon``, ``stages``, ``repeats``, ``noise``...).
-        cost: ``"uncertainty"`` (J, eq. 3.10), ``"nearest-point"`` (eq. 3.47-3.52; option
-            ``aggregate="worst"``) or ``"point-to-point"`` (section 5.2's cycling update).
-            The reported ``cost`` is always J; the optimized objective is in ``history``.
+        options: the method's options (:func:`method_options` lists them with their
+            defaults, e.g. ``eta``, ``epsilon``, ``stages``, ``repeats``, ``noise``), and the
+            cost's (``aggregate`` for ``nearest-point``). An unknown option is a
+            ``ValueError`` that lists the known ones.
+        cost: a name from :func:`persistmon.costs.cost_names`: ``"uncertainty"`` (J,
+            eq. 3.10, the default) or ``"nearest-point"`` (eq. 3.47-3.52; option
+            ``aggregate="worst"``). The reported ``cost`` is always J; the optimized
+            objective is in ``history``. ``"point-to-point"`` is a deprecated alias of
+            ``method="point-to-point"`` (section 5.2's update rule, which descends J): it
+            warns (``FutureWarning``) and runs that method on J.
     """
     if method not in method_names():
         raise ValueError(f"unknown method {method!r}; choose one of: {', '.join(method_names())}")
-    if cost not in COSTS:
-        raise ValueError(f"unknown cost {cost!r}; choose one of: {', '.join(COSTS)}")
-    if cost == "point-to-point":
-        # section 5.2: the uncertainty gradient one target at a time is an update rule
-        if method not in ("default", "point-to-point"):
-            raise ValueError("cost 'point-to-point' is the thesis' cycling update: use it with "
-                             "method 'point-to-point' (or the default)")
-        method = "point-to-point"
+    spec = COSTS.get(cost)
+    if spec is None:
+        raise ValueError(f"unknown cost {cost!r}; choose one of: {', '.join(cost_names())}")
+    if spec.alias_of_method is not None:
+        alias = spec.alias_of_method
+        if method not in ("default", alias):
+            raise ValueError(f"cost {cost!r} is not a cost but the update rule of method "
+                             f"{alias!r}: use method={alias!r} (--method {alias}) with cost "
+                             "'uncertainty'")
+        warnings.warn(f"cost {cost!r} is a deprecated alias of method {alias!r} (an update "
+                      f"rule, not a cost): use method={alias!r} (--method {alias}); it "
+                      "descends J", FutureWarning, stacklevel=2)
+        method, cost = alias, "uncertainty"
     t0 = time.perf_counter()
     options = dict(options or {})
-    if cost == "nearest-point":
-        options["cost"] = "nearest-point"
+    check_options(method, options, cost, accepted=method_options(method))
+    if cost != "uncertainty":
+        options["cost"] = cost
     problem = Problem(scenario)
     local, n_starts, n_iter, tours = _DEFAULTS.get(method, (method, 1, 100, False))
     n_starts = int(starts) if starts is not None else n_starts
@@ -344,9 +390,9 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
             f"every start of the optimization is degenerate ({reasons})")
     if stochastic:
         rng = np.random.default_rng(seed)
+        own = {**GLOBAL_OPTIONS[method], **options}
         best, log = stochastic_comparison(problem, usable[0], usable[1:], rng,
-                                          repeats=int(options.get("repeats", 0)),
-                                          noise=float(options.get("noise", 0.0)))
+                                          repeats=int(own["repeats"]), noise=float(own["noise"]))
     else:
         feasible = [r for r in usable if r.feasible] or usable
         best = min(feasible, key=lambda r: r.cost)  # min keeps the first of equals
@@ -362,18 +408,20 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
         seconds=time.perf_counter() - t0, evaluations=sum(r.evaluations for r in runs),
         snapshots=[(i, problem.to_public(z)) for i, z in best.snapshots],
         starts=[{"index": i, "label": r.label, "cost": r.cost, "feasible": r.feasible,
-                 "iterations": max(len(r.history) - 1, 0), "evaluations": r.evaluations,
-                 "message": r.message, **({"skipped": True} if _is_degenerate(r) else {})}
+                 "iterations": count_iterations(r.history), "evaluations": r.evaluations,
+                 "message": r.message, "ended_normally": r.ended_normally,
+                 **({"skipped": True} if _is_degenerate(r) else {})}
                 for i, r in enumerate(runs)]
         + [{"index": None, "label": label, "cost": None, "feasible": False, "iterations": 0,
             "evaluations": 0, "message": f"skipped, could not be made: {message}",
-            "skipped": True} for label, message in not_made],
+            "ended_normally": False, "skipped": True} for label, message in not_made],
         message=best.message,
         extra={"local_method": local, "chosen_start": index, "cost_function": cost,
-               **({"comparisons": log} if log else {})},
+               "ended_normally": best.ended_normally, **({"comparisons": log} if log else {})},
     )
 
 
-__all__ = ["COSTS", "DESCRIPTIONS", "GLOBAL_METHODS", "OPTIMIZERS", "Context", "LocalResult",
-           "Progress",
-           "describe", "make_starts", "method_names", "optimize", "register"]
+__all__ = ["COMMON_OPTIONS", "COSTS", "DESCRIPTIONS", "GLOBAL_METHODS", "GLOBAL_OPTIONS",
+           "OPTIMIZERS", "OPTIONS", "Context", "CostSpec", "LocalResult", "Progress",
+           "cost_names", "describe", "make_starts", "method_names", "method_options",
+           "optimize", "register", "register_cost"]
