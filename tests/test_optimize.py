@@ -279,10 +279,11 @@ def test_an_exception_ends_the_pending_starts_and_their_workers(small, tmp_path,
     import multiprocessing
     import sys
 
-    from persistmon.optimize.base import DESCRIPTIONS
+    from persistmon.optimize.base import DESCRIPTIONS, OPTIONS
 
     monkeypatch.setitem(OPTIMIZERS, "test-sleeper", _sleeper)
     monkeypatch.setitem(DESCRIPTIONS, "test-sleeper", "test only")
+    monkeypatch.setitem(OPTIONS, "test-sleeper", {"fail": False, "sleep": 0.0, "markers": None})
     # forked workers inherit the registration (with JAX loaded they would be started fresh)
     monkeypatch.delitem(sys.modules, "jax", raising=False)
 
