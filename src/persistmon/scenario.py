@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
+import stat
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -231,6 +233,13 @@ OBSTACLE_KEYS = ("x", "y", "radius", "known")
 
 DEFAULT_SCENARIO = "thesis-multi-agent.toml"
 
+#: how far ``K dt`` may be from the horizon, relative to it (``100 / 0.01`` is 10000 within
+#: rounding, ``1.0 / 0.6`` is not)
+STEP_TOLERANCE = 1e-9
+#: the most steps a mission may have at all (an index in an int64 array); the memory check
+#: (:func:`check_memory`) refuses far fewer on any real machine
+MAX_STEPS = 2**53
+
 _REQUIRED = object()
 _NO_VALUE = object()
 
@@ -245,17 +254,50 @@ def load_scenario(path: str | Path) -> Scenario:
         ScenarioError: the file cannot be read, is not TOML, or a field is wrong.
     """
     source = str(path)
-    try:
-        raw = Path(path).read_bytes()
-    except OSError as exc:
-        _raise(f"{source}: cannot read scenario file ({exc.strerror or exc})")
+    raw = _read_bounded(source, Path(path))
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError as exc:
         _raise(f"{source}: invalid TOML: not UTF-8 text ({exc})")
     except tomllib.TOMLDecodeError as exc:
         _raise(f"{source}: invalid TOML: {exc}")
+    except ValueError as exc:  # an integer of more than 4300 digits
+        _raise(f"{source}: invalid TOML: {exc}")
     return _parse(data, source, source=source, default_name=Path(path).stem)
+
+
+#: the parsed TOML takes up to about this many bytes per byte of text (measured: ~25 for an
+#: array of empty tables, the worst case found; ~7 for a list of targets), with the text and
+#: its decoded copy
+TOML_BYTES_PER_BYTE = 32
+
+
+def max_file_bytes() -> int:
+    """The largest scenario file :func:`load_scenario` reads: what its parsed form leaves of
+    :func:`available_memory` (at ~32 bytes per byte of text)."""
+    return available_memory() // TOML_BYTES_PER_BYTE
+
+
+def _read_bounded(source: str, path: Path) -> bytes:
+    """The file's bytes, at most :func:`max_file_bytes` of them: a regular file or a pipe
+    (``<(...)``), not a device (``/dev/zero`` would be read forever)."""
+    limit = max_file_bytes()
+    try:
+        with open(path, "rb") as fh:
+            mode = os.fstat(fh.fileno()).st_mode
+            if not (stat.S_ISREG(mode) or stat.S_ISFIFO(mode)):
+                kind = ("a directory" if stat.S_ISDIR(mode) else
+                        "a character device" if stat.S_ISCHR(mode) else
+                        "a block device" if stat.S_ISBLK(mode) else
+                        "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+                _raise(f"{source}: cannot read scenario file (it is {kind}, not a file)")
+            raw = fh.read(limit + 1)
+    except OSError as exc:
+        _raise(f"{source}: cannot read scenario file ({exc.strerror or exc})")
+    if len(raw) > limit:
+        _raise(f"{source}: cannot read scenario file (larger than {_bytes(limit)}: its parsed "
+               f"form would not fit in the {_bytes(available_memory())} of memory available)")
+    return raw
 
 
 def parse_scenario(data: Mapping[str, Any], source: str | None = None) -> Scenario:
@@ -289,8 +331,18 @@ def _raise(message: str) -> NoReturn:
 
 
 def _show(value: Any) -> str:
-    text = repr(value)
+    try:
+        text = _digits(value) if isinstance(value, int) else repr(value)
+    except ValueError:  # holds an integer too long to convert to text
+        text = "a value too long to show"
     return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _digits(value: int) -> str:
+    """An integer as text, or about how many digits it has if that would be long."""
+    if abs(value) < 10**40:
+        return repr(value)
+    return f"an integer of about {int(abs(value).bit_length() * math.log10(2)) + 1} digits"
 
 
 class _Checker:
@@ -331,9 +383,14 @@ class _Checker:
     def as_number(self, value: Any, path: str) -> float:
         if isinstance(value, bool) or not isinstance(value, numbers.Real):
             self.fail(path, "must be a number", value)
-        if not math.isfinite(value):
+        try:
+            number = float(value)
+        except OverflowError:  # an integer beyond the float range
+            self.fail(path, "is too large (beyond the range of floating-point numbers)",
+                      _Raw(_digits(value)))
+        if not math.isfinite(number):
             self.fail(path, "must be finite", value)
-        return float(value)
+        return number
 
     def positive(self, value: float, path: str) -> float:
         if not value > 0:
@@ -395,16 +452,28 @@ def _parse(data: Mapping[str, Any], where: str, *, source: str | None,
         if target.believed_growth_rate is not None and not reduction > target.believed_growth_rate:
             check.fail(f"targets[{i}].believed_growth_rate", "must be < uncertainty.reduction_rate",
                        _Raw(f"{target.believed_growth_rate!r} >= {reduction!r}"))
-    agents = tuple(_agent(check, table, f"agents[{i}]", mission)
+    agents = tuple(_agent(check, table, f"agents[{i}]", mission, len(targets))
                    for i, table in enumerate(check.tables(data.get("agents", []), "agents")))
     if not agents:
         check.fail("agents", "must have at least one agent ([[agents]])")
     obstacles = tuple(_obstacle(check, table, f"obstacles[{i}]", mission) for i, table
                       in enumerate(check.tables(data.get("obstacles", []), "obstacles")))
+    for i, agent in enumerate(agents):
+        if agent.start is None:
+            continue
+        for j, obstacle in enumerate(obstacles):
+            gap = math.hypot(agent.start[0] - obstacle.x, agent.start[1] - obstacle.y)
+            if gap < obstacle.radius:
+                check.fail(f"agents[{i}].start", f"is inside obstacles[{j}] (centre "
+                           f"{obstacle.x:g}, {obstacle.y:g}, radius {obstacle.radius:g}; the "
+                           f"start is {gap:.3g} from its centre)", list(agent.start))
     line_of_sight = _sensing(check, data)
-    return Scenario(mission=mission, targets=tuple(t for t, _ in targets), agents=agents,
-                    reduction_rate=reduction, obstacles=obstacles, line_of_sight=line_of_sight,
-                    name=name, description=description, source=source)
+    scenario = Scenario(mission=mission, targets=tuple(t for t, _ in targets), agents=agents,
+                        reduction_rate=reduction, obstacles=obstacles,
+                        line_of_sight=line_of_sight, name=name, description=description,
+                        source=source)
+    _check_memory(check, memory_estimate(scenario))
+    return scenario
 
 
 class _Raw(str):
@@ -426,6 +495,18 @@ def _mission(check: _Checker, data: Mapping[str, Any]) -> Mission:
     if dt > horizon:
         check.fail("mission.time_step", "must be <= mission.horizon",
                    _Raw(f"{dt!r} > {horizon!r}"))
+    ratio = horizon / dt
+    if not ratio <= MAX_STEPS:
+        check.fail("mission.horizon / mission.time_step",
+                   f"is too many steps (at most {MAX_STEPS:.3g}; the memory check refuses far "
+                   "fewer)", _Raw(f"{ratio:.3g} steps"))
+    steps = round(ratio)
+    if abs(steps * dt - horizon) > STEP_TOLERANCE * horizon:
+        lower, upper = max(1, math.floor(ratio)) * dt, math.ceil(ratio) * dt
+        nearest = f"{lower:.12g} or {upper:.12g}" if lower != upper else f"{upper:.12g}"
+        check.fail("mission.horizon", "must be a whole number of mission.time_step (the "
+                   f"simulation has K = horizon / time_step steps; nearest: {nearest})",
+                   _Raw(f"{horizon!r} / {dt!r} = {ratio:.6g} steps"))
     sep = check.non_negative(check.number(table, "mission", "min_separation", 0.0),
                              "mission.min_separation")
     if sep >= min(width, height):
@@ -504,7 +585,8 @@ def _motion(check: _Checker, value: Any, path: str, x: float, y: float,
     check.known(table, path, MOTION_KEYS[kind])
     if kind == "linear":
         vx, vy = _pair(check, table, path, "velocity")
-        return TargetMotion(kind="linear", velocity=(vx, vy))
+        return _simulable(check, TargetMotion(kind="linear", velocity=(vx, vy)),
+                          f"{path}.velocity", x, y, mission)
     cx, cy = _pair(check, table, path, "center")
     period = check.number(table, path, "period")
     if period == 0.0:
@@ -516,7 +598,31 @@ def _motion(check: _Checker, value: Any, path: str, x: float, y: float,
         check.fail(f"{path}.center", "must leave the whole circle (radius: the distance from "
                    "the target's x, y) inside the mission",
                    _Raw(f"center {[cx, cy]!r}, radius {radius:g}"))
-    return TargetMotion(kind="circle", center=(cx, cy), period=period)
+    return _simulable(check, TargetMotion(kind="circle", center=(cx, cy), period=period),
+                      f"{path}.period", x, y, mission)
+
+
+def _simulable(check: _Checker, motion: TargetMotion, path: str, x: float, y: float,
+               mission: Mission) -> TargetMotion:
+    """``motion`` if its positions are finite over the whole horizon, else the error naming
+    ``path`` (the velocity or period that makes them overflow)."""
+    T = mission.horizon
+    with np.errstate(all="ignore"):
+        if motion.kind == "linear":
+            ends = (x + motion.velocity[0] * T, y + motion.velocity[1] * T)
+        else:
+            rate = 2.0 * math.pi / motion.period
+            ends = (rate, rate * T)
+        ok = all(math.isfinite(e) for e in ends)
+        if ok:  # and at a sample of times (the unfolded coordinate is monotonic in t)
+            times = np.linspace(0.0, T, 257)
+            ok = bool(np.all(np.isfinite(motion.positions(x, y, times, mission.width,
+                                                          mission.height))))
+    if not ok:
+        value = list(motion.velocity) if motion.kind == "linear" else motion.period
+        check.fail(path, "makes the target's position overflow within the horizon (not "
+                   "finite by t = mission.horizon)", value)
+    return motion
 
 
 def _quoted(value: Any) -> str:
@@ -547,6 +653,9 @@ def _grid(check: _Checker, table: Mapping[str, Any],
             or any(isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1
                    for n in shape)):
         check.fail("target_grid.shape", "must be two integers >= 1 [columns, rows]", shape)
+    # before the grid is built: a target takes TARGET_BYTES and more
+    _check_memory(check, _estimate(mission.steps + 1, shape[0] * shape[1], [], [], False,
+                                   "target_grid.shape"))
     axes = []
     for key, count, upper in (("x", shape[0], mission.width), ("y", shape[1], mission.height)):
         path = f"target_grid.{key}"
@@ -563,7 +672,8 @@ def _grid(check: _Checker, table: Mapping[str, Any],
     return [(float(x), float(y)) for y in ys for x in xs]
 
 
-def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Mission) -> Agent:
+def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Mission,
+           targets: int) -> Agent:
     kind = table.get("trajectory", "fourier")
     if not isinstance(kind, str) or kind not in FAMILIES:
         check.fail(f"{path}.trajectory", f"must be one of: {', '.join(FAMILIES)}", kind)
@@ -576,6 +686,10 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Missio
         max_acc = check.positive(check.number(table, path, "max_acceleration"),
                                  f"{path}.max_acceleration")
     options = {key: _frozen(value) for key, value in table.items() if key not in AGENT_KEYS}
+    size = _family_size(kind, options)
+    if size is not None:  # before the family is built: its construction may be what is large
+        _check_memory(check, _estimate(mission.steps + 1, targets, [(path, kind, size)], [0.0],
+                                       False, "targets"))
     try:
         family = cls.from_options(options)
     except ValueError as exc:
@@ -601,6 +715,11 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Missio
         if start is None:
             check.fail(f"{path}.start_heading", "needs start = [x, y]")
         heading = check.number(table, path, "start_heading")
+        if max_acc is None:
+            # the heading only limits how fast the first step may turn (the acceleration
+            # penalty); without a limit it would change nothing
+            check.fail(f"{path}.start_heading", "needs max_acceleration (the heading only "
+                       "limits the first step's turn to the agent's max_acceleration)")
     return Agent(sensing_radius=radius, speed=speed, trajectory=kind,
                  options=MappingProxyType(options), initial=MappingProxyType(initial),
                  max_acceleration=max_acc, start=start, start_heading=heading)
@@ -614,3 +733,245 @@ def _obstacle(check: _Checker, table: Mapping[str, Any], path: str,
     radius = check.positive(check.number(table, path, "radius"), f"{path}.radius")
     known = check.boolean(table, path, "known", True)
     return Obstacle(x=x, y=y, radius=radius, known=known)
+
+
+# -- memory ----------------------------------------------------------------------------------
+#
+# A scenario's sizes set how much memory its evaluation takes: every step of every agent's
+# flight keeps its motion and gradient records, every arc-length panel of its curve its
+# tabulated speed, every target its sensing state; a Fourier curve's public-to-internal
+# Jacobian is dense in its 4 G + 3 parameters, a spline's construction dense in its control
+# points, and the tour starts of ``optimize`` fit a Fourier curve by least squares on a dense
+# design of 32 G samples by 2 G + 1 harmonics. :func:`memory_estimate` adds these up (the
+# constants below were measured: the peak resident memory of an evaluation and of the tour
+# starts was 0.5 to 1 times the estimate) and :func:`check_memory` refuses a scenario whose
+# estimate exceeds the memory the machine has available.
+
+#: bytes per step of each agent for its flight and gradient: the motion's arrays (rho, arc
+#: rate, panel, position, velocity, ...), the positions, their gradient, the pullback's
+#: scratch, the sensing's pair records (2 per step and agent, 24 bytes each)
+STEP_BYTES = 300
+#: bytes per step (not per agent): the step times, the sensing's run starts
+STEP_SHARED_BYTES = 16
+#: bytes per arc-length panel of each agent's curve: 8 nodes' rho, c', ||c'||, the panel
+#: polynomial, the pullback's moments and cotangents
+PANEL_BYTES = 400
+#: bytes per target: its Target object and the arrays the problem and the sensing keep
+TARGET_BYTES = 700
+#: bytes per target and agent: the sensing's neighbour lists and pair buffers
+TARGET_AGENT_BYTES = 72
+#: bytes per detection (an agent, a step and a target in range) in the forward records,
+#: with the 25% spare they are allocated with
+PAIR_BYTES = 32
+#: bytes per step and target when a target moves: every target's position at every step
+TRACK_BYTES = 16
+#: what :func:`available_memory` assumes when the system does not say
+FALLBACK_MEMORY = 4 * 2**30
+
+_STEPS_FIELD = "mission.horizon / mission.time_step"
+
+
+@dataclass(frozen=True)
+class MemoryEstimate:
+    """The bytes one evaluation of J and its gradient needs (:func:`memory_estimate`).
+
+    ``parts`` are ``(field, what, bytes)``, largest first: the scenario field that drives each
+    part, what it is, and its size. ``total`` is the larger of the evaluation (the sum of the
+    parts that live together) and the largest one-off allocation (a tour-start fit, a spline's
+    construction) beside the scenario's own arrays.
+    """
+
+    total: int
+    parts: tuple[tuple[str, str, int], ...]
+    #: the field that drives ``total`` most
+    field: str
+    #: what that field makes large, e.g. ``"1e+12 steps"``
+    what: str
+
+
+def available_memory() -> int:
+    """Bytes of memory the machine can give now: ``MemAvailable`` of ``/proc/meminfo``, or
+    ``os.sysconf``'s available pages, capped by a cgroup (container) limit, with
+    :data:`FALLBACK_MEMORY` if neither says."""
+    found = None
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    found = int(line.split()[1]) * 1024
+                    break
+    except (OSError, ValueError, IndexError):
+        pass
+    if found is None:
+        try:
+            found = int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+        except (AttributeError, OSError, ValueError):
+            found = None
+    if found is None or found <= 0:
+        found = FALLBACK_MEMORY
+    try:  # cgroup v2: the limit less what the group uses
+        with open("/sys/fs/cgroup/memory.max", encoding="ascii") as fh:
+            limit = fh.read().strip()
+        with open("/sys/fs/cgroup/memory.current", encoding="ascii") as fh:
+            used = int(fh.read().strip())
+        if limit != "max":
+            found = min(found, max(0, int(limit) - used))
+    except (OSError, ValueError):
+        pass
+    return found
+
+
+def _bytes(n: float) -> str:
+    """``n`` bytes in a unit a reader takes in at once, e.g. ``12.8 GB``."""
+    for unit, size in (("EB", 1e18), ("PB", 1e15), ("TB", 1e12), ("GB", 1e9), ("MB", 1e6),
+                       ("kB", 1e3)):
+        if n >= size:
+            return f"{n / size:.3g} {unit}"
+    return f"{int(n)} bytes"
+
+
+def _family_size(kind: str, options: Mapping[str, Any]) -> int | None:
+    """The option that sizes a family (Fourier ``order``, Lissajous ``max(frequencies)``,
+    spline ``control_points``) if it is a plain integer, else None (the family then reports
+    what is wrong with it)."""
+    def plain(v: Any) -> bool:
+        return isinstance(v, int) and not isinstance(v, bool) and v >= 1
+
+    if kind == "fourier":
+        value = options.get("order", 1)
+        return value if plain(value) else None
+    if kind == "spline":
+        value = options.get("control_points", 8)
+        return value if plain(value) else None
+    if kind == "lissajous":
+        value = options.get("frequencies", [1, 2])
+        if isinstance(value, list | tuple) and value and all(plain(v) for v in value):
+            return max(max(value), 2)
+        return None
+    return None
+
+
+#: the option :func:`_family_size` reads, by family
+_SIZE_OPTION = {"fourier": "order", "spline": "control_points", "lissajous": "frequencies"}
+
+
+def _agent_parts(path: str, kind: str, size: int | None, points: int,
+                 targets: int) -> tuple[list[tuple[str, str, int]], list[tuple[str, str, int]]]:
+    """One agent's ``(evaluation parts, one-off parts)``, each ``(field, what, bytes)``;
+    ``points`` = K + 1 steps, ``size`` as :func:`_family_size` (None: the default)."""
+    evaluation = [(_STEPS_FIELD, f"{points - 1:.3g} steps", points * STEP_BYTES)]
+    once: list[tuple[str, str, int]] = []
+    field_ = f"{path}.{_SIZE_OPTION.get(kind, 'trajectory')}"
+    if kind == "fourier":
+        G = 1 if size is None else size
+        P = 4 * G + 3
+        panels = 48 * G  # 16 G max(1, fx_max = 3) per period
+        per_step, per_node = 64, 32  # trig at the steps (and the pullback's copy), at nodes
+        # dz/dx is dense P x P; the names are 2 (4 G + 3) strings
+        evaluation.append((field_, f"a dense {P} x {P} Jacobian", 8 * P * P + 120 * P))
+        samples = max(256, 32 * G) + targets
+        # the tour-start fit: its design (samples x 2G+1), weighted copy and derivatives, and
+        # the sin, cos and angle arrays (samples x G) they are built from
+        once.append((field_, f"a {samples} x {2 * G + 1} least-squares fit of a tour start",
+                     6 * 8 * samples * (2 * G + 1)))
+        once.append(("targets", f"the patrol model of {targets} targets for a tour start",
+                     targets * 512 * 112))
+    elif kind == "spline":
+        K = 8 if size is None else size
+        panels = 16 * K
+        # weights (points x K) of the curve and its tangent, four arrays at a time
+        per_step, per_node = 32 * K, 32 * K
+        once.append((field_, f"dense {K} x {K} spline matrices", 112 * K * K + 2048 * 32 * K))
+    elif kind == "lissajous":
+        panels = 64 * (2 if size is None else size)
+        per_step, per_node = 16, 8  # the angles and curve arrays of the plain evaluation
+    else:  # ellipse
+        panels = 128
+        per_step, per_node = 16, 8
+    evaluation.append((field_ if kind != "ellipse" else _STEPS_FIELD,
+                       f"{points - 1:.3g} steps of its curve's data", points * per_step))
+    evaluation.append((field_, f"{panels:.3g} arc-length panels",
+                       panels * (PANEL_BYTES + 8 * per_node)))
+    return evaluation, once
+
+
+def memory_estimate(scenario: Scenario) -> MemoryEstimate:
+    """About how many bytes one evaluation of J and its gradient (and the largest one-off
+    allocation: a tour-start fit, a spline's construction) needs; see :class:`MemoryEstimate`.
+    """
+    m = scenario.mission
+    points = m.steps + 1
+    agents = [(f"agents[{i}]", a.trajectory, _family_size(a.trajectory, a.options))
+              for i, a in enumerate(scenario.agents)]
+    densities = []
+    area = m.width * m.height
+    for a in scenario.agents:  # the targets in range of an agent, at most all of them
+        densities.append(min(len(scenario.targets),
+                             len(scenario.targets) * math.pi * a.sensing_radius**2 / area))
+    moving = scenario.moving_targets
+    return _estimate(points, len(scenario.targets), agents, densities, moving,
+                     "target_grid.shape" if len(scenario.targets) > 1000 else "targets")
+
+
+def _estimate(points: int, targets: int, agents: list[tuple[str, str, int | None]],
+              in_range: list[float], moving: bool, target_field: str) -> MemoryEstimate:
+    """:func:`memory_estimate` from the sizes: ``agents`` are ``(path, kind, size)``,
+    ``in_range`` how many targets each agent has in range at a step."""
+    evaluation: list[tuple[str, str, int]] = []
+    once: list[tuple[str, str, int]] = []
+    for path, kind, size in agents:
+        e, o = _agent_parts(path, kind, size, points, targets)
+        evaluation += e
+        once += o
+    evaluation.append((_STEPS_FIELD, f"{points - 1:.3g} steps", points * STEP_SHARED_BYTES))
+    own = [(target_field, f"{targets} targets",
+            targets * (TARGET_BYTES + TARGET_AGENT_BYTES * len(agents)))]
+    if moving:
+        own.append((_STEPS_FIELD, f"{targets} moving targets' positions at {points - 1:.3g} "
+                    "steps", points * targets * TRACK_BYTES))
+    if agents and targets > 1:
+        # the tour starts' shortest tour and partition: M x M distances (and the (M, M, 2)
+        # differences they are made of), the split's cost tables, one per agent
+        once.append((target_field, f"the tours through {targets} targets of a tour start",
+                     (5 + len(agents)) * 8 * targets * targets))
+    pairs = sum(int(points * n) for n in in_range)
+    evaluation.append((target_field, f"{pairs:.3g} detections of targets in sensing range",
+                       pairs * PAIR_BYTES))
+    evaluation += own
+    merged: dict[tuple[str, str], int] = {}
+    for field_, what, size in evaluation:
+        merged[(field_, what)] = merged.get((field_, what), 0) + size
+    parts = sorted(((f, w, b) for (f, w), b in merged.items()), key=lambda p: -p[2])
+    eval_total = sum(b for _, _, b in parts)
+    by_field: dict[str, int] = {}
+    for f, _, b in parts:
+        by_field[f] = by_field.get(f, 0) + b
+    top_field = max(by_field, key=lambda f: by_field[f])
+    top_what = next(w for f, w, _ in parts if f == top_field)
+    total, field_, what = eval_total, top_field, top_what
+    if once:
+        f, w, b = max(once, key=lambda p: p[2])
+        peak = b + sum(size for _, _, size in own)
+        if peak > total:
+            total, field_, what = peak, f, w
+        parts = sorted(parts + once, key=lambda p: -p[2])
+    return MemoryEstimate(total=int(total), parts=tuple(parts), field=field_, what=what)
+
+
+def check_memory(scenario: Scenario, copies: int = 1) -> MemoryEstimate:
+    """:func:`memory_estimate`, or a :class:`ScenarioError` naming the field that drives it
+    if ``copies`` evaluations at once (e.g. one per worker process) need more than
+    :func:`available_memory`."""
+    where = scenario.source or "<scenario>"
+    return _check_memory(_Checker(where), memory_estimate(scenario), copies)
+
+
+def _check_memory(check: _Checker, estimate: MemoryEstimate, copies: int = 1) -> MemoryEstimate:
+    need = estimate.total * copies
+    available = available_memory()
+    if need > available:
+        times = f" ({copies} at once)" if copies > 1 else ""
+        check.fail(estimate.field, f"is too large for this machine's memory: {estimate.what} "
+                   f"make an evaluation{times} need about {_bytes(need)}, and "
+                   f"{_bytes(available)} is available")
+    return estimate
