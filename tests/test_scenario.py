@@ -364,6 +364,55 @@ BAD = {
                          "(parameters: ax_0, ay_0, ax_1, ay_1, phx_1, phy_1, fx)"),
     "internal name as initial": (replace("order = 1", "order = 1\ninitial = { xs_1 = 3.0 }"),
                                  "agents[0].initial.xs_1 is not a parameter"),
+    # hardening (issue 12)
+    "huge integer": (replace("width = 6.0", "width = 1" + "0" * 400),
+                     "mission.width is too large (beyond the range of floating-point numbers) "
+                     "(got an integer of about 401 digits)"),
+    "integer beyond TOML's digit limit": (replace("width = 6.0", "width = 1" + "0" * 5000),
+                                          "invalid TOML: Exceeds the limit"),
+    "huge integer in a list": (replace("order = 1", "order = 1\nstart = [1, 1" + "0" * 400 + "]"),
+                               "agents[0].start is too large"),
+    "horizon not a multiple of time_step": (
+        replace("horizon = 10.0\ntime_step = 0.1", "horizon = 1.0\ntime_step = 0.6"),
+        "mission.horizon must be a whole number of mission.time_step (the simulation has "
+        "K = horizon / time_step steps; nearest: 0.6 or 1.2) (got 1.0 / 0.6 = 1.66667 steps)"),
+    "horizon just short of a multiple": (
+        replace("horizon = 10.0", "horizon = 10.05"), "nearest: 10 or 10.1"),
+    "too many steps for any machine": (replace("horizon = 10.0", "horizon = 1e11"),
+                                       "mission.horizon / mission.time_step is too large for "
+                                       "this machine's memory: about "),
+    "steps beyond int64": (replace("horizon = 10.0\ntime_step = 0.1",
+                                   "horizon = 1e300\ntime_step = 1e-300"),
+                           "mission.horizon / mission.time_step is too many steps"),
+    "order too large for any machine": (replace("order = 1", "order = 1000000000"),
+                                        "agents[0].order is too large for this machine's memory"),
+    "grid too large for any machine": (NO_TARGETS + GRID.replace("shape = [3, 2]",
+                                                                 "shape = [100000, 100000]"),
+                                       "target_grid.shape is too large for this machine's "
+                                       "memory"),
+    "spline too large for any machine": (replace('"fourier"\norder = 1',
+                                                 '"spline"\ncontrol_points = 10000000'),
+                                         "agents[0].control_points is too large"),
+    "start_heading without max_acceleration": (
+        replace("order = 1", "order = 1\nstart = [1.0, 1.0]\nstart_heading = 90.0"),
+        "agents[0].start_heading needs max_acceleration"),
+    "start inside an obstacle": (
+        replace("order = 1", "order = 1\nstart = [3.0, 2.0]") + AGENT
+        + "[[obstacles]]\nx = 1.0\ny = 3.0\nradius = 0.5\n"
+        + "[[obstacles]]\nx = 3.2\ny = 2.0\nradius = 0.5\n",
+        "agents[0].start is inside obstacles[1] (centre 3.2, 2, radius 0.5; the start is 0.2 "
+        "from its centre) (got [3.0, 2.0])"),
+    "second agent's start inside an obstacle": (
+        BASE + AGENT + "start = [1.0, 3.1]\n[[obstacles]]\nx = 1.0\ny = 3.0\nradius = 0.5\n",
+        "agents[1].start is inside obstacles[0]"),
+    "linear motion that overflows": (
+        replace("x = 1.0\ny = 1.0", "x = 1.0\ny = 1.0\n"
+                "motion = { kind = \"linear\", velocity = [1e308, 0.0] }"),
+        "targets[0].motion.velocity makes the target's position overflow within the horizon"),
+    "circle motion with a subnormal period": (
+        replace("x = 1.0\ny = 1.0", "x = 1.0\ny = 1.0\n"
+                "motion = { kind = \"circle\", center = [1.5, 1.0], period = 5e-324 }"),
+        "targets[0].motion.period makes the target's position overflow"),
     # the file itself
     "bad TOML": (BASE + "[mission\n", "invalid TOML"),
     "duplicate key TOML": (replace("width = 6.0", "width = 6.0\nwidth = 5.0"), "invalid TOML"),
@@ -405,3 +454,160 @@ def test_not_utf8(tmp_path):
 def test_error_is_a_value_error(tmp_path):
     with pytest.raises(ValueError):
         load_scenario(write(tmp_path, replace("width = 6.0", "width = -1")))
+
+
+def test_dev_zero_is_not_read(tmp_path):
+    # a device would be read forever: refused by its kind, before any byte is read
+    with pytest.raises(ScenarioError, match=r"^/dev/zero: cannot read scenario file \(it is a "
+                                            r"character device, not a file\)$"):
+        load_scenario("/dev/zero")
+
+
+def test_a_file_larger_than_memory_allows_is_refused(tmp_path, monkeypatch):
+    import persistmon.scenario as sc
+
+    path = write(tmp_path, BASE)
+    monkeypatch.setattr(sc, "available_memory", lambda: sc.TOML_BYTES_PER_BYTE * 100)
+    assert sc.max_file_bytes() == 100 < path.stat().st_size
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    assert str(info.value) == (f"{path}: cannot read scenario file (larger than 100 bytes: its "
+                               "parsed form would not fit in the 3.2 kB of memory available)")
+    monkeypatch.setattr(sc, "available_memory", lambda: sc.TOML_BYTES_PER_BYTE * 10**6)
+    assert load_scenario(path).mission.width == 6.0
+
+
+# -- memory ---------------------------------------------------------------------------------------
+
+def _parsed(text: str):
+    import tomllib
+
+    return tomllib.loads(text)
+
+
+def test_available_memory_reads_the_system_and_falls_back(monkeypatch):
+    import builtins
+
+    import persistmon.scenario as sc
+
+    found = sc.available_memory()
+    assert isinstance(found, int) and found > 0
+    real_open = builtins.open
+
+    def no_proc(path, *args, **kwargs):
+        if str(path).startswith(("/proc/", "/sys/")):
+            raise OSError("no such file")
+        return real_open(path, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "open", no_proc)
+    monkeypatch.setattr(sc.os, "sysconf", lambda name: 1000)
+    assert sc.available_memory() == 1000 * 1000
+
+    def no_sysconf(name):
+        raise ValueError(name)
+
+    monkeypatch.setattr(sc.os, "sysconf", no_sysconf)
+    assert sc.available_memory() == sc.FALLBACK_MEMORY
+
+
+def test_memory_estimate_grows_with_each_size(monkeypatch):
+    import persistmon.scenario as sc
+    from persistmon.scenario import memory_estimate
+
+    monkeypatch.setattr(sc, "available_memory", lambda: 10**30)  # load them all
+
+    def estimate(old, new):
+        return memory_estimate(parse_scenario(_parsed(replace(old, new))))
+
+    base = memory_estimate(parse_scenario(_parsed(BASE)))
+    assert base.total > 0 and base.parts[0][2] >= base.parts[-1][2]
+    assert sum(b for _, _, b in base.parts) >= base.total
+    # steps: about linear in K = T / dt (T = 10 -> 1e4: 1000 times the steps)
+    long = estimate("horizon = 10.0", "horizon = 10000.0")
+    assert long.field in ("mission.horizon / mission.time_step", "mission.horizon")
+    assert 200 * base.total < long.total < 1000 * base.total
+    # a Fourier order G: the dense (4G + 3)^2 Jacobian and the tour start's fit
+    order = estimate("order = 1", "order = 10000")
+    assert order.field == "agents[0].order"
+    assert ("agents[0].order", "a dense 40003 x 40003 Jacobian", 8 * 40003**2 + 120 * 40003) \
+        in order.parts
+    assert order.total >= 6 * 8 * 320001 * 20001
+    # Lissajous frequencies: 64 max(p, q) arc-length panels per period
+    liss = estimate('"fourier"\norder = 1', '"lissajous"\nfrequencies = [1, 100000]')
+    assert liss.field == "agents[0].frequencies" and liss.what == "6.4e+06 arc-length panels"
+    assert liss.total > 6.4e6 * 400
+    # the targets: per target, and the tour starts' M x M tables
+    grid = memory_estimate(parse_scenario(_parsed(NO_TARGETS + GRID)))
+    many = memory_estimate(parse_scenario(_parsed(
+        NO_TARGETS + GRID.replace("shape = [3, 2]", "shape = [300, 200]"))))
+    assert many.field == "target_grid.shape" and many.total > 6 * 8 * 60000**2 > grid.total
+
+
+@pytest.mark.parametrize("old, new, field_, what", [
+    ("horizon = 10.0", "horizon = 1e6", "mission.horizon / mission.time_step", "1e+07 steps"),
+    ("order = 1", "order = 10000", "agents[0].order", "a 320001 x 20001 least-squares fit"),
+    ('"fourier"\norder = 1', '"lissajous"\nfrequencies = [1, 100000]',
+     "agents[0].frequencies", "6.4e+06 arc-length panels"),
+    ("[[targets]]\nx = 1.0\ny = 1.0\n",
+     "[target_grid]\nx = [0.0, 6.0]\ny = [0.0, 4.0]\nshape = [10000, 10000]\n",
+     "target_grid.shape", "the tours through 100000000 targets"),
+])
+def test_a_size_beyond_available_memory_is_refused_naming_its_field(tmp_path, monkeypatch, old,
+                                                                    new, field_, what):
+    import persistmon.scenario as sc
+
+    path = write(tmp_path, replace(old, new))
+    monkeypatch.setattr(sc, "available_memory", lambda: 2 * 10**9)  # 2 GB
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: {field_} is too large for this machine's memory: "
+                              "about "), message
+    assert f"({what}" in message and message.endswith("), 2 GB available"), message
+    if "target_grid" not in new:  # with the memory it needs, it loads
+        monkeypatch.setattr(sc, "available_memory", lambda: 10**30)
+        need = sc.memory_estimate(sc.parse_scenario(_parsed(replace(old, new)))).total
+        assert need > 2 * 10**9
+        monkeypatch.setattr(sc, "available_memory", lambda: need)
+        assert load_scenario(path).agents
+
+
+def test_check_memory_counts_copies(monkeypatch):
+    import persistmon.scenario as sc
+
+    s = parse_scenario(_parsed(BASE))
+    need = sc.memory_estimate(s).total
+    monkeypatch.setattr(sc, "available_memory", lambda: 3 * need)
+    assert sc.check_memory(s, copies=3).total == need
+    with pytest.raises(ScenarioError, match=r"^<scenario>: .* for 4 evaluations at once \("):
+        sc.check_memory(s, copies=4)
+
+
+def test_memory_estimate_bounds_what_an_evaluation_allocates():
+    """The estimate is at least what numpy allocates in a first evaluation (tracemalloc sees
+    numpy's arrays, not numba's; a new thread has a workspace of its own), and not much more."""
+    import threading
+    import tracemalloc
+
+    import persistmon as pm
+    from persistmon.scenario import memory_estimate
+
+    warm = parse_scenario(_parsed(BASE))
+    pm.cost_and_gradient(warm, pm.initial_parameters(warm))  # the kernels compiled
+    for old, new in (("horizon = 10.0", "horizon = 2000.0"),
+                     ('"fourier"\norder = 1', '"lissajous"\nfrequencies = [1, 2000]'),
+                     ('"fourier"\norder = 1', '"spline"\ncontrol_points = 40'),
+                     ("order = 1", "order = 100")):
+        s = parse_scenario(_parsed(replace(old, new)))
+        x = pm.initial_parameters(s)
+        tracemalloc.start()
+        try:
+            thread = threading.Thread(target=pm.cost_and_gradient, args=(s, x))
+            thread.start()
+            thread.join()
+            _, peak = tracemalloc.get_traced_memory()
+        finally:
+            tracemalloc.stop()
+        estimate = memory_estimate(s)
+        assert peak <= estimate.evaluation <= 2 * peak + 2e6, (new, peak, estimate)
+        assert estimate.evaluation <= estimate.total

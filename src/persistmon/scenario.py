@@ -443,7 +443,14 @@ def _parse(data: Mapping[str, Any], where: str, *, source: str | None,
 
     mission = _mission(check, data)
     growth, reduction, initial = _uncertainty(check, data)
-    targets = _targets(check, data, mission, growth, initial)
+    agent_tables = check.tables(data.get("agents", []), "agents")
+
+    def precheck(count: int, moving: bool) -> None:
+        # before the grid's targets and the families are built: they may be what is large
+        _check_memory(check, _estimate_raw(mission, count, agent_tables, moving,
+                                           "target_grid" in data))
+
+    targets = _targets(check, data, mission, growth, initial, precheck)
     for i, (target, overridden) in enumerate(targets):
         if not reduction > target.growth_rate:
             at = f"targets[{i}].growth_rate" if overridden else "uncertainty.growth_rate"
@@ -452,8 +459,8 @@ def _parse(data: Mapping[str, Any], where: str, *, source: str | None,
         if target.believed_growth_rate is not None and not reduction > target.believed_growth_rate:
             check.fail(f"targets[{i}].believed_growth_rate", "must be < uncertainty.reduction_rate",
                        _Raw(f"{target.believed_growth_rate!r} >= {reduction!r}"))
-    agents = tuple(_agent(check, table, f"agents[{i}]", mission, len(targets))
-                   for i, table in enumerate(check.tables(data.get("agents", []), "agents")))
+    agents = tuple(_agent(check, table, f"agents[{i}]", mission)
+                   for i, table in enumerate(agent_tables))
     if not agents:
         check.fail("agents", "must have at least one agent ([[agents]])")
     obstacles = tuple(_obstacle(check, table, f"obstacles[{i}]", mission) for i, table
@@ -541,10 +548,12 @@ def _uncertainty(check: _Checker, data: Mapping[str, Any]) -> tuple[float, float
 
 
 def _targets(check: _Checker, data: Mapping[str, Any], mission: Mission, growth: float,
-             initial: float) -> list[tuple[Target, bool]]:
+             initial: float, precheck) -> list[tuple[Target, bool]]:
     """Explicit ``[[targets]]`` in file order, then the ``[target_grid]`` row by row.
 
     Each target comes with whether it sets its own growth rate (for messages).
+    ``precheck(count, moving)`` is called with the number of targets before the grid is
+    built.
     """
     out: list[tuple[Target, bool]] = []
     for i, table in enumerate(check.tables(data.get("targets", []), "targets")):
@@ -564,9 +573,15 @@ def _targets(check: _Checker, data: Mapping[str, Any], mission: Mission, growth:
                                       f"{path}.believed_growth_rate")
         out.append((Target(x=x, y=y, growth_rate=a, initial=q0, motion=motion, known=known,
                            believed_growth_rate=believed), "growth_rate" in table))
+    grid = None
     if "target_grid" in data:
-        for x, y in _grid(check, check.table(data["target_grid"], "target_grid"), mission):
+        grid = check.table(data["target_grid"], "target_grid")
+        shape = _grid_shape(check, grid)
+        precheck(len(out) + shape[0] * shape[1], any(t.motion is not None for t, _ in out))
+        for x, y in _grid(check, grid, mission, shape):
             out.append((Target(x=x, y=y, growth_rate=growth, initial=initial), False))
+    else:
+        precheck(len(out), any(t.motion is not None for t, _ in out))
     if not out:
         check.fail("targets", "must have at least one target ([[targets]] or [target_grid])")
     return out
@@ -642,9 +657,8 @@ def _pair(check: _Checker, table: Mapping[str, Any], path: str,
     return a, b
 
 
-def _grid(check: _Checker, table: Mapping[str, Any],
-          mission: Mission) -> list[tuple[float, float]]:
-    """Points of a uniform grid, y outer and x inner."""
+def _grid_shape(check: _Checker, table: Mapping[str, Any]) -> tuple[int, int]:
+    """The grid's ``shape = [columns, rows]``, checked."""
     check.known(table, "target_grid", GRID_KEYS)
     if "shape" not in table:
         check.fail("target_grid.shape", "is required")
@@ -653,9 +667,12 @@ def _grid(check: _Checker, table: Mapping[str, Any],
             or any(isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1
                    for n in shape)):
         check.fail("target_grid.shape", "must be two integers >= 1 [columns, rows]", shape)
-    # before the grid is built: a target takes TARGET_BYTES and more
-    _check_memory(check, _estimate(mission.steps + 1, shape[0] * shape[1], [], [], False,
-                                   "target_grid.shape"))
+    return int(shape[0]), int(shape[1])
+
+
+def _grid(check: _Checker, table: Mapping[str, Any], mission: Mission,
+          shape: tuple[int, int]) -> list[tuple[float, float]]:
+    """Points of a uniform grid, y outer and x inner."""
     axes = []
     for key, count, upper in (("x", shape[0], mission.width), ("y", shape[1], mission.height)):
         path = f"target_grid.{key}"
@@ -672,8 +689,7 @@ def _grid(check: _Checker, table: Mapping[str, Any],
     return [(float(x), float(y)) for y in ys for x in xs]
 
 
-def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Mission,
-           targets: int) -> Agent:
+def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Mission) -> Agent:
     kind = table.get("trajectory", "fourier")
     if not isinstance(kind, str) or kind not in FAMILIES:
         check.fail(f"{path}.trajectory", f"must be one of: {', '.join(FAMILIES)}", kind)
@@ -686,10 +702,6 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Missio
         max_acc = check.positive(check.number(table, path, "max_acceleration"),
                                  f"{path}.max_acceleration")
     options = {key: _frozen(value) for key, value in table.items() if key not in AGENT_KEYS}
-    size = _family_size(kind, options)
-    if size is not None:  # before the family is built: its construction may be what is large
-        _check_memory(check, _estimate(mission.steps + 1, targets, [(path, kind, size)], [0.0],
-                                       False, "targets"))
     try:
         family = cls.from_options(options)
     except ValueError as exc:
@@ -743,9 +755,9 @@ def _obstacle(check: _Checker, table: Mapping[str, Any], path: str,
 # Jacobian is dense in its 4 G + 3 parameters, a spline's construction dense in its control
 # points, and the tour starts of ``optimize`` fit a Fourier curve by least squares on a dense
 # design of 32 G samples by 2 G + 1 harmonics. :func:`memory_estimate` adds these up (the
-# constants below were measured: the peak resident memory of an evaluation and of the tour
-# starts was 0.5 to 1 times the estimate) and :func:`check_memory` refuses a scenario whose
-# estimate exceeds the memory the machine has available.
+# constants below were measured: what a first evaluation allocates is 0.75 to 0.9 times the
+# evaluation's estimate, the tour start's fit of order 600 0.8 times its) and
+# :func:`check_memory` refuses a scenario whose estimate exceeds the memory available.
 
 #: bytes per step of each agent for its flight and gradient: the motion's arrays (rho, arc
 #: rate, panel, position, velocity, ...), the positions, their gradient, the pullback's
@@ -754,8 +766,9 @@ STEP_BYTES = 300
 #: bytes per step (not per agent): the step times, the sensing's run starts
 STEP_SHARED_BYTES = 16
 #: bytes per arc-length panel of each agent's curve: 8 nodes' rho, c', ||c'||, the panel
-#: polynomial, the pullback's moments and cotangents
-PANEL_BYTES = 400
+#: polynomial, the pullback's moments and cotangents (536 bytes, and the workspace's 25%
+#: spare)
+PANEL_BYTES = 670
 #: bytes per target: its Target object and the arrays the problem and the sensing keep
 TARGET_BYTES = 700
 #: bytes per target and agent: the sensing's neighbour lists and pair buffers
@@ -769,6 +782,9 @@ TRACK_BYTES = 16
 FALLBACK_MEMORY = 4 * 2**30
 
 _STEPS_FIELD = "mission.horizon / mission.time_step"
+#: the most arc-length panels an aperiodic curve tabulates (persistmon.motion.MAX_PANELS;
+#: not imported: the scenario is the first stage of the pipeline)
+MAX_PANELS = 400_000
 
 
 @dataclass(frozen=True)
@@ -787,6 +803,8 @@ class MemoryEstimate:
     field: str
     #: what that field makes large, e.g. ``"1e+12 steps"``
     what: str
+    #: the evaluation's part of it (the parts that live together)
+    evaluation: int = 0
 
 
 def available_memory() -> int:
@@ -855,18 +873,26 @@ def _family_size(kind: str, options: Mapping[str, Any]) -> int | None:
 _SIZE_OPTION = {"fourier": "order", "spline": "control_points", "lissajous": "frequencies"}
 
 
-def _agent_parts(path: str, kind: str, size: int | None, points: int,
-                 targets: int) -> tuple[list[tuple[str, str, int]], list[tuple[str, str, int]]]:
+def _agent_parts(path: str, kind: str, size: int | None, points: int, targets: int,
+                 rho: float) -> tuple[list[tuple[str, str, int]], list[tuple[str, str, int]]]:
     """One agent's ``(evaluation parts, one-off parts)``, each ``(field, what, bytes)``;
-    ``points`` = K + 1 steps, ``size`` as :func:`_family_size` (None: the default)."""
+    ``points`` = K + 1 steps, ``size`` as :func:`_family_size` (None: the default), ``rho``
+    how far in the curve parameter it flies (its flown length over a typical curve's length
+    per unit of rho)."""
     evaluation = [(_STEPS_FIELD, f"{points - 1:.3g} steps", points * STEP_BYTES)]
     once: list[tuple[str, str, int]] = []
     field_ = f"{path}.{_SIZE_OPTION.get(kind, 'trajectory')}"
     if kind == "fourier":
         G = 1 if size is None else size
         P = 4 * G + 3
-        panels = 48 * G  # 16 G max(1, fx_max = 3) per period
-        per_step, per_node = 64, 32  # trig at the steps (and the pullback's copy), at nodes
+        # not periodic in rho (fx is a parameter): panels for the flown length, as motion.fly
+        # tabulates them (16 G max(1, fx_max = 3) per unit of rho, 12% spare), at most
+        # MAX_PANELS
+        per_unit = 48 * G
+        need = 1.12 * rho * per_unit
+        panels = MAX_PANELS if not need < MAX_PANELS else min(MAX_PANELS,
+                                                               math.ceil(need) + 2 + per_unit)
+        per_step, per_node = 80, 40  # trig at the steps (and the pullback's copy), at nodes
         # dz/dx is dense P x P; the names are 2 (4 G + 3) strings
         evaluation.append((field_, f"a dense {P} x {P} Jacobian", 8 * P * P + 120 * P))
         samples = max(256, 32 * G) + targets
@@ -890,7 +916,9 @@ def _agent_parts(path: str, kind: str, size: int | None, points: int,
         per_step, per_node = 16, 8
     evaluation.append((field_ if kind != "ellipse" else _STEPS_FIELD,
                        f"{points - 1:.3g} steps of its curve's data", points * per_step))
-    evaluation.append((field_, f"{panels:.3g} arc-length panels",
+    # a Fourier curve of order 1 tabulates panels for the length flown: the horizon drives them
+    by = "mission.horizon" if kind == "fourier" and (size or 1) == 1 else field_
+    evaluation.append((by, f"{panels:.3g} arc-length panels",
                        panels * (PANEL_BYTES + 8 * per_node)))
     return evaluation, once
 
@@ -901,8 +929,8 @@ def memory_estimate(scenario: Scenario) -> MemoryEstimate:
     """
     m = scenario.mission
     points = m.steps + 1
-    agents = [(f"agents[{i}]", a.trajectory, _family_size(a.trajectory, a.options))
-              for i, a in enumerate(scenario.agents)]
+    agents = [(f"agents[{i}]", a.trajectory, _family_size(a.trajectory, a.options),
+               _flown_rho(m, a.speed)) for i, a in enumerate(scenario.agents)]
     densities = []
     area = m.width * m.height
     for a in scenario.agents:  # the targets in range of an agent, at most all of them
@@ -913,14 +941,50 @@ def memory_estimate(scenario: Scenario) -> MemoryEstimate:
                      "target_grid.shape" if len(scenario.targets) > 1000 else "targets")
 
 
-def _estimate(points: int, targets: int, agents: list[tuple[str, str, int | None]],
+def _estimate_raw(mission: Mission, targets: int, tables: list[Mapping[str, Any]],
+                  moving: bool, grid: bool) -> MemoryEstimate:
+    """:func:`memory_estimate` from the agents' tables as read (before their families are
+    built): what is not a valid value yet counts as the default."""
+    agents: list[tuple[str, str, int | None]] = []
+    in_range = []
+    area = mission.width * mission.height
+    for i, table in enumerate(tables):
+        kind = table.get("trajectory", "fourier")
+        if not isinstance(kind, str) or kind not in FAMILIES:
+            kind = "fourier"
+        v = table.get("speed", 1.0)
+        v = v if isinstance(v, float | int) and not isinstance(v, bool) else 1.0
+        agents.append((f"agents[{i}]", kind, _family_size(kind, table), _flown_rho(mission, v)))
+        r = table.get("sensing_radius", 0.0)
+        try:
+            r = float(r) if isinstance(r, numbers.Real) and not isinstance(r, bool) else 0.0
+        except OverflowError:
+            r = math.inf
+        share = math.pi * r * r / area if math.isfinite(r) and r > 0 else 0.0
+        in_range.append(targets * min(1.0, share) if math.isfinite(share) else targets)
+    return _estimate(mission.steps + 1, targets, agents, in_range, moving,
+                     "target_grid.shape" if grid else "targets")
+
+
+def _flown_rho(mission: Mission, speed: float) -> float:
+    """How far in rho an agent at ``speed`` flies over the horizon on a curve of a typical
+    length per unit of rho, the mission's half perimeter (an ellipse spanning about half of
+    it each way; a shorter curve needs more panels, up to MAX_PANELS)."""
+    try:
+        flown = abs(float(speed)) * mission.horizon / ((mission.width + mission.height) / 2)
+    except OverflowError:
+        return math.inf
+    return flown if math.isfinite(flown) else math.inf
+
+
+def _estimate(points: int, targets: int, agents: list[tuple[str, str, int | None, float]],
               in_range: list[float], moving: bool, target_field: str) -> MemoryEstimate:
     """:func:`memory_estimate` from the sizes: ``agents`` are ``(path, kind, size)``,
     ``in_range`` how many targets each agent has in range at a step."""
     evaluation: list[tuple[str, str, int]] = []
     once: list[tuple[str, str, int]] = []
-    for path, kind, size in agents:
-        e, o = _agent_parts(path, kind, size, points, targets)
+    for path, kind, size, rho in agents:
+        e, o = _agent_parts(path, kind, size, points, targets, rho)
         evaluation += e
         once += o
     evaluation.append((_STEPS_FIELD, f"{points - 1:.3g} steps", points * STEP_SHARED_BYTES))
@@ -955,7 +1019,8 @@ def _estimate(points: int, targets: int, agents: list[tuple[str, str, int | None
         if peak > total:
             total, field_, what = peak, f, w
         parts = sorted(parts + once, key=lambda p: -p[2])
-    return MemoryEstimate(total=int(total), parts=tuple(parts), field=field_, what=what)
+    return MemoryEstimate(total=int(total), parts=tuple(parts), field=field_, what=what,
+                          evaluation=int(eval_total))
 
 
 def check_memory(scenario: Scenario, copies: int = 1) -> MemoryEstimate:
@@ -970,8 +1035,8 @@ def _check_memory(check: _Checker, estimate: MemoryEstimate, copies: int = 1) ->
     need = estimate.total * copies
     available = available_memory()
     if need > available:
-        times = f" ({copies} at once)" if copies > 1 else ""
-        check.fail(estimate.field, f"is too large for this machine's memory: {estimate.what} "
-                   f"make an evaluation{times} need about {_bytes(need)}, and "
-                   f"{_bytes(available)} is available")
+        times = f" for {copies} evaluations at once" if copies > 1 else ""
+        check.fail(estimate.field, f"is too large for this machine's memory: about "
+                   f"{_bytes(need)} needed{times} ({estimate.what}), {_bytes(available)} "
+                   "available")
     return estimate
