@@ -240,6 +240,16 @@ STEP_TOLERANCE = 1e-9
 #: (:func:`check_memory`) refuses far fewer on any real machine
 MAX_STEPS = 2**53
 
+#: the largest mission side: squared distances and curve speeds (a Fourier harmonic's
+#: 2 pi G fx a, squared) stay far inside the floating-point range
+MAX_LENGTH = 1e100
+#: the smallest mission side, sensing or obstacle radius (its square stays a normal float)
+MIN_LENGTH = 1e-100
+
+#: the largest J a scenario may reach (with no detection at all): far inside the float range,
+#: so that J, its gradient and their sums stay finite
+MAX_COST = 1e250
+
 _REQUIRED = object()
 _NO_VALUE = object()
 
@@ -397,6 +407,13 @@ class _Checker:
             self.fail(path, "must be > 0", value)
         return value
 
+    def length(self, value: float, path: str) -> float:
+        """A length the simulation squares: within ``[MIN_LENGTH, MAX_LENGTH]``."""
+        if not MIN_LENGTH <= value <= MAX_LENGTH:
+            self.fail(path, f"must be in [{MIN_LENGTH:g}, {MAX_LENGTH:g}] (lengths are squared "
+                      "in the simulation: beyond, they overflow or vanish)", value)
+        return value
+
     def non_negative(self, value: float, path: str) -> float:
         if not value >= 0:
             self.fail(path, "must be >= 0", value)
@@ -459,6 +476,7 @@ def _parse(data: Mapping[str, Any], where: str, *, source: str | None,
         if target.believed_growth_rate is not None and not reduction > target.believed_growth_rate:
             check.fail(f"targets[{i}].believed_growth_rate", "must be < uncertainty.reduction_rate",
                        _Raw(f"{target.believed_growth_rate!r} >= {reduction!r}"))
+    _cost_in_range(check, mission, [t for t, _ in targets], initial, growth)
     agents = tuple(_agent(check, table, f"agents[{i}]", mission)
                    for i, table in enumerate(agent_tables))
     if not agents:
@@ -497,6 +515,8 @@ def _mission(check: _Checker, data: Mapping[str, Any]) -> Mission:
     check.known(table, "mission", MISSION_KEYS)
     width = check.positive(check.number(table, "mission", "width"), "mission.width")
     height = check.positive(check.number(table, "mission", "height"), "mission.height")
+    for key, value in (("width", width), ("height", height)):
+        check.length(value, f"mission.{key}")
     horizon = check.positive(check.number(table, "mission", "horizon"), "mission.horizon")
     dt = check.positive(check.number(table, "mission", "time_step", 0.01), "mission.time_step")
     if dt > horizon:
@@ -520,6 +540,25 @@ def _mission(check: _Checker, data: Mapping[str, Any]) -> Mission:
         check.fail("mission.min_separation", "must be smaller than the mission", sep)
     return Mission(width=width, height=height, horizon=horizon, time_step=dt,
                    min_separation=sep)  # K >= 1
+
+
+def _cost_in_range(check: _Checker, mission: Mission, targets: list[Target], initial: float,
+                   growth: float) -> None:
+    """Refuse targets whose J cannot be a float: J is at most ``sum_m Q_m(0) T + A_m T^2 / 2``
+    (no agent ever detects them), and must stay finite (with room for its gradient)."""
+    T = mission.horizon
+    worst, at, bound = -1.0, None, 0.0
+    for i, target in enumerate(targets):
+        for value, key, default in ((target.initial * T, "initial", initial),
+                                    (target.growth_rate * T * T / 2, "growth_rate", growth)):
+            bound += value
+            if value > worst:
+                field_ = (f"uncertainty.{key}" if getattr(target, key) == default
+                          else f"targets[{i}].{key}")
+                worst, at = value, field_
+    if not bound < MAX_COST:
+        check.fail(at, f"is too large for mission.horizon: the cost J (up to sum Q(0) T + "
+                   f"A T^2 / 2 = {bound:.3g}) must stay below {MAX_COST:g}")
 
 
 def _sensing(check: _Checker, data: Mapping[str, Any]) -> bool:
@@ -695,7 +734,8 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Missio
         check.fail(f"{path}.trajectory", f"must be one of: {', '.join(FAMILIES)}", kind)
     cls = FAMILIES[kind]
     check.known(table, path, AGENT_KEYS + cls.option_names())
-    radius = check.positive(check.number(table, path, "sensing_radius"), f"{path}.sensing_radius")
+    radius = check.length(check.positive(check.number(table, path, "sensing_radius"),
+                                         f"{path}.sensing_radius"), f"{path}.sensing_radius")
     speed = check.positive(check.number(table, path, "speed", 1.0), f"{path}.speed")
     max_acc = None
     if "max_acceleration" in table:
@@ -716,6 +756,7 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Missio
                 check.fail(full, f"is not a parameter of the {kind!r} trajectory "
                                  f"(parameters: {', '.join(names)})")
             initial[key] = check.as_number(value, full)
+        _flyable(check, family, initial, path, mission)
     start = None
     if "start" in table:
         start = _pair(check, table, path, "start")
@@ -737,12 +778,35 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Missio
                  max_acceleration=max_acc, start=start, start_heading=heading)
 
 
+def _flyable(check: _Checker, family, initial: Mapping[str, float], path: str,
+             mission: Mission) -> None:
+    """Refuse ``initial`` values that make the curve or its squared speed overflow (checked
+    over one unit of rho, the family's default for the parameters not given)."""
+    with np.errstate(all="ignore"):
+        z = family.default(mission.width, mission.height, np.random.default_rng(0))
+        x = family.to_public(z)
+        names = family.get_public_names()
+        for key, value in initial.items():
+            x[names.index(key)] = value
+        z = family.to_internal(x)
+        rho = np.linspace(0.0, 1.0, 257)
+        c, dc = family.curve(z, rho, 0), family.curve(z, rho, 1)
+        ok = bool(np.all(np.isfinite(z)) and np.all(np.isfinite(c))
+                  and np.all(np.isfinite((dc * dc).sum(axis=-1)))
+                  and np.all(np.abs(c) < MAX_LENGTH))
+    if not ok:
+        key = max(initial, key=lambda k: abs(initial[k]))
+        check.fail(f"{path}.initial.{key}", "makes the curve overflow (its points or speed are "
+                   "not finite, or beyond 1e100)", initial[key])
+
+
 def _obstacle(check: _Checker, table: Mapping[str, Any], path: str,
               mission: Mission) -> Obstacle:
     check.known(table, path, OBSTACLE_KEYS)
     x = check.inside(check.number(table, path, "x"), f"{path}.x", mission.width)
     y = check.inside(check.number(table, path, "y"), f"{path}.y", mission.height)
-    radius = check.positive(check.number(table, path, "radius"), f"{path}.radius")
+    radius = check.length(check.positive(check.number(table, path, "radius"), f"{path}.radius"),
+                          f"{path}.radius")
     known = check.boolean(table, path, "known", True)
     return Obstacle(x=x, y=y, radius=radius, known=known)
 
@@ -782,6 +846,9 @@ TRACK_BYTES = 16
 FALLBACK_MEMORY = 4 * 2**30
 
 _STEPS_FIELD = "mission.horizon / mission.time_step"
+#: sizes (an order, a number of targets) are counted up to this in estimates: beyond, any
+#: estimate is far beyond any machine already, and the arithmetic stays in floats' range
+SIZE_CAP = 10**15
 #: the most arc-length panels an aperiodic curve tabulates (persistmon.motion.MAX_PANELS;
 #: not imported: the scenario is the first stage of the pipeline)
 MAX_PANELS = 400_000
@@ -857,14 +924,14 @@ def _family_size(kind: str, options: Mapping[str, Any]) -> int | None:
 
     if kind == "fourier":
         value = options.get("order", 1)
-        return value if plain(value) else None
+        return min(value, SIZE_CAP) if plain(value) else None
     if kind == "spline":
         value = options.get("control_points", 8)
-        return value if plain(value) else None
+        return min(value, SIZE_CAP) if plain(value) else None
     if kind == "lissajous":
         value = options.get("frequencies", [1, 2])
         if isinstance(value, list | tuple) and value and all(plain(v) for v in value):
-            return max(max(value), 2)
+            return min(max(max(value), 2), SIZE_CAP)
         return None
     return None
 
@@ -931,11 +998,8 @@ def memory_estimate(scenario: Scenario) -> MemoryEstimate:
     points = m.steps + 1
     agents = [(f"agents[{i}]", a.trajectory, _family_size(a.trajectory, a.options),
                _flown_rho(m, a.speed)) for i, a in enumerate(scenario.agents)]
-    densities = []
-    area = m.width * m.height
-    for a in scenario.agents:  # the targets in range of an agent, at most all of them
-        densities.append(min(len(scenario.targets),
-                             len(scenario.targets) * math.pi * a.sensing_radius**2 / area))
+    densities = [_in_range(len(scenario.targets), a.sensing_radius, m)
+                 for a in scenario.agents]
     moving = scenario.moving_targets
     return _estimate(points, len(scenario.targets), agents, densities, moving,
                      "target_grid.shape" if len(scenario.targets) > 1000 else "targets")
@@ -947,7 +1011,7 @@ def _estimate_raw(mission: Mission, targets: int, tables: list[Mapping[str, Any]
     built): what is not a valid value yet counts as the default."""
     agents: list[tuple[str, str, int | None]] = []
     in_range = []
-    area = mission.width * mission.height
+    targets = min(targets, SIZE_CAP)
     for i, table in enumerate(tables):
         kind = table.get("trajectory", "fourier")
         if not isinstance(kind, str) or kind not in FAMILIES:
@@ -960,10 +1024,18 @@ def _estimate_raw(mission: Mission, targets: int, tables: list[Mapping[str, Any]
             r = float(r) if isinstance(r, numbers.Real) and not isinstance(r, bool) else 0.0
         except OverflowError:
             r = math.inf
-        share = math.pi * r * r / area if math.isfinite(r) and r > 0 else 0.0
-        in_range.append(targets * min(1.0, share) if math.isfinite(share) else targets)
+        in_range.append(_in_range(targets, r, mission))
     return _estimate(mission.steps + 1, targets, agents, in_range, moving,
                      "target_grid.shape" if grid else "targets")
+
+
+def _in_range(targets: int, radius: float, mission: Mission) -> float:
+    """About how many targets an agent of sensing ``radius`` has in range at a step, if they
+    are spread evenly: the disc's share of the mission, at most all."""
+    if not radius > 0:  # and NaN
+        return 0.0
+    r = min(radius, mission.width + mission.height)
+    return min(1.0, math.pi * r * r / (mission.width * mission.height)) * targets
 
 
 def _flown_rho(mission: Mission, speed: float) -> float:
@@ -979,8 +1051,10 @@ def _flown_rho(mission: Mission, speed: float) -> float:
 
 def _estimate(points: int, targets: int, agents: list[tuple[str, str, int | None, float]],
               in_range: list[float], moving: bool, target_field: str) -> MemoryEstimate:
-    """:func:`memory_estimate` from the sizes: ``agents`` are ``(path, kind, size)``,
+    """:func:`memory_estimate` from the sizes: ``agents`` are ``(path, kind, size, rho)``,
     ``in_range`` how many targets each agent has in range at a step."""
+    targets = min(targets, SIZE_CAP)
+    in_range = [min(n, SIZE_CAP) for n in in_range]
     evaluation: list[tuple[str, str, int]] = []
     once: list[tuple[str, str, int]] = []
     for path, kind, size, rho in agents:
