@@ -413,6 +413,29 @@ BAD = {
         replace("x = 1.0\ny = 1.0", "x = 1.0\ny = 1.0\n"
                 "motion = { kind = \"circle\", center = [1.5, 1.0], period = 5e-324 }"),
         "targets[0].motion.period makes the target's position overflow"),
+    "mission too large to square": (replace("width = 6.0", "width = 1e200"),
+                                    "mission.width must be in [1e-100, 1e+100] (lengths are "
+                                    "squared in the simulation"),
+    "sensing radius too small to square": (replace("sensing_radius = 1.0",
+                                                   "sensing_radius = 5e-324"),
+                                           "agents[0].sensing_radius must be in [1e-100, "),
+    "obstacle radius too large": (BASE + "[[obstacles]]\nx = 1.0\ny = 1.0\nradius = 1e200\n",
+                                  "obstacles[0].radius must be in [1e-100, 1e+100]"),
+    "J beyond float range": (replace("initial = 1.0", "initial = 1e300"),
+                             "uncertainty.initial is too large for mission.horizon: the cost J "
+                             "(up to sum Q(0) T + A T^2 / 2 = 1e+301) must stay below 1e+250"),
+    "a target's growth beyond float range": (
+        replace("reduction_rate = 3.0", "reduction_rate = 1e300").replace(
+            "x = 1.0\ny = 1.0", "x = 1.0\ny = 1.0\ngrowth_rate = 1e299"),
+        "targets[0].growth_rate is too large for mission.horizon"),
+    "initial values whose curve overflows": (
+        replace("order = 1", "order = 1\ninitial = { fx = -1e308 }"),
+        "agents[0].initial.fx makes the curve overflow (its points or speed are not finite, or "
+        "beyond 1e100) (got -1e+308)"),
+    "a flight no curve can be tabulated for": (
+        replace("order = 1", "order = 1\nspeed = 1e100"),
+        "agents[0].speed is too fast for mission.horizon: the flight of 1e+101 length units "
+        "is longer than any order-1 curve in this mission can be tabulated for"),
     # the file itself
     "bad TOML": (BASE + "[mission\n", "invalid TOML"),
     "duplicate key TOML": (replace("width = 6.0", "width = 6.0\nwidth = 5.0"), "invalid TOML"),
@@ -544,7 +567,8 @@ def test_memory_estimate_grows_with_each_size(monkeypatch):
 
 
 @pytest.mark.parametrize("old, new, field_, what", [
-    ("horizon = 10.0", "horizon = 1e6", "mission.horizon / mission.time_step", "1e+07 steps"),
+    ("horizon = 10.0\ntime_step = 0.1", "horizon = 1e5\ntime_step = 0.01",
+     "mission.horizon / mission.time_step", "1e+07 steps"),
     ("order = 1", "order = 10000", "agents[0].order", "a 320001 x 20001 least-squares fit"),
     ('"fourier"\norder = 1', '"lissajous"\nfrequencies = [1, 100000]',
      "agents[0].frequencies", "6.4e+06 arc-length panels"),

@@ -746,6 +746,8 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Missio
         family = cls.from_options(options)
     except ValueError as exc:
         _raise(f"{check.where}: {path}.{exc}")
+    if getattr(family, "period", 1.0) is None:  # tabulated for the flown length
+        _flight_fits(check, family, speed, path, mission)
     initial: dict[str, float] = {}
     if "initial" in table:
         given = check.table(table["initial"], f"{path}.initial")
@@ -776,6 +778,25 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Missio
     return Agent(sensing_radius=radius, speed=speed, trajectory=kind,
                  options=MappingProxyType(options), initial=MappingProxyType(initial),
                  max_acceleration=max_acc, start=start, start_heading=heading)
+
+
+def _flight_fits(check: _Checker, family, speed: float, path: str, mission: Mission) -> None:
+    """Refuse a flight (``speed`` times the horizon) longer than any curve of an aperiodic
+    family (a Fourier series: its frequency ``fx`` is a parameter) can tabulate in
+    MAX_PANELS arc-length panels: even the longest curve inside the bounds, each harmonic
+    ``g`` at the full amplitude the mission allows, would need more."""
+    order = getattr(family, "order", None)
+    fx_max = getattr(family, "fx_bounds", (0.0, 1.0))[1]
+    if order is None:
+        return
+    harmonics = order * (order + 1) / 2  # sum of g
+    longest = 2.0 * math.pi * harmonics * math.hypot(fx_max * mission.width, mission.height)
+    flown = speed * mission.horizon
+    need = flown / longest * family.panels_per_unit
+    if not need <= MAX_PANELS:
+        check.fail(f"{path}.speed", f"is too fast for mission.horizon: the flight of "
+                   f"{flown:.3g} length units is longer than any order-{order} curve in this "
+                   f"mission can be tabulated for ({MAX_PANELS} arc-length panels)", speed)
 
 
 def _flyable(check: _Checker, family, initial: Mapping[str, float], path: str,
