@@ -10,6 +10,7 @@ import copy
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import tomllib
@@ -129,13 +130,19 @@ def _mutate(data: dict, draw) -> tuple[dict, tuple, str]:
 
 
 def _names(path) -> list[str]:
-    """What a message about ``path`` may name: the dotted path and its prefixes down to the
-    innermost table (``agents[0].start[1]``: ``agents[0].start``, ``agents[0]``), and the
-    key itself."""
+    """What a message about ``path`` may name: the dotted path and its prefixes but the
+    top-level key alone (``agents[0].start[1]``: ``agents[0].start``, ``agents[0]``), or the
+    key itself (``time_step`` in ``mission.horizon / mission.time_step``)."""
     out = [key for key in path if isinstance(key, str)][-1:]
-    for n in range(len(path), 0, -1):
+    for n in range(len(path), 1 if len(path) > 1 else 0, -1):
         out.append(_dotted(path[:n]))
     return out
+
+
+def _named(message: str, names: list[str]) -> bool:
+    """Whether ``message`` names one of ``names`` as a whole field (not ``x`` in ``max``)."""
+    return any(re.search(rf"(?<![\w.\]]){re.escape(name)}(?!\w)", message)
+               or re.search(rf"\.{re.escape(name)}(?!\w)", message) for name in names)
 
 
 def _check(data: dict, path, kind: str) -> None:
@@ -144,8 +151,7 @@ def _check(data: dict, path, kind: str) -> None:
     except ScenarioError as exc:
         message = str(exc)
         assert "\n" not in message and message.startswith("<scenario>: "), message
-        names = _names(path)
-        assert any(name in message for name in names), (kind, _dotted(path), message)
+        assert _named(message, _names(path)), (kind, _dotted(path), message)
         return
     if memory_estimate(scenario).evaluation > CHEAP_BYTES:
         return  # loads; too large to evaluate in the test suite
@@ -192,7 +198,7 @@ def test_two_mutations_load_and_evaluate_or_name_a_field(data):
     except ScenarioError as exc:
         message = str(exc)
         assert "\n" not in message and message.startswith("<scenario>: "), message
-        assert any(n in message for n in _names(first) + _names(second)), message
+        assert _named(message, _names(first) + _names(second)), message
         return
     if memory_estimate(scenario).evaluation <= CHEAP_BYTES:
         _evaluate(scenario, kind1, first, kind2, second)
@@ -277,4 +283,4 @@ def test_the_command_line_sample_names_its_field(source, path, value):
     _get(data, path[:-1])[path[-1]] = value
     with pytest.raises(ScenarioError) as info:
         parse_scenario(data)
-    assert any(name in str(info.value) for name in _names(path)), str(info.value)
+    assert _named(str(info.value), _names(path)), str(info.value)
