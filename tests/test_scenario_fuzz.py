@@ -41,8 +41,68 @@ def _short(data: dict) -> dict:
     return data
 
 
+#: the fields no shipped example uses: sensing, min_separation, an agent's start, heading and
+#: acceleration limit, every family, a circling target
+EVERYTHING = """
+name = "everything"
+[mission]
+width = 8.0
+height = 6.0
+horizon = 2.0
+time_step = 0.05
+min_separation = 0.2
+[uncertainty]
+growth_rate = 0.1
+reduction_rate = 3.0
+[sensing]
+line_of_sight = true
+[[targets]]
+x = 2.0
+y = 2.0
+known = false
+believed_growth_rate = 0.05
+[[targets]]
+x = 6.0
+y = 3.0
+motion = { kind = "circle", center = [5.0, 3.0], period = -20.0 }
+[[targets]]
+x = 1.0
+y = 5.0
+motion = { kind = "linear", velocity = [0.3, -0.2] }
+[target_grid]
+x = [1.0, 7.0]
+y = [1.0, 5.0]
+shape = [3, 2]
+[[obstacles]]
+x = 4.0
+y = 3.0
+radius = 0.5
+known = false
+[[agents]]
+sensing_radius = 1.0
+trajectory = "fourier"
+order = 2
+start = [1.5, 1.5]
+start_heading = 45.0
+max_acceleration = 2.0
+[[agents]]
+sensing_radius = 0.8
+speed = 1.5
+trajectory = "lissajous"
+frequencies = [1, 2]
+initial = { cx = 4.0, cy = 3.0, ax = 2.0, ay = 1.5 }
+[[agents]]
+sensing_radius = 0.8
+trajectory = "ellipse"
+[[agents]]
+sensing_radius = 0.8
+trajectory = "spline"
+control_points = 5
+"""
+
 SOURCES = {path.name if path.parent.name != "thesis" else f"thesis/{path.name}":
            _short(tomllib.loads(path.read_text(encoding="utf-8"))) for path in FILES}
+SOURCES["everything"] = tomllib.loads(EVERYTHING)
 
 #: the values a field is replaced with: other types, and numbers at the edges
 REPLACEMENTS = {
@@ -257,6 +317,11 @@ def _write(tmp_path: Path, i: int, source: str, path, value) -> Path:
     out.write_text(_toml(data), encoding="utf-8")
     assert tomllib.loads(out.read_text(encoding="utf-8")) is not None
     return out
+
+
+def test_every_source_loads_and_evaluates():
+    for name, data in SOURCES.items():
+        _evaluate(parse_scenario(data), name)
 
 
 def test_the_command_line_refuses_mutated_files_with_one_line(tmp_path):
