@@ -486,6 +486,21 @@ def test_dev_zero_is_not_read(tmp_path):
         load_scenario("/dev/zero")
 
 
+def test_a_pipe_is_read(tmp_path):
+    # process substitution, <(...), gives a FIFO: read like a file
+    import os
+    import threading
+
+    fifo = tmp_path / "pipe.toml"
+    os.mkfifo(fifo)
+    writer = threading.Thread(target=fifo.write_text, args=(BASE,), kwargs={"encoding": "utf-8"})
+    writer.start()
+    try:
+        assert load_scenario(fifo).mission.width == 6.0
+    finally:
+        writer.join()
+
+
 def test_a_file_larger_than_memory_allows_is_refused(tmp_path, monkeypatch):
     import persistmon.scenario as sc
 

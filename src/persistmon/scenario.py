@@ -2,6 +2,11 @@
 
 Every error is a :class:`~persistmon.errors.ScenarioError` whose one-line message names the
 file and the field, e.g. ``mission.toml: agents[1].sensing_radius must be > 0 (got -1.0)``.
+Besides types and ranges, a scenario is refused when it cannot be simulated as written: a
+horizon that is not a whole number of steps, a start inside an obstacle, a target motion or
+an ``initial`` curve that overflows, a J beyond the float range, and sizes (steps, targets,
+a family's order) whose evaluation would need more memory than the machine has available
+(:func:`memory_estimate`, :func:`check_memory`).
 """
 
 from __future__ import annotations
