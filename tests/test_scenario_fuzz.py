@@ -224,8 +224,7 @@ def _evaluate(scenario, *context) -> None:
         J, g = pm.cost_and_gradient(scenario, x)
     except DegenerateTrajectoryError as exc:
         # a valid scenario whose start cannot be flown (the command line: one line, exit 1)
-        assert "\n" not in str(exc)
-        print("DEGENERATE", context, exc)
+        assert "\n" not in str(exc), context
         return
     assert math.isfinite(J) and np.all(np.isfinite(g)), (context, J)
 
@@ -248,10 +247,7 @@ def test_two_mutations_load_and_evaluate_or_name_a_field(data):
     name = data.draw(st.sampled_from(sorted(SOURCES)), label="source")
     source = SOURCES[name]
     once, first, kind1 = _mutate(source, data.draw)
-    try:
-        twice, second, kind2 = _mutate(once, data.draw)
-    except Exception:  # nothing left to mutate at the drawn place
-        return
+    twice, second, kind2 = _mutate(once, data.draw)
     note(f"{name}: {kind1} at {_dotted(first)}, {kind2} at {_dotted(second)}")
     try:
         scenario = parse_scenario(twice)
