@@ -846,8 +846,9 @@ def _obstacle(check: _Checker, table: Mapping[str, Any], path: str,
 # points, and the tour starts of ``optimize`` fit a Fourier curve by least squares on a dense
 # design of 32 G samples by 2 G + 1 harmonics. :func:`memory_estimate` adds these up (the
 # constants below were measured: what a first evaluation allocates is 0.75 to 0.9 times the
-# evaluation's estimate, the tour start's fit of order 600 0.8 times its) and
-# :func:`check_memory` refuses a scenario whose estimate exceeds the memory available.
+# evaluation's estimate, its peak resident memory 0.5 to 0.7 times; the tour start's fit of
+# order 600 0.8 times its) and :func:`check_memory` refuses a scenario whose estimate exceeds
+# the memory available.
 
 #: bytes per step of each agent for its flight and gradient: the motion's arrays (rho, arc
 #: rate, panel, position, velocity, ...), the positions, their gradient, the pullback's
