@@ -211,7 +211,9 @@ def _invert(cum, coef, rem, h, offset, panel, local, rate, rho):
     n_panels, deg = coef.shape
     if deg < 4:  # the evaluation below takes its first three coefficients out of the loop
         padded = np.zeros((n_panels, 4))
-        padded[:, :deg] = coef
+        for j in range(n_panels):  # a loop, not a slice assignment: numba compiles the
+            for q in range(deg):  # latter's shape-mismatch message, ~3 s on a first run
+                padded[j, q] = coef[j, q]
         coef = padded
         deg = 4
     n = rem.shape[0]

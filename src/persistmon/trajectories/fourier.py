@@ -239,8 +239,9 @@ def _eval_pair(x0, y0, xs, xc, ys, yc, fx, rho, pos, vel, trig):
     fundamental's ``sin, cos`` of both axes, ``trig[k] = (s1x, c1x, s1y, c1y)`` (as
     :func:`_fundamental`), into the arrays given."""
     _fundamental_into(fx, rho, trig)
-    _series(trig, _weights(xs, xc, ys, yc, fx, 0), x0, y0, pos, vel,
-            _weights(xs, xc, ys, yc, fx, 1))
+    # d as an int64 (a literal 0 or 1 would compile _weights twice more, once per value)
+    _series(trig, _weights(xs, xc, ys, yc, fx, np.int64(0)), x0, y0, pos, vel,
+            _weights(xs, xc, ys, yc, fx, np.int64(1)))
     return pos, vel, trig
 
 
@@ -286,7 +287,7 @@ def _tangent_panels(xs, xc, ys, yc, fx, first, count, h, nodes, vel, trig):
             f[i, 1] = cbx * ocx[i] - sbx * osx[i]
             f[i, 2] = sby * ocy[i] + cby * osy[i]
             f[i, 3] = cby * ocy[i] - sby * osy[i]
-    w = _weights(xs, xc, ys, yc, fx, 1)
+    w = _weights(xs, xc, ys, yc, fx, np.int64(1))  # int64, as in _eval_pair
     _series(trig, w, 0.0, 0.0, vel, np.empty((0, 2)), w)
     return vel.reshape(count, n_nodes, 2), trig
 
