@@ -10,6 +10,8 @@ Quick start::
 
 from __future__ import annotations
 
+# first: the kernels' cache folder and the compile notice, before any kernel is compiled
+from . import compilation  # noqa: F401
 from .api import (
     cost,
     cost_and_gradient,
