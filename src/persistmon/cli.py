@@ -129,27 +129,6 @@ def _positive_float(text: str) -> float:
     return value
 
 
-class _StatusLine:
-    """A one-line progress display on a terminal: start, iteration, cost, gradient, step."""
-
-    def __init__(self, stream, starts: int):
-        self.stream = stream
-        self.starts = starts
-        self.width = 0
-
-    def __call__(self, p) -> None:
-        text = (f"start {p.start + 1}/{self.starts}  it {p.iteration:4d}  J {p.cost:12.4f}  "
-                f"|grad| {p.gradient_norm:10.4g}  step {p.step:9.3g}  {p.stage}")
-        self.width = max(self.width, len(text))
-        self.stream.write("\r" + text.ljust(self.width))
-        self.stream.flush()
-
-    def close(self) -> None:
-        if self.width:
-            self.stream.write("\r" + " " * self.width + "\r")
-            self.stream.flush()
-
-
 def _cmd_optimize(args: argparse.Namespace) -> int:
     from .optimize import _DEFAULTS, optimize
 
@@ -160,14 +139,21 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     _, n_starts, _, _ = _DEFAULTS.get(args.method, (args.method, 1, 100, False))
     starts = args.starts if args.starts is not None else n_starts
     workers = min(args.workers, starts)
-    show = not args.quiet and sys.stderr.isatty()
-    status = _StatusLine(sys.stderr, starts) if show else None
+    from .compilation import set_notice
+    from .progress import StartsProgress
+
+    if args.quiet:
+        set_notice(False)
+    runs = starts + 1 if args.method == "stochastic-comparison" else starts  # + the incumbent
+    status = None if args.quiet else StartsProgress(runs)
+    finished = False
     try:
         result = optimize(scn, args.method, iterations=args.iterations, starts=args.starts,
                           seed=args.seed, workers=workers, callback=status, cost=args.cost)
+        finished = True
     finally:
         if status is not None:
-            status.close()
+            status.close(finished)
     result_path = result.write_json(out / "result.json")
     written = [result_path]
     from .plotting import write_run_plots
@@ -241,19 +227,24 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("runs") / f"{scn.name}-compare"
     methods = [m.strip() for m in args.methods.split(",") if m.strip()] if args.methods else None
 
-    def progress(name: str) -> None:
-        if not args.quiet and sys.stderr.isatty():
-            sys.stderr.write(f"\rrunning {name} ...".ljust(60))
-            sys.stderr.flush()
+    from .compare import default_methods
+    from .compilation import set_notice
+    from .progress import StepsProgress
 
+    if args.quiet:
+        set_notice(False)
+    progress = None if args.quiet else StepsProgress(len(methods or default_methods()),
+                                                     "compare")
+    finished = False
     try:
         comp = compare(scn, methods, seed=args.seed, iterations=args.iterations,
                        workers=args.workers, progress=progress)
+        finished = True
     except ValueError as exc:
         raise UsageError(f"--methods: {exc}") from None
     finally:
-        if not args.quiet and sys.stderr.isatty():
-            sys.stderr.write("\r" + " " * 60 + "\r")
+        if progress is not None:
+            progress.close(finished)
     files = comp.write(out)
     print(comp.markdown())
     print(f"wrote       {', '.join(str(p) for p in files.values())}")
@@ -279,7 +270,17 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if not any(t.known for t in scn.targets) and args.explore == 0:
         raise UsageError(f"{scn.source or scn.name}: targets: the planner knows no target "
                          "(set known = true on at least one, or --explore)")
-    show = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
+    from .compilation import set_notice
+    from .optimize import _DEFAULTS
+    from .progress import Messages
+
+    if args.quiet:
+        set_notice(False)
+    show = None if args.quiet else Messages()
+    if show is not None:
+        first = args.starts or _DEFAULTS["default"][1]
+        show(f"simulate: planning on the initial belief ({first} starts); re-plans are "
+             "reported as they happen")
     sim = simulate(scn, replan_every=args.replan_every, seed=args.seed, workers=args.workers,
                    iterations=args.iterations, starts=args.starts,
                    replan_iterations=args.replan_iterations, reference=not args.no_reference,
