@@ -106,3 +106,84 @@ def test_first_lap_cuts_only_a_repeating_path():
     assert 620 <= len(lap) <= 632
     spiral = circle * (1.0 + 0.02 * t)[:, None]  # never returns to the start
     assert len(_first_lap(spiral, tol=0.6)) == len(spiral)
+
+
+# -- what the figures say: names, legend, agents that share a path ------------------------
+
+def _figure_of(monkeypatch, draw, *args):
+    """The Figure ``draw`` saves (and still writes it)."""
+    from persistmon import plotting
+
+    seen = []
+    real = plotting.save_figure
+
+    def keep(fig, path):
+        seen.append(fig)
+        return real(fig, path)
+
+    monkeypatch.setattr(plotting, "save_figure", keep)
+    draw(*args)
+    assert len(seen) == 1
+    return seen[0]
+
+
+def _legend_labels(fig) -> list[str]:
+    return [t.get_text() for legend in fig.legends for t in legend.get_texts()]
+
+
+def test_agents_named_as_their_parameters_and_discs_in_legend(run, tmp_path, monkeypatch):
+    fig = _figure_of(monkeypatch, plot_trajectories, run, tmp_path / "t.png")
+    labels = _legend_labels(fig)
+    agents = [label.split()[0] for label in labels if label.startswith("agent")]
+    assert agents == sorted({name.split(".")[0] for name in run.parameter_names})
+    assert agents == ["agent0", "agent1"]
+    assert "sensing disc (start)" in labels and "sensing disc (on the path)" in labels
+
+
+def test_flown_plot_names_agents_as_parameters(run, tmp_path, monkeypatch):
+    from persistmon.plotting import plot_flown
+
+    fig = _figure_of(monkeypatch, plot_flown, run, tmp_path / "f.png")
+    agents = [label.split()[0] for label in _legend_labels(fig) if label.startswith("agent")]
+    assert agents == sorted({name.split(".")[0] for name in run.parameter_names})
+
+
+def _display_paths(fig, n_agents):
+    """Each agent's final path in display coordinates (pixels), as drawn."""
+    from matplotlib.colors import same_color
+
+    from persistmon.plotting import _agent_colour
+
+    ax = fig.axes[0]
+    out = []
+    for n in range(n_agents):
+        lines = [ln for ln in ax.get_lines() if same_color(ln.get_color(), _agent_colour(n))]
+        longest = max(lines, key=lambda ln: len(ln.get_xydata()))
+        out.append(longest.get_transform().transform(longest.get_xydata()))
+    return out
+
+
+def test_lawnmower_agents_sharing_a_path_are_both_visible(tmp_path, monkeypatch):
+    from persistmon.compare import baseline
+    from persistmon.plotting import _lanes
+
+    scn = pm.load_scenario(EXAMPLES / "thesis-multi-agent.toml")
+    result = baseline(scn, "lawnmower")
+    paths = list(np.asarray(result.positions))
+    assert _lanes(paths, 6.0) == [-1, 1]  # the two agents fly one sweep
+    fig = _figure_of(monkeypatch, plot_trajectories, result, tmp_path / "lawn.png")
+    a, b = _display_paths(fig, 2)
+    # along every leg the other agent's line is at least a line width away (in pixels)
+    lw = max(ln.get_linewidth() for ln in fig.axes[0].get_lines()) * fig.dpi / 72.0
+    gaps = np.linalg.norm(a[::25, None, :] - b[None, :, :], axis=2).min(axis=1)
+    assert np.median(gaps) >= 0.9 * lw
+
+
+def test_paths_of_their_own_keep_their_place():
+    from persistmon.plotting import _lanes
+
+    t = np.linspace(0.0, 2.0 * np.pi, 400)
+    one = np.c_[2 + np.cos(t), 2 + np.sin(t)]
+    assert _lanes([one, one + 2.0], 6.0) == [0, 0]
+    assert _lanes([one, one[::-1], one + 2.0], 6.0) == [-1, 1, 0]
+    assert _lanes([one, one + 2.0, one.copy(), one], 6.0) == [-2, 0, 0, 2]

@@ -69,6 +69,79 @@ def _agent_colour(n: int) -> tuple[float, float, float]:
     return to_rgb(f"C{n % 10}")
 
 
+def agent_label(n: int) -> str:
+    """Agent ``n``'s name in the figures: the prefix of its parameters (``agent0.ax_1``)."""
+    return f"agent{n}"
+
+
+#: a path lying within this fraction of the mission's size of another's, for at least
+#: :data:`SHARED_FRACTION` of its points, is drawn beside it (a lane each)
+SHARED_DISTANCE = 0.01
+SHARED_FRACTION = 0.5
+
+
+def _lanes(paths: list[np.ndarray], size: float) -> list[int]:
+    """A lane number per agent: 0 for a path of its own, else the agent's place among those
+    that share its path (a lawnmower or one tour flown by several), centred on 0 (-1, 1 for
+    two agents; -1, 0, 1 for three), so that each can be drawn beside the others."""
+    tol = SHARED_DISTANCE * size
+    pts = [np.asarray(p, dtype=float)[:: max(1, len(p) // 400)] for p in paths]
+
+    def shares(a: int, b: int) -> bool:
+        if not (len(pts[a]) and len(pts[b])):
+            return False
+        d = np.linalg.norm(pts[a][:, None, :] - pts[b][None, :, :], axis=2).min(axis=1)
+        return bool(np.mean(d <= tol) >= SHARED_FRACTION)
+
+    group = list(range(len(paths)))  # each agent's group: the first agent it shares with
+    for a in range(len(paths)):
+        for b in range(a):
+            if group[b] == b and (shares(a, b) or shares(b, a)):
+                group[a] = b
+                break
+    lanes = [0] * len(paths)
+    for g in set(group):
+        members = [a for a in range(len(paths)) if group[a] == g]
+        if len(members) > 1:
+            for j, a in enumerate(members):
+                lanes[a] = 2 * j - (len(members) - 1)  # even spacing, in half-lanes
+    return lanes
+
+
+def _in_lane(ax: Axes, lane: int, width: float) -> Any:
+    """The data transform moved ``lane`` half-lanes of ``width`` points along the diagonal,
+    so paths that coincide run side by side (horizontal and vertical legs both part)."""
+    from matplotlib.transforms import offset_copy
+
+    if lane == 0:
+        return ax.transData
+    shift = 0.5 * lane * width  # lanes -1 and 1 part by one line width
+    return offset_copy(ax.transData, fig=ax.figure, x=shift, y=-shift, units="points")
+
+
+def _disc_handles(colour: Any = "0.35") -> list[Any]:
+    """Legend entries for the sensing discs: solid at the start, dotted along the path."""
+    from matplotlib.patches import Circle
+
+    start = Circle((0, 0), 1.0, facecolor=(0.5, 0.5, 0.5, 0.15), edgecolor=colour, lw=1.0,
+                   label="sensing disc (start)")
+    along = Circle((0, 0), 1.0, facecolor=(0.5, 0.5, 0.5, 0.05), edgecolor=colour, lw=0.9,
+                   ls=":", label="sensing disc (on the path)")
+    return [start, along]
+
+
+def _legend_map() -> dict[type, Any]:
+    """Draw a Circle legend entry as a circle, not as the default rectangle."""
+    from matplotlib.legend_handler import HandlerPatch
+    from matplotlib.patches import Circle
+
+    def circle(legend, orig_handle, xdescent, ydescent, width, height, fontsize):
+        r = 0.5 * min(width, 1.6 * height)
+        return Circle((0.5 * width - xdescent, 0.5 * height - ydescent), r)
+
+    return {Circle: HandlerPatch(patch_func=circle)}
+
+
 def _lighten(rgb: tuple[float, float, float], amount: float) -> tuple[float, float, float]:
     """Mix ``rgb`` with white: ``amount`` 0 keeps the colour, 1 gives white."""
     c = np.asarray(rgb)
@@ -189,9 +262,12 @@ def plot_trajectories(result: Result, path: str | Path, every: int = 10) -> Path
         handles.append(Line2D([], [], lw=0.6, color="0.5",
                               label=f"iterations {shots[0][0]}..{shots[-1][0]}"))
 
+    lanes = _lanes(final, max(w, h))
+    lw = 1.6 if any(lanes) else 2.2  # paths that share a way are drawn side by side, thinner
     for n, path_n in enumerate(final):
         c = _agent_colour(n)
-        ax.plot(path_n[:, 0], path_n[:, 1], lw=2.2, color=c, zorder=6)
+        ax.plot(path_n[:, 0], path_n[:, 1], lw=lw, color=c, zorder=6 + 0.01 * n,
+                transform=_in_lane(ax, lanes[n], lw), solid_capstyle="butt")
         r = radius[n] if n < len(radius) else None
         if r:
             # a faint disc at a few points along the path, a clearer one at the start
@@ -201,8 +277,13 @@ def plot_trajectories(result: Result, path: str | Path, every: int = 10) -> Path
             ax.add_patch(Circle(tuple(path_n[0]), r, facecolor=(*c, 0.15),
                                 edgecolor=c, lw=1.0, zorder=5))
         ax.plot(*path_n[0], marker="o", ms=8, mfc=c, mec="black", mew=1.0, zorder=8)
-        handles.append(Line2D([], [], lw=2.2, color=c, marker="o", ms=6, mec="black",
-                              label=f"agent {n + 1} (start)"))
+        handles.append(Line2D([], [], lw=lw, color=c, marker="o", ms=6, mec="black",
+                              label=f"{agent_label(n)} (start)"))
+    if any(r for r in radius):
+        handles += _disc_handles()
+    if any(lanes):
+        ax.text(0.01, 0.995, "agents on a shared path are drawn side by side",
+                transform=ax.transAxes, ha="left", va="top", fontsize=7, color="0.35")
 
     tg = scn.target_positions
     if _plot_target_paths(ax, scn, lw=0.6):
@@ -211,8 +292,8 @@ def plot_trajectories(result: Result, path: str | Path, every: int = 10) -> Path
     handles.insert(0, Line2D([], [], ls="", marker="o", ms=4.5, color="black",
                              label="target (start)" if scn.moving_targets else "target"))
     ax.set_title(_title(result), fontsize=10)
-    fig.legend(handles=handles, loc="outside lower center", ncol=min(4, len(handles)),
-               fontsize="small", frameon=False)
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(3, len(handles)),
+               fontsize="small", frameon=False, handler_map=_legend_map())
     return save_figure(fig, path)
 
 
@@ -301,7 +382,7 @@ def write_run_plots(result: Result, out_dir: str | Path) -> dict[str, Path]:
     }
 
 
-__all__ = ["plot_cost", "plot_trajectories", "plot_uncertainty", "save_figure",
+__all__ = ["agent_label", "plot_cost", "plot_trajectories", "plot_uncertainty", "save_figure",
            "write_run_plots"]
 
 
@@ -356,9 +437,10 @@ def plot_comparison_trajectories(results: dict[str, Result], path: str | Path) -
         ax.add_patch(Rectangle((0, 0), w, h, fill=False, edgecolor="black", lw=0.8))
         for ob in scn.obstacles:
             ax.add_patch(Circle((ob.x, ob.y), ob.radius, facecolor="0.55", edgecolor="0.3"))
-        for k, pos in enumerate(np.asarray(res.positions)):
-            path_k = _first_lap(pos, tol=0.6)
-            ax.plot(path_k[:, 0], path_k[:, 1], lw=1.2, color=_agent_colour(k))
+        paths = [_first_lap(pos, tol=0.6) for pos in np.asarray(res.positions)]
+        for k, (path_k, lane) in enumerate(zip(paths, _lanes(paths, max(w, h)), strict=True)):
+            ax.plot(path_k[:, 0], path_k[:, 1], lw=1.2, color=_agent_colour(k),
+                    transform=_in_lane(ax, lane, 1.2), solid_capstyle="butt")
         tg = scn.target_positions
         _plot_target_paths(ax, scn, lw=0.4)
         ax.plot(tg[:, 0], tg[:, 1], ls="", marker="o", ms=2.5, color="black")
@@ -421,12 +503,14 @@ def plot_flown(result: Result, path: str | Path) -> Path:
         if hidden and j in found_o:
             ax.annotate(f"found t={found_o[j] * dt:.3g}", (ob.x, ob.y + ob.radius), fontsize=7,
                         ha="center", va="bottom", color="0.25", zorder=9)
+    lanes = _lanes(list(pos), max(w, h))
     for n in range(pos.shape[0]):
         c = _agent_colour(n)
-        ax.plot(pos[n, :, 0], pos[n, :, 1], lw=0.9, color=c, alpha=0.8, zorder=5)
+        ax.plot(pos[n, :, 0], pos[n, :, 1], lw=0.9, color=c, alpha=0.8, zorder=5,
+                transform=_in_lane(ax, lanes[n], 0.9))
         ax.plot(*pos[n, 0], marker="o", ms=8, mfc=c, mec="black", mew=1.0, zorder=8)
         handles.append(Line2D([], [], lw=1.5, color=c, marker="o", ms=6, mec="black",
-                              label=f"agent {n + 1} flown (start)"))
+                              label=f"{agent_label(n)} flown (start)"))
     replans = result.events.get("replans", [])
     for i, r in enumerate(replans):
         k = int(r["step"])
