@@ -5,6 +5,7 @@ neither the package nor a home folder."""
 from __future__ import annotations
 
 import os
+import re
 import stat
 import subprocess
 import sys
@@ -13,8 +14,12 @@ import pytest
 from numba import njit
 from numba.core import config
 
+import persistmon as pm
 from persistmon import compilation
-from persistmon.compilation import NOTICE
+from persistmon.scenario import default_scenario_path
+
+LINE = re.compile(r"persistmon: compiling the numerical kernels \(first run only, "
+                  r"(about \d+ s|a few seconds)\)\.\.\.\n")
 
 
 def _fresh_function(module: str):
@@ -31,7 +36,7 @@ def test_notice_once_when_a_persistmon_kernel_compiles(capsys, monkeypatch):
     assert capsys.readouterr().err == ""  # not ours: no notice
     _fresh_function("persistmon._test")(1)
     _fresh_function("persistmon._test")(2.0)
-    assert capsys.readouterr().err == NOTICE + "\n"
+    assert LINE.fullmatch(capsys.readouterr().err)
     assert os.environ["PERSISTMON_COMPILE_NOTICE"] == "0"  # and not in the workers either
 
 
@@ -53,7 +58,20 @@ def test_second_process_compiles_nothing(tmp_path):
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, env=env)
     again = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
                            text=True, env=env)
-    assert NOTICE not in again.stderr
+    assert "compiling" not in again.stderr
+
+
+def test_every_listed_kernel_is_cached_after_an_evaluation():
+    """The kernels the notice's estimate counts exist, and once used are on disk."""
+    scn = pm.load_scenario(default_scenario_path())
+    pm.cost_and_gradient(scn, pm.initial_parameters(scn, seed=0))
+    for module, table in compilation.KERNELS.items():
+        for name in table:
+            kernel = getattr(sys.modules[module], name)
+            assert kernel._cache._cache_file._load_index(), f"{module}.{name} is not cached"
+    assert compilation.seconds_left() == 0.0
+    assert compilation.notice(0.0).endswith("(first run only, a few seconds)...")
+    assert f"about {compilation.FIRST_RUN_SECONDS} s" in compilation.notice()
 
 
 @pytest.fixture

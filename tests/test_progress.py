@@ -10,7 +10,6 @@ import sys
 import time
 from pathlib import Path
 
-from persistmon.compilation import NOTICE
 from persistmon.optimize import Progress
 from persistmon.progress import INTERVAL, StartsProgress, StepsProgress
 
@@ -107,7 +106,8 @@ def _optimize(tmp_path, *extra):
 def test_cli_progress_lines_when_stderr_is_not_a_terminal(tmp_path):
     proc, seconds = _optimize(tmp_path)
     assert proc.returncode == 0, proc.stderr
-    lines = [line for line in proc.stderr.splitlines() if line != NOTICE]
+    lines = [line for line in proc.stderr.splitlines()
+             if not line.startswith("persistmon: compiling the numerical kernels")]
     done = [DONE.match(line) for line in lines if " done: " in line]
     assert [(m.group(1), m.group(2)) for m in done] == [("1", "2"), ("2", "2")], proc.stderr
     status = [line for line in lines if " done: " not in line]

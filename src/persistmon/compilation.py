@@ -3,8 +3,9 @@
 numba compiles each kernel (``@njit(cache=True)``) on its first call and keeps the machine
 code on disk, keyed by the source file's hash: in ``__pycache__`` beside the source when that
 folder is writable, else in the user's cache folder (``~/.cache/numba``), or in
-``NUMBA_CACHE_DIR`` when it is set. Only the first run compiles (about :data:`FIRST_RUN_SECONDS`
-for the quick start); later processes load the kernels in well under a second.
+``NUMBA_CACHE_DIR`` when it is set. Only the first run compiles (about
+:data:`FIRST_RUN_SECONDS` s for the quick start); later processes load the kernels in well
+under a second.
 
 numba announces a compilation (event ``numba:compile``) only on a cache miss, after it has
 looked on disk, so the notice below appears exactly when a kernel really is compiled.
@@ -19,11 +20,25 @@ import sys
 import tempfile
 from pathlib import Path
 
-#: CPU seconds a first run spends compiling the quick start's kernels (measured on 2 cores)
-FIRST_RUN_SECONDS = 30
+#: the kernels an evaluation of J and its gradient compiles (the callers; their callees
+#: compile with them) and the CPU seconds each took on a first run (numba 0.68, 2 cores)
+KERNELS = {
+    "persistmon.trajectories.fourier": {"_eval": 9.0, "_eval_pair": 0.5, "_tangent_panels": 1.0,
+                                        "_vjp": 3.0},
+    "persistmon.motion": {"_table": 0.8, "_invert": 3.0, "_pullback_steps": 1.3},
+    "persistmon.uncertainty": {"_grid_pass": 6.0, "_reverse": 0.5},
+}
+#: about what a first run spends compiling (the quick start's kernels)
+FIRST_RUN_SECONDS = round(sum(s for table in KERNELS.values() for s in table.values()))
 
-NOTICE = ("persistmon: compiling the numerical kernels (first run only, about "
-          f"{FIRST_RUN_SECONDS} s)...")
+
+def notice(seconds: float = FIRST_RUN_SECONDS) -> str:
+    """The line printed when kernels compile, for about ``seconds`` of compiling left."""
+    left = f"about {seconds:.0f} s" if seconds >= 3 else "a few seconds"
+    return f"persistmon: compiling the numerical kernels (first run only, {left})..."
+
+
+NOTICE = notice()
 
 _ENV = "PERSISTMON_COMPILE_NOTICE"
 _PACKAGE = Path(__file__).resolve().parent
@@ -90,6 +105,22 @@ def ensure_cache_dir() -> str | None:
     return config.CACHE_DIR
 
 
+def seconds_left() -> float:
+    """The first-run compile seconds of the :data:`KERNELS` that numba's disk cache does not
+    hold yet (an index file whose source hash matches, with at least one compiled version)."""
+    left = 0.0
+    for module_name, table in KERNELS.items():
+        module = sys.modules.get(module_name)
+        for name, seconds in table.items():
+            kernel = getattr(module, name, None)
+            try:
+                cached = bool(kernel._cache._cache_file._load_index())
+            except Exception:  # not a cached dispatcher (or numba changed): assume it compiles
+                cached = kernel is None
+            left += 0.0 if cached else seconds
+    return left
+
+
 def _install_notice() -> None:
     from numba.core import event
 
@@ -105,7 +136,7 @@ def _install_notice() -> None:
             stream = sys.stderr
             if stream is not None:
                 try:
-                    print(NOTICE, file=stream, flush=True)
+                    print(notice(seconds_left()), file=stream, flush=True)
                 except (OSError, ValueError):  # pragma: no cover - a closed stderr
                     pass
 
