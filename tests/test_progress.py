@@ -122,3 +122,15 @@ def test_cli_quiet_prints_nothing_on_stderr(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr == ""
     assert "J " in proc.stdout
+
+
+def test_cli_compare_lines_and_quiet(tmp_path, capsys):
+    from persistmon.cli import main
+
+    argv = ["compare", "--methods", "tsp,lawnmower", "--out", str(tmp_path / "c")]
+    assert main(argv) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert [re.sub(r"\(\d+\.\d s\)$", "(s)", line) for line in err] == [
+        "compare 1/2 done: tsp (s)", "compare 2/2 done: lawnmower (s)"]
+    assert main([*argv, "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
