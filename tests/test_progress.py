@@ -134,3 +134,9 @@ def test_cli_compare_lines_and_quiet(tmp_path, capsys):
         "compare 1/2 done: tsp (s)", "compare 2/2 done: lawnmower (s)"]
     assert main([*argv, "--quiet"]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_the_core_does_not_import_the_progress_module():
+    code = ("import sys, persistmon, persistmon.optimize, persistmon.online, persistmon.compare\n"
+            "assert 'persistmon.progress' not in sys.modules and 'tqdm' not in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)
