@@ -70,7 +70,7 @@ EXPERIMENTS = (
     Experiment("5.1", "5.1-single-agent.toml", "gd-normalized", "uncertainty", 100,
                "single agent, Fourier order 1"),
     # one update per target, cycling: 250 updates are 10 passes over the 25 targets
-    Experiment("5.2", "5.2-point-to-point.toml", "point-to-point", "point-to-point", 250,
+    Experiment("5.2", "5.2-point-to-point.toml", "point-to-point", "uncertainty", 250,
                "single agent, point-to-point update"),
     Experiment("5.3", "5.3-multi-agent.toml", "gd-normalized", "uncertainty", 100,
                "two agents, Fourier order 2"),
@@ -246,7 +246,8 @@ def write_docs_figures(out: Path, docs: Path) -> list[Path]:
     written = []
     for exp in EXPERIMENTS:
         folder = out / Path(exp.file).stem
-        right = "cost.png" if exp.cost != "uncertainty" else "trajectories-default.png"
+        right = ("cost.png" if exp.cost != "uncertainty" or exp.method == "point-to-point"
+                 else "trajectories-default.png")
         a = Image.open(folder / "trajectories-thesis.png").convert("RGB")
         b = Image.open(folder / right).convert("RGB")
         both = Image.new("RGB", (a.width + b.width, max(a.height, b.height)), "white")
