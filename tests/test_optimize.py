@@ -273,6 +273,10 @@ def _sleeper(ctx, z0):
                                  "step": 0.0}])
 
 
+# the workers are forked so they inherit the test's registration; with JAX loaded by another
+# test, Python warns that forking a multithreaded process may deadlock. The workers only
+# sleep (they never touch JAX), so the warning does not apply to them.
+@pytest.mark.filterwarnings(r"ignore:os\.fork\(\) was called:RuntimeWarning")
 @pytest.mark.parametrize("where", ["a worker raises", "Ctrl-C in the parent"])
 def test_an_exception_ends_the_pending_starts_and_their_workers(small, tmp_path, monkeypatch,
                                                                 where):
