@@ -273,16 +273,21 @@ def _sleeper(ctx, z0):
                                  "step": 0.0}])
 
 
+# the workers are forked so they inherit the test's registration; with JAX loaded by another
+# test, Python warns that forking a multithreaded process may deadlock. The workers only
+# sleep (they never touch JAX), so the warning does not apply to them.
+@pytest.mark.filterwarnings(r"ignore:os\.fork\(\) was called:RuntimeWarning")
 @pytest.mark.parametrize("where", ["a worker raises", "Ctrl-C in the parent"])
 def test_an_exception_ends_the_pending_starts_and_their_workers(small, tmp_path, monkeypatch,
                                                                 where):
     import multiprocessing
     import sys
 
-    from persistmon.optimize.base import DESCRIPTIONS
+    from persistmon.optimize.base import DESCRIPTIONS, OPTIONS
 
     monkeypatch.setitem(OPTIMIZERS, "test-sleeper", _sleeper)
     monkeypatch.setitem(DESCRIPTIONS, "test-sleeper", "test only")
+    monkeypatch.setitem(OPTIONS, "test-sleeper", {"fail": False, "sleep": 0.0, "markers": None})
     # forked workers inherit the registration (with JAX loaded they would be started fresh)
     monkeypatch.delitem(sys.modules, "jax", raising=False)
 

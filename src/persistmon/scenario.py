@@ -2,12 +2,19 @@
 
 Every error is a :class:`~persistmon.errors.ScenarioError` whose one-line message names the
 file and the field, e.g. ``mission.toml: agents[1].sensing_radius must be > 0 (got -1.0)``.
+Besides types and ranges, a scenario is refused when it cannot be simulated as written: a
+horizon that is not a whole number of steps, a start inside an obstacle, a target motion or
+an ``initial`` curve that overflows, a J beyond the float range, and sizes (steps, targets,
+a family's order) whose evaluation would need more memory than the machine has available
+(:func:`memory_estimate`, :func:`check_memory`).
 """
 
 from __future__ import annotations
 
 import math
 import numbers
+import os
+import stat
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -231,6 +238,23 @@ OBSTACLE_KEYS = ("x", "y", "radius", "known")
 
 DEFAULT_SCENARIO = "thesis-multi-agent.toml"
 
+#: how far ``K dt`` may be from the horizon, relative to it (``100 / 0.01`` is 10000 within
+#: rounding, ``1.0 / 0.6`` is not)
+STEP_TOLERANCE = 1e-9
+#: the most steps a mission may have at all (an index in an int64 array); the memory check
+#: (:func:`check_memory`) refuses far fewer on any real machine
+MAX_STEPS = 2**53
+
+#: the largest mission side: squared distances and curve speeds (a Fourier harmonic's
+#: 2 pi G fx a, squared) stay far inside the floating-point range
+MAX_LENGTH = 1e100
+#: the smallest mission side, sensing or obstacle radius (its square stays a normal float)
+MIN_LENGTH = 1e-100
+
+#: the largest J a scenario may reach (with no detection at all): far inside the float range,
+#: so that J, its gradient and their sums stay finite
+MAX_COST = 1e250
+
 _REQUIRED = object()
 _NO_VALUE = object()
 
@@ -245,17 +269,50 @@ def load_scenario(path: str | Path) -> Scenario:
         ScenarioError: the file cannot be read, is not TOML, or a field is wrong.
     """
     source = str(path)
-    try:
-        raw = Path(path).read_bytes()
-    except OSError as exc:
-        _raise(f"{source}: cannot read scenario file ({exc.strerror or exc})")
+    raw = _read_bounded(source, Path(path))
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError as exc:
         _raise(f"{source}: invalid TOML: not UTF-8 text ({exc})")
     except tomllib.TOMLDecodeError as exc:
         _raise(f"{source}: invalid TOML: {exc}")
+    except ValueError as exc:  # an integer of more than 4300 digits
+        _raise(f"{source}: invalid TOML: {exc}")
     return _parse(data, source, source=source, default_name=Path(path).stem)
+
+
+#: the parsed TOML takes up to about this many bytes per byte of text (measured: ~25 for an
+#: array of empty tables, the worst case found; ~7 for a list of targets), with the text and
+#: its decoded copy
+TOML_BYTES_PER_BYTE = 32
+
+
+def max_file_bytes() -> int:
+    """The largest scenario file :func:`load_scenario` reads: what its parsed form leaves of
+    :func:`available_memory` (at ~32 bytes per byte of text)."""
+    return available_memory() // TOML_BYTES_PER_BYTE
+
+
+def _read_bounded(source: str, path: Path) -> bytes:
+    """The file's bytes, at most :func:`max_file_bytes` of them: a regular file or a pipe
+    (``<(...)``), not a device (``/dev/zero`` would be read forever)."""
+    limit = max_file_bytes()
+    try:
+        with open(path, "rb") as fh:
+            mode = os.fstat(fh.fileno()).st_mode
+            if not (stat.S_ISREG(mode) or stat.S_ISFIFO(mode)):
+                kind = ("a directory" if stat.S_ISDIR(mode) else
+                        "a character device" if stat.S_ISCHR(mode) else
+                        "a block device" if stat.S_ISBLK(mode) else
+                        "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+                _raise(f"{source}: cannot read scenario file (it is {kind}, not a file)")
+            raw = fh.read(limit + 1)
+    except OSError as exc:
+        _raise(f"{source}: cannot read scenario file ({exc.strerror or exc})")
+    if len(raw) > limit:
+        _raise(f"{source}: cannot read scenario file (larger than {_bytes(limit)}: its parsed "
+               f"form would not fit in the {_bytes(available_memory())} of memory available)")
+    return raw
 
 
 def parse_scenario(data: Mapping[str, Any], source: str | None = None) -> Scenario:
@@ -289,8 +346,18 @@ def _raise(message: str) -> NoReturn:
 
 
 def _show(value: Any) -> str:
-    text = repr(value)
+    try:
+        text = _digits(value) if isinstance(value, int) else repr(value)
+    except ValueError:  # holds an integer too long to convert to text
+        text = "a value too long to show"
     return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _digits(value: int) -> str:
+    """An integer as text, or about how many digits it has if that would be long."""
+    if abs(value) < 10**40:
+        return repr(value)
+    return f"an integer of about {int(abs(value).bit_length() * math.log10(2)) + 1} digits"
 
 
 class _Checker:
@@ -331,13 +398,25 @@ class _Checker:
     def as_number(self, value: Any, path: str) -> float:
         if isinstance(value, bool) or not isinstance(value, numbers.Real):
             self.fail(path, "must be a number", value)
-        if not math.isfinite(value):
+        try:
+            number = float(value)
+        except OverflowError:  # an integer beyond the float range
+            self.fail(path, "is too large (beyond the range of floating-point numbers)",
+                      _Raw(_digits(value)))
+        if not math.isfinite(number):
             self.fail(path, "must be finite", value)
-        return float(value)
+        return number
 
     def positive(self, value: float, path: str) -> float:
         if not value > 0:
             self.fail(path, "must be > 0", value)
+        return value
+
+    def length(self, value: float, path: str) -> float:
+        """A length the simulation squares: within ``[MIN_LENGTH, MAX_LENGTH]``."""
+        if not MIN_LENGTH <= value <= MAX_LENGTH:
+            self.fail(path, f"must be in [{MIN_LENGTH:g}, {MAX_LENGTH:g}] (lengths are squared "
+                      "in the simulation: beyond, they overflow or vanish)", value)
         return value
 
     def non_negative(self, value: float, path: str) -> float:
@@ -386,7 +465,14 @@ def _parse(data: Mapping[str, Any], where: str, *, source: str | None,
 
     mission = _mission(check, data)
     growth, reduction, initial = _uncertainty(check, data)
-    targets = _targets(check, data, mission, growth, initial)
+    agent_tables = check.tables(data.get("agents", []), "agents")
+
+    def precheck(count: int, moving: bool) -> None:
+        # before the grid's targets and the families are built: they may be what is large
+        _check_memory(check, _estimate_raw(mission, count, agent_tables, moving,
+                                           "target_grid" in data))
+
+    targets = _targets(check, data, mission, growth, initial, precheck)
     for i, (target, overridden) in enumerate(targets):
         if not reduction > target.growth_rate:
             at = f"targets[{i}].growth_rate" if overridden else "uncertainty.growth_rate"
@@ -395,16 +481,29 @@ def _parse(data: Mapping[str, Any], where: str, *, source: str | None,
         if target.believed_growth_rate is not None and not reduction > target.believed_growth_rate:
             check.fail(f"targets[{i}].believed_growth_rate", "must be < uncertainty.reduction_rate",
                        _Raw(f"{target.believed_growth_rate!r} >= {reduction!r}"))
+    _cost_in_range(check, mission, [t for t, _ in targets], initial, growth)
     agents = tuple(_agent(check, table, f"agents[{i}]", mission)
-                   for i, table in enumerate(check.tables(data.get("agents", []), "agents")))
+                   for i, table in enumerate(agent_tables))
     if not agents:
         check.fail("agents", "must have at least one agent ([[agents]])")
     obstacles = tuple(_obstacle(check, table, f"obstacles[{i}]", mission) for i, table
                       in enumerate(check.tables(data.get("obstacles", []), "obstacles")))
+    for i, agent in enumerate(agents):
+        if agent.start is None:
+            continue
+        for j, obstacle in enumerate(obstacles):
+            gap = math.hypot(agent.start[0] - obstacle.x, agent.start[1] - obstacle.y)
+            if gap < obstacle.radius:
+                check.fail(f"agents[{i}].start", f"is inside obstacles[{j}] (centre "
+                           f"{obstacle.x:g}, {obstacle.y:g}, radius {obstacle.radius:g}; the "
+                           f"start is {gap:.3g} from its centre)", list(agent.start))
     line_of_sight = _sensing(check, data)
-    return Scenario(mission=mission, targets=tuple(t for t, _ in targets), agents=agents,
-                    reduction_rate=reduction, obstacles=obstacles, line_of_sight=line_of_sight,
-                    name=name, description=description, source=source)
+    scenario = Scenario(mission=mission, targets=tuple(t for t, _ in targets), agents=agents,
+                        reduction_rate=reduction, obstacles=obstacles,
+                        line_of_sight=line_of_sight, name=name, description=description,
+                        source=source)
+    _check_memory(check, memory_estimate(scenario))
+    return scenario
 
 
 class _Raw(str):
@@ -421,17 +520,50 @@ def _mission(check: _Checker, data: Mapping[str, Any]) -> Mission:
     check.known(table, "mission", MISSION_KEYS)
     width = check.positive(check.number(table, "mission", "width"), "mission.width")
     height = check.positive(check.number(table, "mission", "height"), "mission.height")
+    for key, value in (("width", width), ("height", height)):
+        check.length(value, f"mission.{key}")
     horizon = check.positive(check.number(table, "mission", "horizon"), "mission.horizon")
     dt = check.positive(check.number(table, "mission", "time_step", 0.01), "mission.time_step")
     if dt > horizon:
         check.fail("mission.time_step", "must be <= mission.horizon",
                    _Raw(f"{dt!r} > {horizon!r}"))
+    ratio = horizon / dt
+    if not ratio <= MAX_STEPS:
+        check.fail("mission.horizon / mission.time_step",
+                   f"is too many steps (at most {MAX_STEPS:.3g}; the memory check refuses far "
+                   "fewer)", _Raw(f"{ratio:.3g} steps"))
+    steps = round(ratio)
+    if abs(steps * dt - horizon) > STEP_TOLERANCE * horizon:
+        lower, upper = max(1, math.floor(ratio)) * dt, math.ceil(ratio) * dt
+        nearest = f"{lower:.12g} or {upper:.12g}" if lower != upper else f"{upper:.12g}"
+        check.fail("mission.horizon", "must be a whole number of mission.time_step (the "
+                   f"simulation has K = horizon / time_step steps; nearest: {nearest})",
+                   _Raw(f"{horizon!r} / {dt!r} = {ratio:.6g} steps"))
     sep = check.non_negative(check.number(table, "mission", "min_separation", 0.0),
                              "mission.min_separation")
     if sep >= min(width, height):
         check.fail("mission.min_separation", "must be smaller than the mission", sep)
     return Mission(width=width, height=height, horizon=horizon, time_step=dt,
                    min_separation=sep)  # K >= 1
+
+
+def _cost_in_range(check: _Checker, mission: Mission, targets: list[Target], initial: float,
+                   growth: float) -> None:
+    """Refuse targets whose J cannot be a float: J is at most ``sum_m Q_m(0) T + A_m T^2 / 2``
+    (no agent ever detects them), and must stay finite (with room for its gradient)."""
+    T = mission.horizon
+    worst, at, bound = -1.0, None, 0.0
+    for i, target in enumerate(targets):
+        for value, key, default in ((target.initial * T, "initial", initial),
+                                    (target.growth_rate * T * T / 2, "growth_rate", growth)):
+            bound += value
+            if value > worst:
+                field_ = (f"uncertainty.{key}" if getattr(target, key) == default
+                          else f"targets[{i}].{key}")
+                worst, at = value, field_
+    if not bound < MAX_COST:
+        check.fail(at, f"is too large for mission.horizon: the cost J (up to sum Q(0) T + "
+                   f"A T^2 / 2 = {bound:.3g}) must stay below {MAX_COST:g}")
 
 
 def _sensing(check: _Checker, data: Mapping[str, Any]) -> bool:
@@ -460,10 +592,12 @@ def _uncertainty(check: _Checker, data: Mapping[str, Any]) -> tuple[float, float
 
 
 def _targets(check: _Checker, data: Mapping[str, Any], mission: Mission, growth: float,
-             initial: float) -> list[tuple[Target, bool]]:
+             initial: float, precheck) -> list[tuple[Target, bool]]:
     """Explicit ``[[targets]]`` in file order, then the ``[target_grid]`` row by row.
 
     Each target comes with whether it sets its own growth rate (for messages).
+    ``precheck(count, moving)`` is called with the number of targets before the grid is
+    built.
     """
     out: list[tuple[Target, bool]] = []
     for i, table in enumerate(check.tables(data.get("targets", []), "targets")):
@@ -483,9 +617,15 @@ def _targets(check: _Checker, data: Mapping[str, Any], mission: Mission, growth:
                                       f"{path}.believed_growth_rate")
         out.append((Target(x=x, y=y, growth_rate=a, initial=q0, motion=motion, known=known,
                            believed_growth_rate=believed), "growth_rate" in table))
+    grid = None
     if "target_grid" in data:
-        for x, y in _grid(check, check.table(data["target_grid"], "target_grid"), mission):
+        grid = check.table(data["target_grid"], "target_grid")
+        shape = _grid_shape(check, grid)
+        precheck(len(out) + shape[0] * shape[1], any(t.motion is not None for t, _ in out))
+        for x, y in _grid(check, grid, mission, shape):
             out.append((Target(x=x, y=y, growth_rate=growth, initial=initial), False))
+    else:
+        precheck(len(out), any(t.motion is not None for t, _ in out))
     if not out:
         check.fail("targets", "must have at least one target ([[targets]] or [target_grid])")
     return out
@@ -504,7 +644,8 @@ def _motion(check: _Checker, value: Any, path: str, x: float, y: float,
     check.known(table, path, MOTION_KEYS[kind])
     if kind == "linear":
         vx, vy = _pair(check, table, path, "velocity")
-        return TargetMotion(kind="linear", velocity=(vx, vy))
+        return _simulable(check, TargetMotion(kind="linear", velocity=(vx, vy)),
+                          f"{path}.velocity", x, y, mission)
     cx, cy = _pair(check, table, path, "center")
     period = check.number(table, path, "period")
     if period == 0.0:
@@ -516,7 +657,31 @@ def _motion(check: _Checker, value: Any, path: str, x: float, y: float,
         check.fail(f"{path}.center", "must leave the whole circle (radius: the distance from "
                    "the target's x, y) inside the mission",
                    _Raw(f"center {[cx, cy]!r}, radius {radius:g}"))
-    return TargetMotion(kind="circle", center=(cx, cy), period=period)
+    return _simulable(check, TargetMotion(kind="circle", center=(cx, cy), period=period),
+                      f"{path}.period", x, y, mission)
+
+
+def _simulable(check: _Checker, motion: TargetMotion, path: str, x: float, y: float,
+               mission: Mission) -> TargetMotion:
+    """``motion`` if its positions are finite over the whole horizon, else the error naming
+    ``path`` (the velocity or period that makes them overflow)."""
+    T = mission.horizon
+    with np.errstate(all="ignore"):
+        if motion.kind == "linear":
+            ends = (x + motion.velocity[0] * T, y + motion.velocity[1] * T)
+        else:
+            rate = 2.0 * math.pi / motion.period
+            ends = (rate, rate * T)
+        ok = all(math.isfinite(e) for e in ends)
+        if ok:  # and at a sample of times (the unfolded coordinate is monotonic in t)
+            times = np.linspace(0.0, T, 257)
+            ok = bool(np.all(np.isfinite(motion.positions(x, y, times, mission.width,
+                                                          mission.height))))
+    if not ok:
+        value = list(motion.velocity) if motion.kind == "linear" else motion.period
+        check.fail(path, "makes the target's position overflow within the horizon (not "
+                   "finite by t = mission.horizon)", value)
+    return motion
 
 
 def _quoted(value: Any) -> str:
@@ -536,9 +701,8 @@ def _pair(check: _Checker, table: Mapping[str, Any], path: str,
     return a, b
 
 
-def _grid(check: _Checker, table: Mapping[str, Any],
-          mission: Mission) -> list[tuple[float, float]]:
-    """Points of a uniform grid, y outer and x inner."""
+def _grid_shape(check: _Checker, table: Mapping[str, Any]) -> tuple[int, int]:
+    """The grid's ``shape = [columns, rows]``, checked."""
     check.known(table, "target_grid", GRID_KEYS)
     if "shape" not in table:
         check.fail("target_grid.shape", "is required")
@@ -547,6 +711,12 @@ def _grid(check: _Checker, table: Mapping[str, Any],
             or any(isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1
                    for n in shape)):
         check.fail("target_grid.shape", "must be two integers >= 1 [columns, rows]", shape)
+    return int(shape[0]), int(shape[1])
+
+
+def _grid(check: _Checker, table: Mapping[str, Any], mission: Mission,
+          shape: tuple[int, int]) -> list[tuple[float, float]]:
+    """Points of a uniform grid, y outer and x inner."""
     axes = []
     for key, count, upper in (("x", shape[0], mission.width), ("y", shape[1], mission.height)):
         path = f"target_grid.{key}"
@@ -569,7 +739,8 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Missio
         check.fail(f"{path}.trajectory", f"must be one of: {', '.join(FAMILIES)}", kind)
     cls = FAMILIES[kind]
     check.known(table, path, AGENT_KEYS + cls.option_names())
-    radius = check.positive(check.number(table, path, "sensing_radius"), f"{path}.sensing_radius")
+    radius = check.length(check.positive(check.number(table, path, "sensing_radius"),
+                                         f"{path}.sensing_radius"), f"{path}.sensing_radius")
     speed = check.positive(check.number(table, path, "speed", 1.0), f"{path}.speed")
     max_acc = None
     if "max_acceleration" in table:
@@ -580,6 +751,8 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Missio
         family = cls.from_options(options)
     except ValueError as exc:
         _raise(f"{check.where}: {path}.{exc}")
+    if getattr(family, "period", 1.0) is None:  # tabulated for the flown length
+        _flight_fits(check, family, speed, path, mission)
     initial: dict[str, float] = {}
     if "initial" in table:
         given = check.table(table["initial"], f"{path}.initial")
@@ -590,6 +763,7 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Missio
                 check.fail(full, f"is not a parameter of the {kind!r} trajectory "
                                  f"(parameters: {', '.join(names)})")
             initial[key] = check.as_number(value, full)
+        _flyable(check, family, initial, path, mission)
     start = None
     if "start" in table:
         start = _pair(check, table, path, "start")
@@ -601,9 +775,55 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Missio
         if start is None:
             check.fail(f"{path}.start_heading", "needs start = [x, y]")
         heading = check.number(table, path, "start_heading")
+        if max_acc is None:
+            # the heading only limits how fast the first step may turn (the acceleration
+            # penalty); without a limit it would change nothing
+            check.fail(f"{path}.start_heading", "needs max_acceleration (the heading only "
+                       "limits the first step's turn to the agent's max_acceleration)")
     return Agent(sensing_radius=radius, speed=speed, trajectory=kind,
                  options=MappingProxyType(options), initial=MappingProxyType(initial),
                  max_acceleration=max_acc, start=start, start_heading=heading)
+
+
+def _flight_fits(check: _Checker, family, speed: float, path: str, mission: Mission) -> None:
+    """Refuse a flight (``speed`` times the horizon) longer than any curve of an aperiodic
+    family (a Fourier series: its frequency ``fx`` is a parameter) can tabulate in
+    MAX_PANELS arc-length panels: even the longest curve inside the bounds, each harmonic
+    ``g`` at the full amplitude the mission allows, would need more."""
+    order = getattr(family, "order", None)
+    fx_max = getattr(family, "fx_bounds", (0.0, 1.0))[1]
+    if order is None:
+        return
+    harmonics = order * (order + 1) / 2  # sum of g
+    longest = 2.0 * math.pi * harmonics * math.hypot(fx_max * mission.width, mission.height)
+    flown = speed * mission.horizon
+    need = flown / longest * family.panels_per_unit
+    if not need <= MAX_PANELS:
+        check.fail(f"{path}.speed", f"is too fast for mission.horizon: the flight of "
+                   f"{flown:.3g} length units is longer than any order-{order} curve in this "
+                   f"mission can be tabulated for ({MAX_PANELS} arc-length panels)", speed)
+
+
+def _flyable(check: _Checker, family, initial: Mapping[str, float], path: str,
+             mission: Mission) -> None:
+    """Refuse ``initial`` values that make the curve or its squared speed overflow (checked
+    over one unit of rho, the family's default for the parameters not given)."""
+    with np.errstate(all="ignore"):
+        z = family.default(mission.width, mission.height, np.random.default_rng(0))
+        x = family.to_public(z)
+        names = family.get_public_names()
+        for key, value in initial.items():
+            x[names.index(key)] = value
+        z = family.to_internal(x)
+        rho = np.linspace(0.0, 1.0, 257)
+        c, dc = family.curve(z, rho, 0), family.curve(z, rho, 1)
+        ok = bool(np.all(np.isfinite(z)) and np.all(np.isfinite(c))
+                  and np.all(np.isfinite((dc * dc).sum(axis=-1)))
+                  and np.all(np.abs(c) < MAX_LENGTH))
+    if not ok:
+        key = max(initial, key=lambda k: abs(initial[k]))
+        check.fail(f"{path}.initial.{key}", "makes the curve overflow (its points or speed are "
+                   "not finite, or beyond 1e100)", initial[key])
 
 
 def _obstacle(check: _Checker, table: Mapping[str, Any], path: str,
@@ -611,6 +831,313 @@ def _obstacle(check: _Checker, table: Mapping[str, Any], path: str,
     check.known(table, path, OBSTACLE_KEYS)
     x = check.inside(check.number(table, path, "x"), f"{path}.x", mission.width)
     y = check.inside(check.number(table, path, "y"), f"{path}.y", mission.height)
-    radius = check.positive(check.number(table, path, "radius"), f"{path}.radius")
+    radius = check.length(check.positive(check.number(table, path, "radius"), f"{path}.radius"),
+                          f"{path}.radius")
     known = check.boolean(table, path, "known", True)
     return Obstacle(x=x, y=y, radius=radius, known=known)
+
+
+# -- memory ----------------------------------------------------------------------------------
+#
+# A scenario's sizes set how much memory its evaluation takes: every step of every agent's
+# flight keeps its motion and gradient records, every arc-length panel of its curve its
+# tabulated speed, every target its sensing state; a Fourier curve's public-to-internal
+# Jacobian is dense in its 4 G + 3 parameters, a spline's construction dense in its control
+# points, and the tour starts of ``optimize`` fit a Fourier curve by least squares on a dense
+# design of 32 G samples by 2 G + 1 harmonics. :func:`memory_estimate` adds these up (the
+# constants below were measured: what a first evaluation allocates is 0.75 to 0.9 times the
+# evaluation's estimate, its peak resident memory 0.5 to 0.7 times; the tour start's fit of
+# order 600 0.8 times its) and :func:`check_memory` refuses a scenario whose estimate exceeds
+# the memory available.
+
+#: bytes per step of each agent for its flight and gradient: the motion's arrays (rho, arc
+#: rate, panel, position, velocity, ...), the positions, their gradient, the pullback's
+#: scratch, the sensing's pair records (2 per step and agent, 24 bytes each)
+STEP_BYTES = 300
+#: bytes per step (not per agent): the step times, the sensing's run starts
+STEP_SHARED_BYTES = 16
+#: bytes per arc-length panel of each agent's curve: 8 nodes' rho, c', ||c'||, the panel
+#: polynomial, the pullback's moments and cotangents (536 bytes, and the workspace's 25%
+#: spare)
+PANEL_BYTES = 670
+#: bytes per target: its Target object and the arrays the problem and the sensing keep
+TARGET_BYTES = 700
+#: bytes per target and agent: the sensing's neighbour lists and pair buffers
+TARGET_AGENT_BYTES = 72
+#: bytes per detection (an agent, a step and a target in range) in the forward records,
+#: with the 25% spare they are allocated with
+PAIR_BYTES = 32
+#: bytes per step and target when a target moves: every target's position at every step
+TRACK_BYTES = 16
+#: what :func:`available_memory` assumes when the system does not say
+FALLBACK_MEMORY = 4 * 2**30
+
+_STEPS_FIELD = "mission.horizon / mission.time_step"
+#: sizes (an order, a number of targets) are counted up to this in estimates: beyond, any
+#: estimate is far beyond any machine already, and the arithmetic stays in floats' range
+SIZE_CAP = 10**15
+#: the most arc-length panels an aperiodic curve tabulates (persistmon.motion.MAX_PANELS;
+#: not imported: the scenario is the first stage of the pipeline)
+MAX_PANELS = 400_000
+
+
+@dataclass(frozen=True)
+class MemoryEstimate:
+    """The bytes one evaluation of J and its gradient needs (:func:`memory_estimate`).
+
+    ``parts`` are ``(field, what, bytes)``, largest first: the scenario field that drives each
+    part, what it is, and its size. ``total`` is the larger of the evaluation (the sum of the
+    parts that live together) and the largest one-off allocation (a tour-start fit, a spline's
+    construction) beside the scenario's own arrays.
+    """
+
+    total: int
+    parts: tuple[tuple[str, str, int], ...]
+    #: the field that drives ``total`` most
+    field: str
+    #: what that field makes large, e.g. ``"1e+12 steps"``
+    what: str
+    #: the evaluation's part of it (the parts that live together)
+    evaluation: int = 0
+
+
+def available_memory() -> int:
+    """Bytes of memory the machine can give now: ``MemAvailable`` of ``/proc/meminfo``, or
+    ``os.sysconf``'s available pages, capped by a cgroup (container) limit, with
+    :data:`FALLBACK_MEMORY` if neither says."""
+    found = None
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    found = int(line.split()[1]) * 1024
+                    break
+    except (OSError, ValueError, IndexError):
+        pass
+    if found is None:
+        try:
+            found = int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+        except (AttributeError, OSError, ValueError):
+            found = None
+    if found is None or found <= 0:
+        found = FALLBACK_MEMORY
+    try:  # cgroup v2: the limit less what the group uses
+        with open("/sys/fs/cgroup/memory.max", encoding="ascii") as fh:
+            limit = fh.read().strip()
+        with open("/sys/fs/cgroup/memory.current", encoding="ascii") as fh:
+            used = int(fh.read().strip())
+        if limit != "max":
+            found = min(found, max(0, int(limit) - used))
+    except (OSError, ValueError):
+        pass
+    return found
+
+
+def _bytes(n: float) -> str:
+    """``n`` bytes in a unit a reader takes in at once, e.g. ``12.8 GB``."""
+    for unit, size in (("EB", 1e18), ("PB", 1e15), ("TB", 1e12), ("GB", 1e9), ("MB", 1e6),
+                       ("kB", 1e3)):
+        if n >= size:
+            return f"{n / size:.3g} {unit}"
+    return f"{int(n)} bytes"
+
+
+def _family_size(kind: str, options: Mapping[str, Any]) -> int | None:
+    """The option that sizes a family (Fourier ``order``, Lissajous ``max(frequencies)``,
+    spline ``control_points``) if it is a plain integer, else None (the family then reports
+    what is wrong with it)."""
+    def plain(v: Any) -> bool:
+        return isinstance(v, int) and not isinstance(v, bool) and v >= 1
+
+    if kind == "fourier":
+        value = options.get("order", 1)
+        return min(value, SIZE_CAP) if plain(value) else None
+    if kind == "spline":
+        value = options.get("control_points", 8)
+        return min(value, SIZE_CAP) if plain(value) else None
+    if kind == "lissajous":
+        value = options.get("frequencies", [1, 2])
+        if isinstance(value, list | tuple) and value and all(plain(v) for v in value):
+            return min(max(max(value), 2), SIZE_CAP)
+        return None
+    return None
+
+
+#: the option :func:`_family_size` reads, by family
+_SIZE_OPTION = {"fourier": "order", "spline": "control_points", "lissajous": "frequencies"}
+
+
+def _agent_parts(path: str, kind: str, size: int | None, points: int, targets: int,
+                 rho: float) -> tuple[list[tuple[str, str, int]], list[tuple[str, str, int]]]:
+    """One agent's ``(evaluation parts, one-off parts)``, each ``(field, what, bytes)``;
+    ``points`` = K + 1 steps, ``size`` as :func:`_family_size` (None: the default), ``rho``
+    how far in the curve parameter it flies (its flown length over a typical curve's length
+    per unit of rho)."""
+    evaluation = [(_STEPS_FIELD, f"{points - 1:.3g} steps", points * STEP_BYTES)]
+    once: list[tuple[str, str, int]] = []
+    field_ = f"{path}.{_SIZE_OPTION.get(kind, 'trajectory')}"
+    if kind == "fourier":
+        G = 1 if size is None else size
+        P = 4 * G + 3
+        # not periodic in rho (fx is a parameter): panels for the flown length, as motion.fly
+        # tabulates them (16 G max(1, fx_max = 3) per unit of rho, 12% spare), at most
+        # MAX_PANELS
+        per_unit = 48 * G
+        need = 1.12 * rho * per_unit
+        panels = MAX_PANELS if not need < MAX_PANELS else min(MAX_PANELS,
+                                                               math.ceil(need) + 2 + per_unit)
+        per_step, per_node = 80, 40  # trig at the steps (and the pullback's copy), at nodes
+        # dz/dx is dense P x P; the names are 2 (4 G + 3) strings
+        evaluation.append((field_, f"a dense {P} x {P} Jacobian", 8 * P * P + 120 * P))
+        samples = max(256, 32 * G) + targets
+        # the tour-start fit: its design (samples x 2G+1), weighted copy and derivatives, and
+        # the sin, cos and angle arrays (samples x G) they are built from
+        once.append((field_, f"a {samples} x {2 * G + 1} least-squares fit of a tour start",
+                     6 * 8 * samples * (2 * G + 1)))
+        once.append(("targets", f"the patrol model of {targets} targets for a tour start",
+                     targets * 512 * 112))
+    elif kind == "spline":
+        K = 8 if size is None else size
+        panels = 16 * K
+        # weights (points x K) of the curve and its tangent, four arrays at a time
+        per_step, per_node = 32 * K, 32 * K
+        once.append((field_, f"dense {K} x {K} spline matrices", 112 * K * K + 2048 * 32 * K))
+    elif kind == "lissajous":
+        panels = 64 * (2 if size is None else size)
+        per_step, per_node = 16, 8  # the angles and curve arrays of the plain evaluation
+    else:  # ellipse
+        panels = 128
+        per_step, per_node = 16, 8
+    evaluation.append((field_ if kind != "ellipse" else _STEPS_FIELD,
+                       f"{points - 1:.3g} steps of its curve's data", points * per_step))
+    # a Fourier curve of order 1 tabulates panels for the length flown: the horizon drives them
+    by = "mission.horizon" if kind == "fourier" and (size or 1) == 1 else field_
+    evaluation.append((by, f"{panels:.3g} arc-length panels",
+                       panels * (PANEL_BYTES + 8 * per_node)))
+    return evaluation, once
+
+
+def memory_estimate(scenario: Scenario) -> MemoryEstimate:
+    """About how many bytes one evaluation of J and its gradient (and the largest one-off
+    allocation: a tour-start fit, a spline's construction) needs; see :class:`MemoryEstimate`.
+    """
+    m = scenario.mission
+    points = m.steps + 1
+    agents = [(f"agents[{i}]", a.trajectory, _family_size(a.trajectory, a.options),
+               _flown_rho(m, a.speed)) for i, a in enumerate(scenario.agents)]
+    densities = [_in_range(len(scenario.targets), a.sensing_radius, m)
+                 for a in scenario.agents]
+    moving = scenario.moving_targets
+    return _estimate(points, len(scenario.targets), agents, densities, moving,
+                     "target_grid.shape" if len(scenario.targets) > 1000 else "targets")
+
+
+def _estimate_raw(mission: Mission, targets: int, tables: list[Mapping[str, Any]],
+                  moving: bool, grid: bool) -> MemoryEstimate:
+    """:func:`memory_estimate` from the agents' tables as read (before their families are
+    built): what is not a valid value yet counts as the default."""
+    agents: list[tuple[str, str, int | None]] = []
+    in_range = []
+    targets = min(targets, SIZE_CAP)
+    for i, table in enumerate(tables):
+        kind = table.get("trajectory", "fourier")
+        if not isinstance(kind, str) or kind not in FAMILIES:
+            kind = "fourier"
+        v = table.get("speed", 1.0)
+        v = v if isinstance(v, float | int) and not isinstance(v, bool) else 1.0
+        agents.append((f"agents[{i}]", kind, _family_size(kind, table), _flown_rho(mission, v)))
+        r = table.get("sensing_radius", 0.0)
+        try:
+            r = float(r) if isinstance(r, numbers.Real) and not isinstance(r, bool) else 0.0
+        except OverflowError:
+            r = math.inf
+        in_range.append(_in_range(targets, r, mission))
+    return _estimate(mission.steps + 1, targets, agents, in_range, moving,
+                     "target_grid.shape" if grid else "targets")
+
+
+def _in_range(targets: int, radius: float, mission: Mission) -> float:
+    """About how many targets an agent of sensing ``radius`` has in range at a step, if they
+    are spread evenly: the disc's share of the mission, at most all."""
+    if not radius > 0:  # and NaN
+        return 0.0
+    r = min(radius, mission.width + mission.height)
+    return min(1.0, math.pi * r * r / (mission.width * mission.height)) * targets
+
+
+def _flown_rho(mission: Mission, speed: float) -> float:
+    """How far in rho an agent at ``speed`` flies over the horizon on a curve of a typical
+    length per unit of rho, the mission's half perimeter (an ellipse spanning about half of
+    it each way; a shorter curve needs more panels, up to MAX_PANELS)."""
+    try:
+        flown = abs(float(speed)) * mission.horizon / ((mission.width + mission.height) / 2)
+    except OverflowError:
+        return math.inf
+    return flown if math.isfinite(flown) else math.inf
+
+
+def _estimate(points: int, targets: int, agents: list[tuple[str, str, int | None, float]],
+              in_range: list[float], moving: bool, target_field: str) -> MemoryEstimate:
+    """:func:`memory_estimate` from the sizes: ``agents`` are ``(path, kind, size, rho)``,
+    ``in_range`` how many targets each agent has in range at a step."""
+    targets = min(targets, SIZE_CAP)
+    in_range = [min(n, SIZE_CAP) for n in in_range]
+    evaluation: list[tuple[str, str, int]] = []
+    once: list[tuple[str, str, int]] = []
+    for path, kind, size, rho in agents:
+        e, o = _agent_parts(path, kind, size, points, targets, rho)
+        evaluation += e
+        once += o
+    evaluation.append((_STEPS_FIELD, f"{points - 1:.3g} steps", points * STEP_SHARED_BYTES))
+    own = [(target_field, f"{targets} targets",
+            targets * (TARGET_BYTES + TARGET_AGENT_BYTES * len(agents)))]
+    if moving:
+        own.append((_STEPS_FIELD, f"{targets} moving targets' positions at {points - 1:.3g} "
+                    "steps", points * targets * TRACK_BYTES))
+    if agents and targets > 1:
+        # the tour starts' shortest tour and partition: M x M distances (and the (M, M, 2)
+        # differences they are made of), the split's cost tables, one per agent
+        once.append((target_field, f"the tours through {targets} targets of a tour start",
+                     (5 + len(agents)) * 8 * targets * targets))
+    pairs = sum(int(points * n) for n in in_range)
+    evaluation.append((target_field, f"{pairs:.3g} detections of targets in sensing range",
+                       pairs * PAIR_BYTES))
+    evaluation += own
+    merged: dict[tuple[str, str], int] = {}
+    for field_, what, size in evaluation:
+        merged[(field_, what)] = merged.get((field_, what), 0) + size
+    parts = sorted(((f, w, b) for (f, w), b in merged.items()), key=lambda p: -p[2])
+    eval_total = sum(b for _, _, b in parts)
+    by_field: dict[str, int] = {}
+    for f, _, b in parts:
+        by_field[f] = by_field.get(f, 0) + b
+    top_field = max(by_field, key=lambda f: by_field[f])
+    top_what = next(w for f, w, _ in parts if f == top_field)
+    total, field_, what = eval_total, top_field, top_what
+    if once:
+        f, w, b = max(once, key=lambda p: p[2])
+        peak = b + sum(size for _, _, size in own)
+        if peak > total:
+            total, field_, what = peak, f, w
+        parts = sorted(parts + once, key=lambda p: -p[2])
+    return MemoryEstimate(total=int(total), parts=tuple(parts), field=field_, what=what,
+                          evaluation=int(eval_total))
+
+
+def check_memory(scenario: Scenario, copies: int = 1) -> MemoryEstimate:
+    """:func:`memory_estimate`, or a :class:`ScenarioError` naming the field that drives it
+    if ``copies`` evaluations at once (e.g. one per worker process) need more than
+    :func:`available_memory`."""
+    where = scenario.source or "<scenario>"
+    return _check_memory(_Checker(where), memory_estimate(scenario), copies)
+
+
+def _check_memory(check: _Checker, estimate: MemoryEstimate, copies: int = 1) -> MemoryEstimate:
+    need = estimate.total * copies
+    available = available_memory()
+    if need > available:
+        times = f" for {copies} evaluations at once" if copies > 1 else ""
+        check.fail(estimate.field, f"is too large for this machine's memory: about "
+                   f"{_bytes(need)} needed{times} ({estimate.what}), {_bytes(available)} "
+                   "available")
+    return estimate
