@@ -7,15 +7,20 @@ default (``"default"``):
 1. descends every start for :data:`FIRST_SHARE` of the iteration budget (the sensing-radius
    continuation for random starts, as before);
 2. keeps the better half (feasible first, then the lower J; ties by start order) and
-   descends it on for :data:`SECOND_SHARE` of the budget more.
+   descends it on for the shares of :data:`LATER_SHARES` more, halving again before each.
 
-``"default-coarse"`` runs both rounds on a coarse grid (a step of :data:`COARSE_FRACTION`
+With the 150 iterations and 8 starts of the default: 30 iterations for all eight, then 150
+more for the best four (1,388 evaluations on thesis-multi-agent against 1,999 before, J 755.0
+against 756.5; thesis 5.1, seeds 0-4: J 2,769.0 on four seeds and 2,744.4 on one, against
+2,775.2 on all five).
+
+``"default-coarse"`` runs those rounds on a coarse grid (a step of :data:`COARSE_FRACTION`
 of the time an agent flies its sensing radius: ``dt = 0.05`` on the thesis missions, whose
 ``dt`` is 0.01) and polishes the :data:`POLISHED` best on the scenario's own grid; the J
 reported is the fine one. J on the coarse grid tracks J on the fine one at the same point
 (5.1: 3,072.2 against 3,072.4), but the coarse J is rougher (the detections are counted in
-steps five times longer), and L-BFGS-B stops in other, mostly worse, local minima: from
-thesis 5.1's own start it ends at 3,152 at ``dt = 0.05`` and 3,059 at 0.025 against 2,775
+steps five times longer) and L-BFGS-B stops in other, mostly worse, local minima: from
+thesis 5.1's own start it ends at 3,152 at ``dt = 0.05`` and 3,059 at 0.025, against 2,775
 at 0.01. So the default keeps the scenario's grid; bench/time_to_plan.py measures both.
 
 A start stopped early is reported with its J on the scenario's grid where it stopped. Every
@@ -42,9 +47,10 @@ COARSE_FRACTION = 0.05
 #: a coarse grid is used only if its step is at least this many times the scenario's
 COARSE_MIN_RATIO = 2.0
 #: share of the iteration budget of the first round (every start)
-FIRST_SHARE = 1.0 / 3.0
-#: share of the iteration budget of the second round (the better half), on the coarse grid
-SECOND_SHARE = 1.0
+FIRST_SHARE = 0.2
+#: shares of the iteration budget of the later rounds, each for the better half of the
+#: starts the round before kept
+LATER_SHARES: tuple[float, ...] = (1.0,)
 #: share of the iteration budget of the polish on the fine grid
 POLISH_SHARE = 1.0 / 3.0
 #: how many starts are polished on the scenario's own grid
@@ -97,7 +103,6 @@ def race(scenario: Scenario, starts: list[tuple[str, np.ndarray]], seeds: list[i
     n = len(starts)
     first = max(1, int(round(FIRST_SHARE * iterations)))
     polish = max(1, int(round(POLISH_SHARE * iterations))) if on_coarse else 0
-    second = max(0, int(round(SECOND_SHARE * iterations)))
 
     def run(scn, method, idx, z, its):
         return map_local(scn, method, [(starts[i][0], z[i]) for i in idx], its,
@@ -110,18 +115,21 @@ def race(scenario: Scenario, starts: list[tuple[str, np.ndarray]], seeds: list[i
     for r in runs:
         r.extra["round"] = 1
         r.extra["coarse_evaluations"] = r.evaluations if on_coarse else 0
-    usable = [i for i in everyone if not r_degenerate(runs[i])]
-    alive = _rank(runs, usable)[:max(1, (len(usable) + 1) // 2)]
-    if second > 0 and alive:
-        more = run(grid, "lbfgsb", alive, {i: runs[i].z for i in alive}, second)
+    alive = [i for i in everyone if not r_degenerate(runs[i])]
+    for k, share in enumerate(LATER_SHARES, start=2):
+        its = max(0, int(round(share * iterations)))
+        alive = _rank(runs, alive)[:max(1, (len(alive) + 1) // 2)]  # the better half
+        if its <= 0 or not alive:
+            break
+        more = run(grid, "lbfgsb", alive, {i: runs[i].z for i in alive}, its)
         for i, r in zip(alive, more, strict=True):
-            if r_degenerate(r):  # a continued run that became degenerate keeps round 1's
+            if r_degenerate(r):  # a continued run that became degenerate keeps the last
                 continue
-            r.extra["round"] = 2
+            r.extra["round"] = k
             r.extra["coarse_evaluations"] = (runs[i].extra["coarse_evaluations"]
                                              + (r.evaluations if on_coarse else 0))
             runs[i] = _chain(runs[i], r, "")
-        alive = _rank(runs, alive)
+    alive = _rank(runs, alive)
     if on_coarse and alive:
         alive = alive[:POLISHED]
         fine = run(scenario, "lbfgsb", alive, {i: runs[i].z for i in alive}, polish)
