@@ -53,10 +53,10 @@ from .stochastic import stochastic_comparison
 #: methods that :func:`optimize` accepts besides the local ones
 GLOBAL_METHODS = {
     "default": "multi-start from target tours and random starts, L-BFGS-B with a "
-               "sensing-radius continuation, raced: a third of the budget for every start, "
+               "sensing-radius continuation, raced: a fifth of the budget for every start, "
                "then the full budget for the better half (no step size, no hand-picked start)",
-    "default-coarse": "the default with its two rounds on a coarse time grid (dt = 0.05 on "
-                      "the thesis missions) and the best two polished on the scenario's",
+    "default-coarse": "the default with its rounds on a coarse time grid (dt = 0.05 on the "
+                      "thesis missions), the best two polished on the scenario's grid",
     "default-v1": "the default before successive halving: every start descended to the end "
                   "(kept for comparison, bench/time_to_plan.py)",
     "stochastic-comparison": "thesis chapter 4: local descents from two seeded sample sets, "
