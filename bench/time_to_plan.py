@@ -9,9 +9,10 @@ Every run is a fresh process (``python -m persistmon``-like: import, numba's on-
 then :func:`persistmon.optimize.optimize` with ``workers`` = the CPUs), alternating the two
 methods (``default-v1`` first in odd repeats, ``default`` first in even ones) so that a change
 in the machine's load hits both alike. ``wall`` is the whole process, ``opt`` the optimizing
-(``Result.seconds``); evaluations count coarse and fine ones alike (``coarse`` says how many
-of them were on the coarse grid). J/TSP is J over the TSP-tour patrol's J on the
-scenario's own grid. The load average is printed at the start and the end.
+(``Result.seconds``), ``CPU`` the CPU time of the process and its workers (steadier than the
+wall time on a loaded machine); evaluations count coarse and fine ones alike (``coarse``
+says how many of them were on the coarse grid). J/TSP is J over the TSP-tour patrol's J on
+the scenario's own grid. The load average is printed at the start and the end.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -60,16 +62,22 @@ print("RESULT " + json.dumps(tsp_patrol_cost(Problem(pm.load_scenario(sys.argv[1
 """
 
 
-def _child(code: str, *args: str) -> tuple[dict | float, float]:
+def _cpu() -> float:
+    """CPU seconds of the finished children (and their worker processes)."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _child(code: str, *args: str) -> tuple[dict | float, float, float]:
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    t = time.perf_counter()
+    t, c = time.perf_counter(), _cpu()
     proc = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True,
                           env=env, check=False)
-    wall = time.perf_counter() - t
+    wall, cpu = time.perf_counter() - t, _cpu() - c
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
     if proc.returncode or not lines:
         raise SystemExit(f"child failed ({' '.join(args)}):\n{proc.stderr[-2000:]}")
-    return json.loads(lines[-1].removeprefix("RESULT ")), wall
+    return json.loads(lines[-1].removeprefix("RESULT ")), wall, cpu
 
 
 def _load() -> str:
@@ -96,14 +104,15 @@ def main() -> int:
     print(f"load average at start: {_load()} ({os.cpu_count()} CPUs, {args.workers} workers)")
     rows: list[dict] = []
     for name, (path, seeds) in cases.items():
-        tsp, _ = _child(TSP, str(path))
+        tsp, _, _ = _child(TSP, str(path))
         for seed in seeds:
             runs: dict[str, list[dict]] = {m: [] for m in args.methods}
             for rep in range(args.repeats):
                 order = args.methods if rep % 2 == 0 else args.methods[::-1]
                 for method in order:
-                    out, wall = _child(CHILD, str(path), method, str(seed), str(args.workers))
-                    out["wall"] = wall
+                    out, wall, cpu = _child(CHILD, str(path), method, str(seed),
+                                            str(args.workers))
+                    out["wall"], out["cpu"] = wall, cpu
                     runs[method].append(out)
                     print(f"  {name} seed {seed} {method}: wall {wall:.1f} s, J {out['J']:.1f}",
                           file=sys.stderr, flush=True)
@@ -112,17 +121,19 @@ def main() -> int:
                 rows.append({"case": name, "seed": seed, "method": method, "tsp": tsp,
                              "wall": statistics.median(r["wall"] for r in rs),
                              "opt": statistics.median(r["opt"] for r in rs),
+                             "cpu": statistics.median(r["cpu"] for r in rs),
                              "evaluations": rs[0]["evaluations"], "coarse": rs[0]["coarse"],
                              "J": rs[0]["J"], "chosen": rs[0]["chosen"],
                              "feasible": rs[0]["feasible"],
                              "same": len({r["J"] for r in rs}) == 1})
     print(f"load average at end: {_load()}")
     print()
-    print("| case | seed | method | wall s | optimizing s | evaluations (coarse) | J | J/TSP "
-          "| won |")
-    print("|---|--:|---|--:|--:|--:|--:|--:|---|")
+    print("| case | seed | method | wall s | optimizing s | CPU s | evaluations (coarse) | J "
+          "| J/TSP | won |")
+    print("|---|--:|---|--:|--:|--:|--:|--:|--:|---|")
     for r in rows:
         print(f"| {r['case']} | {r['seed']} | {r['method']} | {r['wall']:.1f} | {r['opt']:.1f} "
+              f"| {r['cpu']:.1f} "
               f"| {r['evaluations']} ({r['coarse']}) | {r['J']:.1f}"
               f"{'' if r['feasible'] else ' (infeasible)'} | {r['J'] / r['tsp']:.3f} "
               f"| {r['chosen']} |")
