@@ -199,6 +199,7 @@ def test_objective_has_the_acceleration_term_only_with_a_limit():
     assert w > 0 and 0 < term.margin < 0.5
 
 
+@pytest.mark.slow
 def test_jax_objective_has_the_same_acceleration_penalty():
     """lbfgsb-jax differentiates its own copy of the objective: same value and gradient."""
     from persistmon.optimize import alternatives as alt
@@ -235,6 +236,7 @@ def plans():
                                                                  starts=1)
 
 
+@pytest.mark.slow
 def test_the_limit_binds_and_the_optimized_plan_respects_it(plans):
     free, limited = plans
     # measured against the same limit, the unconstrained optimum is not flyable...

@@ -58,6 +58,7 @@ def test_fd_gradient_of_the_penalized_objective(short):
     assert np.linalg.norm(g_fd - ev.gradient) <= 1e-5 * np.linalg.norm(ev.gradient)
 
 
+@pytest.mark.slow
 def test_gradient_comparison_table(small):
     P = Problem(small)
     out = alt.gradient_comparison(P, P.initial(0), repeats=1)
@@ -71,6 +72,7 @@ def test_gradient_comparison_table(small):
 
 
 @pytest.mark.parametrize("method", ["lbfgsb-fd", "cmaes", "lbfgsb-jax"])
+@pytest.mark.slow
 def test_alternative_decreases_cost_and_stays_feasible(small, method):
     res = optimize(small, method, iterations=6, seed=1)
     assert res.cost < res.initial_cost

@@ -118,6 +118,7 @@ def test_explore_parses():
     assert build_parser().parse_args(["simulate", "--explore", "0.25"]).explore == 0.25
 
 
+@pytest.mark.slow
 def test_a_bad_seed_in_a_real_process_has_no_traceback():
     proc = subprocess.run([sys.executable, "-m", "persistmon", "optimize", "--seed", "-1"],
                           capture_output=True, text=True, cwd=ROOT)
@@ -142,6 +143,7 @@ def test_an_endless_params_file_is_refused_at_once(capsys):
                                   "begin with '{')")
 
 
+@pytest.mark.slow
 def test_parameter_names_of_the_wrong_type_are_named(run, tmp_path, capsys):
     data = json.loads((run / "run" / "result.json").read_text())
     data["parameter_names"] = 5
@@ -233,6 +235,7 @@ def test_json_output_is_strict():
 
 # -- self-contained run folders ----------------------------------------------------------------
 
+@pytest.mark.slow
 def test_a_run_folder_holds_its_scenario(tmp_path, capsys):
     src = tmp_path / "tiny.toml"
     src.write_text("# my mission\n" + TINY, encoding="utf-8")

@@ -68,6 +68,7 @@ def test_cli_baseline_writes_result_schema(tmp_path):
     assert data["feasibility"]["feasible"] is True
 
 
+@pytest.mark.slow
 def test_cli_optimize_and_evaluate_roundtrip(tmp_path):
     out = tmp_path / "o"
     args = ["optimize", "examples/thesis-single-agent.toml", "--method", "lbfgsb",
@@ -92,6 +93,7 @@ def test_cli_optimize_and_evaluate_roundtrip(tmp_path):
     (["baseline", "--kind", "spiral"], "--kind"),
     (["evaluate", "--params", "nope.json"], "nope.json: cannot read result file"),
 ])
+@pytest.mark.slow
 def test_cli_bad_input_is_one_line_exit_2(argv, needle, tmp_path):
     proc = subprocess.run([sys.executable, "-m", "persistmon", *argv, "--out", str(tmp_path)]
                           if argv[0] != "evaluate" else [sys.executable, "-m", "persistmon", *argv],

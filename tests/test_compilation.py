@@ -47,6 +47,7 @@ def test_notice_off(capsys, monkeypatch):
     assert capsys.readouterr().err == ""
 
 
+@pytest.mark.slow
 def test_second_process_compiles_nothing(tmp_path):
     """Every kernel an evaluation uses is loaded from numba's disk cache by a later process
     (the first may compile: the test suite shares the cache folder)."""

@@ -77,6 +77,7 @@ def test_search_and_rescue_is_regenerated(tmp_path):
     assert out.read_text() == (EXAMPLES / "search-and-rescue.toml").read_text()
 
 
+@pytest.mark.slow
 def test_reproduce_thesis_quick(tmp_path):
     t0 = time.perf_counter()
     run = subprocess.run([sys.executable, str(EXAMPLES / "reproduce_thesis.py"), str(tmp_path),

@@ -111,6 +111,7 @@ def test_parameter_correction_passes_nearer_the_vertices(seed):
 
 
 @pytest.mark.parametrize("seed", [2, 6])
+@pytest.mark.slow
 def test_fit_to_targets_beats_the_least_squares_fits(seed):
     """bench/quality.py's rand-20t2a-fourier6 (seed 2) and another seed: two agents on one
     shared tour, Fourier order 6. The least-squares fits round the corners off and miss
@@ -137,6 +138,7 @@ def test_fit_to_targets_beats_the_least_squares_fits(seed):
     assert all(P._inside(fam, z) for z in zs)
 
 
+@pytest.mark.slow
 def test_tour_starts_use_the_fit_to_targets():
     """rand-20t2a-fourier6: both tour starts now begin below 1.1 times the TSP patrol's J
     (the least-squares fits began 20% and more above it)."""

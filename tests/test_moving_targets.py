@@ -409,6 +409,7 @@ GRADIENT_CASES = {
 
 
 @pytest.mark.parametrize("case", list(GRADIENT_CASES))
+@pytest.mark.slow
 def test_gradient_with_moving_targets(case):
     scn = moving_scenario(**GRADIENT_CASES[case])
     prob = Problem(scn)
@@ -513,6 +514,7 @@ def test_baselines_and_planner_use_the_moving_targets(example):
     assert info["cost"] == pytest.approx(J_ref, rel=1e-12)
 
 
+@pytest.mark.slow
 def test_jax_cost_with_moving_targets(example):
     from persistmon.costs import Coverage
     from persistmon.optimize import alternatives as alt

@@ -242,6 +242,7 @@ def test_periodic_replanning(small):
     assert all(r["reason"] == "period" for r in sim.replans)
 
 
+@pytest.mark.slow
 def test_simulation_is_reproducible_across_workers(small):
     a = simulate(small, iterations=8, starts=2, replan_iterations=5, reference=False, workers=1)
     b = simulate(small, iterations=8, starts=2, replan_iterations=5, reference=False, workers=2)
@@ -250,6 +251,7 @@ def test_simulation_is_reproducible_across_workers(small):
 
 # -- command line, result file, animation ------------------------------------------------
 
+@pytest.mark.slow
 def test_cli_simulate_and_animate(small, tmp_path, capsys):
     scn_path = tmp_path / "small.toml"
     scn_path.write_text(SMALL, encoding="utf-8")
@@ -306,6 +308,7 @@ def test_animate_an_optimize_result(tmp_path):
     assert path.read_bytes()[:4] == GIF
 
 
+@pytest.mark.slow
 def test_heading_continues_with_an_acceleration_limit(small):
     """With max_acceleration, the step where a new plan starts turns no faster than the
     limit allows: the flown path's acceleration stays within it at every step, re-plans
@@ -364,6 +367,7 @@ def test_advanced_target_continues_its_motion(motion):
         assert np.allclose(got, m.positions(2.0, 3.5, times + t0, 6.0, 5.0), atol=1e-12)
 
 
+@pytest.mark.slow
 def test_simulation_with_a_hidden_moving_target(small):
     from persistmon.scenario import TargetMotion
 
@@ -408,6 +412,7 @@ def test_default_method_with_pinned_starts(small):
     assert any(s["label"] == "partitioned" for s in res.starts)
 
 
+@pytest.mark.slow
 def test_exploration_finds_what_the_plan_would_miss():
     """A hidden target far from every known one: without exploration no plan goes near it;
     with unexplored cells in the belief the agent finds it (whether that pays depends on
@@ -440,6 +445,7 @@ def test_exploration_finds_what_the_plan_would_miss():
                                         rel=1e-12)
 
 
+@pytest.mark.slow
 def test_review_fixes(tmp_path, capsys):
     """Phases of shifted ellipses stay in bounds; bad --replan-every is one line; a simulate
     result's parameters are not a whole-mission plan; a changed scenario is refused."""

@@ -46,6 +46,7 @@ def test_unknown_method():
         optimize(scn, "newton-raphson-magic")
 
 
+@pytest.mark.slow
 def test_same_seed_same_result_any_workers(small):
     a = optimize(small, "lbfgsb", iterations=6, starts=3, seed=4, workers=1)
     b = optimize(small, "lbfgsb", iterations=6, starts=3, seed=4, workers=2)
@@ -56,6 +57,7 @@ def test_same_seed_same_result_any_workers(small):
     assert not np.array_equal(a.parameters, c.parameters)
 
 
+@pytest.mark.slow
 def test_dask_executor_gives_the_same_result(small):
     import distributed
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
@@ -86,6 +88,7 @@ def test_stochastic_comparison_noisy_frequency(small):
         assert entry["p"] * 5 == pytest.approx(round(entry["p"] * 5))
 
 
+@pytest.mark.slow
 def test_continuation_helps_from_random_starts():
     """Targets far from a random start give no gradient: the continuation in the sensing
     radius reaches a lower J than plain L-BFGS-B from the same starts (median of 3)."""
@@ -189,6 +192,7 @@ def test_a_degenerate_start_is_skipped_and_reported(strip):
     assert stored["cost"] is None and stored["skipped"] is True
 
 
+@pytest.mark.slow
 def test_a_degenerate_start_gives_the_same_result_on_workers(strip):
     a = optimize(strip, iterations=3, starts=4, workers=1)
     b = optimize(strip, iterations=3, starts=4, workers=2)

@@ -10,6 +10,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from persistmon.optimize import Progress
 from persistmon.progress import INTERVAL, StartsProgress, StepsProgress
 
@@ -103,6 +105,7 @@ def _optimize(tmp_path, *extra):
     return proc, time.monotonic() - t0
 
 
+@pytest.mark.slow
 def test_cli_progress_lines_when_stderr_is_not_a_terminal(tmp_path):
     proc, seconds = _optimize(tmp_path)
     assert proc.returncode == 0, proc.stderr
@@ -117,6 +120,7 @@ def test_cli_progress_lines_when_stderr_is_not_a_terminal(tmp_path):
     assert proc.stdout.startswith("scenario")
 
 
+@pytest.mark.slow
 def test_cli_quiet_prints_nothing_on_stderr(tmp_path):
     proc, _ = _optimize(tmp_path, "--quiet")
     assert proc.returncode == 0, proc.stderr
@@ -136,6 +140,7 @@ def test_cli_compare_lines_and_quiet(tmp_path, capsys):
     assert capsys.readouterr().err == ""
 
 
+@pytest.mark.slow
 def test_the_core_does_not_import_the_progress_module():
     code = ("import sys, persistmon, persistmon.optimize, persistmon.online, persistmon.compare\n"
             "assert 'persistmon.progress' not in sys.modules and 'tqdm' not in sys.modules")

@@ -173,6 +173,7 @@ def test_numpy_cost_is_the_kernel():
     assert np.any(Q[1:] == 0.0)
 
 
+@pytest.mark.slow
 def test_fine_step_numpy_agrees():
     scn = pm.load_scenario(EXAMPLES / "thesis-multi-agent.toml")
     assert (scn.mission.horizon, scn.mission.time_step, len(scn.agents)) == (100.0, 0.01, 2)

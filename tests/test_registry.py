@@ -47,6 +47,7 @@ def test_unknown_option_is_an_error_listing_the_known_ones(tiny, method):
 
 
 @pytest.mark.parametrize("method", method_names())
+@pytest.mark.slow
 def test_declared_defaults_are_the_defaults(tiny, method):
     """Giving every declared option its declared default (leaving out the run-time ones,
     None) is accepted and changes nothing: the declaration is what the method uses."""
@@ -139,6 +140,7 @@ def test_cli_cost_choices_come_from_the_registry(capsys):
     assert "invalid choice: 'entropy'" in err and "'nearest-point'" in err
 
 
+@pytest.mark.slow
 def test_cli_point_to_point_cost_warns_and_runs(tmp_path, capsys):
     with pytest.warns(FutureWarning, match="--method point-to-point"):
         code = main(["optimize", "examples/thesis-single-agent.toml", "--cost", "point-to-point",
@@ -246,6 +248,7 @@ def test_driver_treats_non_finite_values_as_degenerate(tiny):
     assert all(np.isfinite(h["objective"]) for h in run.trace.history)
 
 
+@pytest.mark.slow
 def test_every_lbfgsb_method_runs_the_one_driver(tiny, monkeypatch):
     """lbfgsb, continuation, lbfgsb-fd and lbfgsb-jax all call the driver (and so scipy's
     L-BFGS-B with the same options)."""

@@ -167,6 +167,7 @@ def mutated(draw, data: dict) -> tuple[bytes, str | None]:
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow,
                                  HealthCheck.data_too_large])
 @given(st.data())
+@pytest.mark.slow
 def test_mutated_result_is_read_or_refused_in_one_line(valid, data):
     path, doc = valid
     body, field = data.draw(mutated(doc))
@@ -228,6 +229,7 @@ def test_fixed_bad_fields_are_named(valid, tmp_path, changes, field):
     _one_line_naming(err.value, bad, field)
 
 
+@pytest.mark.slow
 def test_cli_on_bad_results_is_one_line_exit_2(valid, tmp_path):
     """``python -m persistmon evaluate --params F`` and ``animate F``, real processes."""
     path, doc = valid

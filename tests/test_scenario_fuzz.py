@@ -320,6 +320,7 @@ def test_every_source_loads_and_evaluates():
         _evaluate(parse_scenario(data), name)
 
 
+@pytest.mark.slow
 def test_the_command_line_refuses_mutated_files_with_one_line(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT / "src") + os.pathsep
                + os.environ.get("PYTHONPATH", ""))

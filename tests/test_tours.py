@@ -219,6 +219,7 @@ def test_tsp_patrol_beats_random_start(thesis):
 @pytest.mark.parametrize("kind, options", [("fourier", {"order": 2}), ("fourier", {"order": 6}),
                                            ("ellipse", {}), ("lissajous", {}),
                                            ("spline", {"control_points": 8})])
+@pytest.mark.slow
 def test_tour_starts_are_feasible(thesis, kind, options):
     P = pm.Problem(with_family(thesis, kind, **options))
     starts = tour_starts(P)

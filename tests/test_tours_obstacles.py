@@ -232,6 +232,7 @@ def test_tsp_patrol_detours_round_an_obstacle_on_its_tour(thesis, partitioned):
 
 # -- starts -----------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_no_obstacles_same_starts_and_patrols_as_far_obstacles(thesis):
     """Obstacles that no tour, loop or fitted curve comes near leave everything as it was."""
     far = dataclasses.replace(thesis, obstacles=(Obstacle(0.1, 5.9, 0.02),))
