@@ -396,6 +396,11 @@ BAD = {
     "start_heading without max_acceleration": (
         replace("order = 1", "order = 1\nstart = [1.0, 1.0]\nstart_heading = 90.0"),
         "agents[0].start_heading needs max_acceleration"),
+    "max_acceleration too small for any closed patrol": (
+        replace("order = 1", "order = 1\nmax_acceleration = 1e-300"),
+        "agents[0].max_acceleration is too small for any closed patrol in the mission: at "
+        "speed 1 the agent turns no tighter than a radius of 1e+300, and a closed path inside "
+        "needs one of at most 3.61 (max_acceleration >= 0.277)"),
     "start inside an obstacle": (
         replace("order = 1", "order = 1\nstart = [3.0, 2.0]") + AGENT
         + "[[obstacles]]\nx = 1.0\ny = 3.0\nradius = 0.5\n"

@@ -746,6 +746,17 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Missio
     if "max_acceleration" in table:
         max_acc = check.positive(check.number(table, path, "max_acceleration"),
                                  f"{path}.max_acceleration")
+        # a closed curve in the mission lies in the disc of half its diagonal about its centre;
+        # where the curve is farthest from that centre its curvature is at least 1 / (half the
+        # diagonal), so an agent that cannot turn tighter than v^2 / a_max flies none
+        half_diagonal = 0.5 * math.hypot(mission.width, mission.height)
+        least = speed * speed / half_diagonal
+        if max_acc < least:
+            check.fail(f"{path}.max_acceleration",
+                       f"is too small for any closed patrol in the mission: at speed {speed:g} "
+                       f"the agent turns no tighter than a radius of {speed * speed / max_acc:.3g}"
+                       f", and a closed path inside needs one of at most {half_diagonal:.3g} "
+                       f"(max_acceleration >= {least:.3g})", max_acc)
     options = {key: _frozen(value) for key, value in table.items() if key not in AGENT_KEYS}
     try:
         family = cls.from_options(options)
