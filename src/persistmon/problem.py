@@ -17,6 +17,7 @@ from .errors import ScenarioError
 from .motion import Motion, fly
 from .parallel import run_each
 from .scenario import Scenario
+from .sensing import SensingModel, team
 from .trajectories import TrajectoryFamily, make_family
 from .trajectories.base import Array
 from .trajectories.pinned import PinnedStart
@@ -76,6 +77,8 @@ class Problem:
         self.initial_q = scenario.initial_uncertainty
         self.reduction = float(scenario.reduction_rate)
         self.radius = np.array([a.sensing_radius for a in scenario.agents], dtype=float)
+        #: every agent's detection model (:mod:`persistmon.sensing`), with its radius
+        self.sensors: tuple[SensingModel, ...] = team(None, len(scenario.agents))
         self.speed = np.array([a.speed for a in scenario.agents], dtype=float)
         self.obstacles = scenario.obstacle_array  # (O, 3) discs
         #: obstacles that block sensing (line of sight), or None
@@ -84,10 +87,12 @@ class Problem:
 
     def sensing(self, radius_scale: float = 1.0) -> tuple:
         """The arguments of :mod:`persistmon.uncertainty`'s functions after the positions:
-        ``(targets, A, B, Q0, radii, dt)`` and the keyword ``obstacles`` (line of sight);
-        ``targets`` is :attr:`target_track` ``(K+1, M, 2)`` when targets move."""
+        ``(targets, A, B, Q0, radii, dt)`` and the keywords ``obstacles`` (line of sight) and
+        ``sensing`` (:attr:`sensors`); ``targets`` is :attr:`target_track` ``(K+1, M, 2)`` when
+        targets move."""
         return (self.sensed_targets, self.growth, self.reduction, self.initial_q,
-                self.radius * radius_scale, self.time_step), {"obstacles": self.sight}
+                self.radius * radius_scale, self.time_step), {"obstacles": self.sight,
+                                                              "sensing": self.sensors}
 
     @property
     def sensed_targets(self) -> Array:

@@ -1,6 +1,8 @@
 """Uncertainty dynamics, the cost J and its exact gradient in the agents' positions.
 
-Discrete time (MODEL.md), with ``P_{m,k}`` the joint detection at ``t_k``:
+Discrete time (MODEL.md), with ``P_{m,k} = 1 - prod_n (1 - p_n)`` the joint detection at
+``t_k`` of the agents' detection models (:mod:`persistmon.sensing`; the compiled
+:func:`~persistmon.sensing.miss_slope` gives each ``1 - p_n`` and ``dp_n/dD``):
 
 * Lindley recursion with the trapezoid rule in P,
   ``Q_{m,k+1} = max(0, Q_{m,k} + dt (A_m - B (P_{m,k} + P_{m,k+1}) / 2))`` (eq. 3.9: Q never
@@ -27,10 +29,10 @@ static targets cost nothing extra. Target paths do not depend on the agents' par
 ``dJ/ds`` keeps its form with ``w_m`` replaced by ``w_m(t_k)``, and stays exact.
 
 Static targets (from ``_GRID_MIN_TARGETS`` of them on) go through :func:`_grid_pass`, which
-culls the pairs with a grid of cells wider than every sensing radius and steps Q only where a
-target is detected (in closed form in between); it finds the same pairs and clips as the
-plain loop that moving targets keep (in another order within a step), and J, Q and the records
-to rounding.
+culls the pairs with a grid of cells wider than every agent's detection support and steps Q
+only where a target is detected (in closed form in between); it finds the same pairs and
+clips as the plain loop that moving targets keep (in another order within a step), and J, Q
+and the records to rounding.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ import numpy as np
 from numba import njit
 
 from . import parallel, workspace
+from .sensing import cache_with_models, miss_slope, pack, sensor
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -68,48 +71,48 @@ def _sight(obs):
 
 
 # -- spatial culling for static targets -----------------------------------------------------
-# Detection has compact support (p = 0 beyond r), so with static targets binned once into a
-# uniform grid of cells wider than every sensing radius plus a skin, the targets within
-# r + skin of an agent are in the 3 x 3 cells around its own (a target two cells away is more
-# than a cell width away). Each agent keeps those as a neighbour list (a Verlet list) until it
-# has moved a skin away, so the kernels test a few targets per agent and step instead of all
-# M, and find exactly the pairs the plain loop finds; each target's miss product is formed in
-# agent order n = 0..N-1 as in the plain loop.
+# Detection has compact support (p = 0 beyond the model's support, sensing.pack's reach), so
+# with static targets binned once into a uniform grid of cells wider than every support plus
+# a skin, the targets within reach + skin of an agent are in the 3 x 3 cells around its own
+# (a target two cells away is more than a cell width away). Each agent keeps those as a
+# neighbour list (a Verlet list) until it has moved a skin away, so the kernels test a few
+# targets per agent and step instead of all M, and find exactly the pairs the plain loop
+# finds; each target's miss product is formed in agent order n = 0..N-1 as in the plain loop.
 
 #: use the grid for static targets from this many targets on (tests set 0 or a huge value)
 _GRID_MIN_TARGETS = 8
-_GRID_MARGIN = 1.01  # cell width / (largest radius + skin): room for the cell index' rounding
-#: the neighbour lists' skin, in units of the largest radius: lists hold the targets within
-#: r + skin and last until the agent has moved that far (at speed 1, dt 0.01 and r 1: 25 steps)
+_GRID_MARGIN = 1.01  # cell width / (largest support + skin): room for the cell index' rounding
+#: the neighbour lists' skin, in units of the largest support: lists hold the targets within
+#: reach + skin and last until the agent has moved that far (at speed 1, dt 0.01 and r 1: 25 steps)
 _SKIN = 0.25
 
 
 _grid_cache: dict[tuple, tuple | None] = {}
 
 
-def _grid(tgt, stride, radius):
+def _grid(tgt, stride, reach):
     """:func:`_make_grid`, remembered for the last few target sets (a problem's targets and
-    radii are the same from call to call)."""
+    supports are the same from call to call)."""
     if stride != 0 or tgt.shape[1] < max(1, _GRID_MIN_TARGETS):  # moving or few targets
         return None
-    key = (tgt.tobytes(), tgt.shape, radius.tobytes(), _GRID_MIN_TARGETS, _SKIN, _GRID_MARGIN)
+    key = (tgt.tobytes(), tgt.shape, reach.tobytes(), _GRID_MIN_TARGETS, _SKIN, _GRID_MARGIN)
     grid = _grid_cache.get(key, False)
     if grid is False:
         if len(_grid_cache) >= 8:
             _grid_cache.clear()
-        grid = _grid_cache[key] = _make_grid(tgt, stride, radius)
+        grid = _grid_cache[key] = _make_grid(tgt, stride, reach)
     return grid
 
 
-def _make_grid(tgt, stride, radius):
+def _make_grid(tgt, stride, reach):
     """``(order, cell_start, params)`` binning static targets, or None (moving targets, few
-    targets, or radii the grid cannot use). ``params = (x0, y0, 1/width, nx, ny, skin)``; the
-    targets of cell ``c = iy * nx + ix`` are ``order[cell_start[c]:cell_start[c + 1]]``,
-    ascending."""
+    targets, or supports the grid cannot use: an unbounded one, say).
+    ``params = (x0, y0, 1/width, nx, ny, skin)``; the targets of cell ``c = iy * nx + ix``
+    are ``order[cell_start[c]:cell_start[c + 1]]``, ascending."""
     M = tgt.shape[1]
-    if stride != 0 or M < max(1, _GRID_MIN_TARGETS) or radius.size == 0:
+    if stride != 0 or M < max(1, _GRID_MIN_TARGETS) or reach.size == 0:
         return None
-    rmax = float(np.abs(radius).max())  # |r|: r2 = r * r is what the kernels test
+    rmax = float(np.abs(reach).max())  # inf (unbounded): no grid
     xy = tgt[0]
     if not (np.isfinite(rmax) and rmax > 0.0 and np.all(np.isfinite(xy))):
         return None
@@ -133,7 +136,7 @@ def _make_grid(tgt, stride, radius):
 
 
 @njit(cache=True, nogil=True)
-def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, pairs, clips, pm, pn,
+def _grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, pairs, clips, pm, pn,
                pg, runs, start, history, dense):
     """J (and, if ``pairs``, the in-range pairs as :func:`_forward`, if ``clips`` its clips; if
     ``history``, Q at every step as :func:`_simulate`) for static targets through the grid,
@@ -141,10 +144,10 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, pairs
     ``pairs`` alone it does not step Q (and J is nan), so that another thread can step Q
     and find the clips meanwhile.
 
-    Each agent keeps a neighbour list: the targets within ``r + skin`` of where it was when
-    the list was made (from the 3 x 3 cells around it), remade once it has moved ``skin``
-    away; until then every target within ``r`` of it is on the list, so only those are
-    tested (a few, where the cells hold many more).
+    Each agent keeps a neighbour list: the targets within ``reach + skin`` of where it was
+    when the list was made (from the 3 x 3 cells around it), remade once it has moved
+    ``skin`` away; until then every target within its support ``reach`` is on the list, so
+    only those are tested (a few, where the cells hold many more).
 
     A target undetected at ``t_{k-1}`` and ``t_k`` grows by ``a = dt A_m`` over the step and
     cannot clip (``Q >= 0`` and ``a > 0``, which the caller ensures: :func:`_lazy_ok`), so
@@ -157,12 +160,11 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, pairs
     The pairs and the clips are the plain loop's (a clip could differ only where Q lands
     within rounding of 0); J, Q and the records agree with it to rounding, not bit for bit
     (sums grouped otherwise; the other agents' miss product is the whole product over the
-    agent's factor)."""
+    agent's factor, or, where that factor is 0 or nearly, their factors' product)."""
     n_agents, n_points, _ = pos.shape
     K = n_points - 1
     M = targets.shape[1]
-    r2 = radius * radius
-    rinv = 1.0 / radius
+    kind, const, reach2 = sensors
     stepping = clips or history or not pairs
     # start (if pairs): K + 2 entries, all written. The clip runs (if clips): see _close_runs
     n_run = 0
@@ -180,20 +182,21 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, pairs
     ny = int(params[4])
     skin = params[5]
     moved2 = (0.99 * skin) ** 2  # remake the list past this (squared) displacement
-    reach2 = (np.abs(radius) + skin) ** 2
+    listed2 = (np.sqrt(reach2) + skin) ** 2
     # per agent: where its list was made (nan: not yet), the list, and its coordinates
     home = np.full((n_agents, 2), np.nan)
     n_near = np.zeros(n_agents, dtype=np.int64)
     near = np.empty((n_agents, M), dtype=np.int64)
     near_x = np.empty((n_agents, M))
     near_y = np.empty((n_agents, M))
-    # the step's pairs: target, agent, s_n - w_m and D_n^2
+    # the step's pairs (if pairs): target, agent, s_n - w_m and w (below)
     n_pairs = 0
+    rare = False  # a pair whose (1 - p_n) D_n is (nearly) 0 at this step
     pair_m = np.empty(n_agents * M, dtype=np.int64)
     pair_n = np.empty(n_agents * M, dtype=np.int64)
     pair_dx = np.empty(n_agents * M)
     pair_dy = np.empty(n_agents * M)
-    pair_d2 = np.empty(n_agents * M)
+    pair_w = np.empty(n_agents * M)
     miss = np.empty(M)
     stamp = np.full(M, -1, dtype=np.int64)  # == k: in range at step k
     hits = np.empty(M, dtype=np.int64)
@@ -239,24 +242,26 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, pairs
                             ty = targets[0, m, 1]
                             dx = ax - tx
                             dy = ay - ty
-                            if dx * dx + dy * dy < reach2[n]:
+                            if dx * dx + dy * dy < listed2[n]:
                                 near[n, c] = m
                                 near_x[n, c] = tx
                                 near_y[n, c] = ty
                                 c += 1
                 n_near[n] = c
+            model = sensor(kind, const, n)  # in registers through the loop
             for i in range(n_near[n]):
                 tx = near_x[n, i]
                 ty = near_y[n, i]
                 dx = ax - tx
                 dy = ay - ty
                 d2 = dx * dx + dy * dy
-                seen = d2 < r2[n]
+                seen = d2 < reach2[n]
                 if obs is not None:
                     seen = seen and _visible(ax, ay, tx, ty, obs)
                 if seen:
                     m = near[n, i]
-                    f = np.sqrt(d2) * rinv[n]
+                    d = np.sqrt(d2)
+                    f, slope = miss_slope(model, d)
                     if stamp[m] != k:
                         stamp[m] = k
                         miss[m] = f
@@ -264,25 +269,54 @@ def _grid_pass(pos, targets, growth, reduction, q0, radius, dt, grid, obs, pairs
                         n_hits += 1
                     else:
                         miss[m] *= f
-                    pair_m[n_pairs] = m
-                    pair_n[n_pairs] = n
-                    pair_dx[n_pairs] = dx
-                    pair_dy[n_pairs] = dy
-                    pair_d2[n_pairs] = d2
-                    n_pairs += 1
+                    if pairs:
+                        # dP/ds_n = prod_{i != n} (1 - p_i) p_n'(D_n) (s_n - w_m) / D_n: the
+                        # others' product is the whole one (known after the step's agents)
+                        # over 1 - p_n, so w = p_n' / ((1 - p_n) D_n) now, and c = miss w
+                        # below; where (1 - p_n) D_n is (nearly) 0, the factors' product in
+                        # a rare second loop (as a branch there, it cost 10%)
+                        fd = f * d
+                        if fd > 1e-200:
+                            pair_w[n_pairs] = slope / fd
+                        else:
+                            pair_w[n_pairs] = 0.0
+                            rare = True
+                        pair_m[n_pairs] = m
+                        pair_n[n_pairs] = n
+                        pair_dx[n_pairs] = dx
+                        pair_dy[n_pairs] = dy
+                        n_pairs += 1
         if pairs:
-            # dP/ds_n = -prod_{i != n} (D_i / r_i) (s_n - w_m) / (r_n D_n), as _record;
-            # with the whole miss product prod_i D_i / r_i that is -miss (s_n - w_m) / D_n^2
-            # (0 where an agent is on the target, as there)
+            # the records: c (s_n - w_m) with c = dP/dD_n / D_n (0 where an agent is on the
+            # target, as in _record)
+            first = count
             for e in range(n_pairs):
                 if count < cap:
-                    d2 = pair_d2[e]
-                    c = -miss[pair_m[e]] / d2 if d2 > 0.0 else 0.0
+                    c = miss[pair_m[e]] * pair_w[e]
                     pm[count] = pair_m[e]
                     pn[count] = pair_n[e]
                     pg[count, 0] = c * pair_dx[e]
                     pg[count, 1] = c * pair_dy[e]
                 count += 1
+            if rare:
+                rare = False
+                for e in range(min(n_pairs, cap - first)):
+                    dx = pair_dx[e]
+                    dy = pair_dy[e]
+                    d = np.sqrt(dx * dx + dy * dy)
+                    f, slope = miss_slope(sensor(kind, const, pair_n[e]), d)
+                    if f * d > 1e-200 or not d > 0.0:
+                        continue
+                    others = 1.0
+                    for j in range(n_pairs):
+                        if pair_m[j] == pair_m[e] and j != e:
+                            ex = pair_dx[j]
+                            ey = pair_dy[j]
+                            others *= miss_slope(sensor(kind, const, pair_n[j]),
+                                                 np.sqrt(ex * ex + ey * ey))[0]
+                    c = others * slope / d
+                    pg[first + e, 0] = c * dx
+                    pg[first + e, 1] = c * dy
         if not stepping:
             continue
         for i in range(n_hits):
@@ -394,9 +428,10 @@ def _close_runs(runs, head, clip_at):
 
 
 @njit(cache=True, nogil=True)
-def _detect_row(pos, k, targets, stride, radius, r2, out, obs):
+def _detect_row(pos, k, targets, stride, sensors, out, obs):
     """Joint detection ``P_m`` of every target at step ``k`` into ``out``."""
     n_agents = pos.shape[0]
+    kind, const, reach2 = sensors
     row = k * stride
     for m in range(targets.shape[1]):
         tx = targets[row, m, 0]
@@ -406,31 +441,30 @@ def _detect_row(pos, k, targets, stride, radius, r2, out, obs):
             dx = pos[n, k, 0] - tx
             dy = pos[n, k, 1] - ty
             d2 = dx * dx + dy * dy
-            seen = d2 < r2[n]
+            seen = d2 < reach2[n]
             if obs is not None:
                 seen = seen and _visible(pos[n, k, 0], pos[n, k, 1], tx, ty, obs)
             if seen:
-                miss *= np.sqrt(d2) / radius[n]
+                miss *= miss_slope(sensor(kind, const, n), np.sqrt(d2))[0]
         out[m] = 1.0 - miss
 
 
 @njit(cache=True, nogil=True)
-def _simulate(pos, targets, stride, growth, reduction, q0, radius, dt, history, obs):
+def _simulate(pos, targets, stride, growth, reduction, q0, sensors, dt, history, obs):
     """J, and Q at every step if ``history`` (else an empty array)."""
     n_points = pos.shape[1]
     K = n_points - 1
     M = targets.shape[1]
-    r2 = radius * radius
     q = q0.copy()
     Q = np.empty((n_points if history else 0, M))
     if history:
         Q[0] = q
     p_now = np.empty(M)
     p_next = np.empty(M)
-    _detect_row(pos, 0, targets, stride, radius, r2, p_now, obs)
+    _detect_row(pos, 0, targets, stride, sensors, p_now, obs)
     total = 0.5 * q.sum()
     for k in range(K):
-        _detect_row(pos, k + 1, targets, stride, radius, r2, p_next, obs)
+        _detect_row(pos, k + 1, targets, stride, sensors, p_next, obs)
         for m in range(M):
             nq = q[m] + dt * (growth[m] - 0.5 * reduction * (p_now[m] + p_next[m]))
             q[m] = nq if nq > 0.0 else 0.0
@@ -443,22 +477,24 @@ def _simulate(pos, targets, stride, growth, reduction, q0, radius, dt, history, 
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count, obs):
+def _record(pos, k, m, tx, ty, sensors, pm, pn, pg, count, obs):
     """Record ``dP_m/ds_n`` at step ``k`` for every agent ``n`` in range of target ``m``.
 
-    ``P = 1 - prod_i D_i / r_i`` over the agents in range, so
-    ``dP/ds_n = -prod_{i != n} (D_i / r_i) (s_n - w_m) / (r_n D_n)``. Kept out of the main
+    ``P = 1 - prod_i (1 - p_i(D_i))`` over the agents in range, so
+    ``dP/ds_n = prod_{i != n} (1 - p_i) p_n'(D_n) (s_n - w_m) / D_n`` (the others' product
+    formed as such: no division by ``1 - p_n``, which may be 0). Kept out of the main
     loop so that loop stays as tight as the plain cost loop. Past the buffers' capacity it
     only counts, and the caller retries with room for all. Inlined: a call per pair costs
     more than the work.
     """
     n_agents = pos.shape[0]
     cap = pm.shape[0]
+    kind, const, reach2 = sensors
     for n in range(n_agents):
         dx = pos[n, k, 0] - tx
         dy = pos[n, k, 1] - ty
         d2 = dx * dx + dy * dy
-        if d2 >= r2[n]:
+        if not d2 < reach2[n]:
             continue
         if obs is not None:
             if not _visible(pos[n, k, 0], pos[n, k, 1], tx, ty, obs):
@@ -470,13 +506,13 @@ def _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count, obs):
                     ex = pos[i, k, 0] - tx
                     ey = pos[i, k, 1] - ty
                     e2 = ex * ex + ey * ey
-                    seen = e2 < r2[i]
+                    seen = e2 < reach2[i]
                     if obs is not None:
                         seen = seen and _visible(pos[i, k, 0], pos[i, k, 1], tx, ty, obs)
                     if seen:
-                        others *= np.sqrt(e2) / radius[i]
+                        others *= miss_slope(sensor(kind, const, i), np.sqrt(e2))[0]
             d = np.sqrt(d2)
-            c = -others / (radius[n] * d) if d > 0.0 else 0.0
+            c = others * miss_slope(sensor(kind, const, n), d)[1] / d if d > 0.0 else 0.0
             pm[count] = m
             pn[count] = n
             pg[count, 0] = c * dx
@@ -486,14 +522,14 @@ def _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count, obs):
 
 
 @njit(cache=True, nogil=True)
-def _forward(pos, targets, stride, growth, reduction, q0, radius, dt, pm, pn, pg, runs, start,
+def _forward(pos, targets, stride, growth, reduction, q0, sensors, dt, pm, pn, pg, runs, start,
              obs):
     """J, the in-range pairs (offsets ``start`` by step) and the clip runs (``runs[:n_run]``
     and ``head``, as :func:`_close_runs` tells)."""
     n_agents, n_points, _ = pos.shape
     K = n_points - 1
     M = targets.shape[1]
-    r2 = radius * radius
+    kind, const, reach2 = sensors
     n_run = 0  # start: K + 2 entries, all written
     run_cap = runs.shape[0]
     head = np.full(M, -1, dtype=np.int64)
@@ -514,14 +550,14 @@ def _forward(pos, targets, stride, growth, reduction, q0, radius, dt, pm, pn, pg
                 dx = pos[n, k, 0] - tx
                 dy = pos[n, k, 1] - ty
                 d2 = dx * dx + dy * dy
-                seen = d2 < r2[n]
+                seen = d2 < reach2[n]
                 if obs is not None:
                     seen = seen and _visible(pos[n, k, 0], pos[n, k, 1], tx, ty, obs)
                 if seen:
-                    miss *= np.sqrt(d2) / radius[n]
+                    miss *= miss_slope(sensor(kind, const, n), np.sqrt(d2))[0]
                     hit = True
             if hit:
-                count = _record(pos, k, m, tx, ty, radius, r2, pm, pn, pg, count, obs)
+                count = _record(pos, k, m, tx, ty, sensors, pm, pn, pg, count, obs)
             p = 1.0 - miss
             if k > 0:
                 nq = q[m] + dt * (growth[m] - 0.5 * reduction * (prev[m] + p))
@@ -610,13 +646,15 @@ def _targets(targets, n_points):
     return np.ascontiguousarray(np.reshape(tgt, (1, -1, 2))), 0
 
 
-def _prepare(positions, targets, growth, q0, radius, obstacles):
+def _prepare(positions, targets, growth, q0, radius, obstacles, models):
+    """The kernels' arguments; ``sen`` is :func:`persistmon.sensing.pack`'s
+    ``(sensors, reach)`` of the team's models and radii."""
     obs = np.zeros((0, 3)) if obstacles is None else obstacles
     pos = np.ascontiguousarray(positions, dtype=np.float64)
     return (pos, _targets(targets, pos.shape[1]),
             np.ascontiguousarray(growth, dtype=np.float64),
             np.ascontiguousarray(q0, dtype=np.float64),
-            np.ascontiguousarray(radius, dtype=np.float64),
+            pack(models, radius),
             np.ascontiguousarray(np.reshape(obs, (-1, 3)), dtype=np.float64))
 
 
@@ -636,44 +674,46 @@ def _dense(q0) -> bool:
     return q0.shape[0] <= _DENSE_MAX_TARGETS
 
 
-def _grid_for(tgt, growth, reduction, q0, rad, dt):
+def _grid_for(tgt, growth, reduction, q0, sen, dt):
     """The grid of :func:`_grid`, or None where :func:`_grid_pass` does not apply."""
-    return _grid(*tgt, rad) if _lazy_ok(growth, reduction, q0, dt) else None
+    return _grid(*tgt, sen[1]) if _lazy_ok(growth, reduction, q0, dt) else None
 
 
 _NO_RUNS = np.empty((0, 3), dtype=np.int64)
 
 
-def _run_simulate(pos, tgt, growth, reduction, q0, rad, dt, history, obs):
-    grid = _grid_for(tgt, growth, reduction, q0, rad, dt)
+def _run_simulate(pos, tgt, growth, reduction, q0, sen, dt, history, obs):
+    grid = _grid_for(tgt, growth, reduction, q0, sen, dt)
     if grid is None:
-        return _simulate(pos, *tgt, growth, reduction, q0, rad, dt, history, _sight(obs))
+        return _simulate(pos, *tgt, growth, reduction, q0, sen[0], dt, history, _sight(obs))
     none = np.empty(0, dtype=np.int32)
     no_steps = np.empty(0, dtype=np.int64)
-    J, _, _, _, _, Q = _grid_pass(pos, tgt[0], growth, reduction, q0, rad, dt, grid, _sight(obs),
-                                  False, False, none, none, np.empty((0, 2)), _NO_RUNS, no_steps,
-                                  history, _dense(q0))
+    J, _, _, _, _, Q = _grid_pass(pos, tgt[0], growth, reduction, q0, sen[0], dt, grid,
+                                  _sight(obs), False, False, none, none, np.empty((0, 2)),
+                                  _NO_RUNS, no_steps, history, _dense(q0))
     return J, Q
 
 
 def cost_from_positions(positions, targets, growth_rate, reduction_rate, initial, radius,
-                        time_step, obstacles=None):
+                        time_step, obstacles=None, sensing=None):
     """J for agent ``positions`` ``(N, K+1, 2)`` at ``t_k = k dt`` and ``targets`` ``(M, 2)``
     or, moving, ``(K+1, M, 2)``; ``obstacles`` ``(O, 3)`` block the line of sight (None:
-    sensing sees through everything)."""
-    pos, tgt, growth, q0, rad, obs = _prepare(positions, targets, growth_rate, initial, radius,
-                                              obstacles)
-    J, _ = _run_simulate(pos, tgt, growth, float(reduction_rate), q0, rad, float(time_step),
+    sensing sees through everything); ``sensing`` the agents' detection models (a
+    :class:`~persistmon.sensing.SensingModel`, one per agent, or None: the thesis' linear
+    model), each with its agent's ``radius``."""
+    pos, tgt, growth, q0, sen, obs = _prepare(positions, targets, growth_rate, initial, radius,
+                                              obstacles, sensing)
+    J, _ = _run_simulate(pos, tgt, growth, float(reduction_rate), q0, sen, float(time_step),
                          False, obs)
     return float(J)
 
 
 def uncertainty_history(positions, targets, growth_rate, reduction_rate, initial, radius,
-                        time_step, obstacles=None):
+                        time_step, obstacles=None, sensing=None):
     """Q of every target at every step, shape ``(K+1, M)``."""
-    pos, tgt, growth, q0, rad, obs = _prepare(positions, targets, growth_rate, initial, radius,
-                                              obstacles)
-    _, Q = _run_simulate(pos, tgt, growth, float(reduction_rate), q0, rad, float(time_step),
+    pos, tgt, growth, q0, sen, obs = _prepare(positions, targets, growth_rate, initial, radius,
+                                              obstacles, sensing)
+    _, Q = _run_simulate(pos, tgt, growth, float(reduction_rate), q0, sen, float(time_step),
                          True, obs)
     return Q
 
@@ -682,7 +722,7 @@ def uncertainty_history(positions, targets, growth_rate, reduction_rate, initial
 _capacity_hint: dict[tuple[int, int, int], tuple[int, int]] = {}
 
 
-def _forward_records(pos, tgt, growth, reduction, q0, rad, dt, obs):
+def _forward_records(pos, tgt, growth, reduction, q0, sen, dt, obs):
     """J and the records of the forward pass, in this thread's workspace (valid until its
     next call): the records are large and only live through one gradient.
 
@@ -693,7 +733,8 @@ def _forward_records(pos, tgt, growth, reduction, q0, rad, dt, obs):
     hint = _capacity_hint.get(key, (0, 0))
     cap = max(2 * n_agents * n_points, hint[0])
     run_cap = max(1024, hint[1])
-    grid = _grid_for(tgt, growth, reduction, q0, rad, dt)
+    grid = _grid_for(tgt, growth, reduction, q0, sen, dt)
+    sensors = sen[0]
     work = workspace.local().part("uncertainty")
     start = work.take("start", n_points + 1, np.int64)
     split = grid is not None and parallel.threads() > 1
@@ -704,17 +745,17 @@ def _forward_records(pos, tgt, growth, reduction, q0, rad, dt, obs):
         pg = work.take("pg", (cap, 2))
         runs = work.take("runs", (run_cap, 3), np.int64)
         if grid is None:
-            J, count, n_run, head, start = _forward(pos, *tgt, growth, reduction, q0, rad, dt,
-                                                    pm, pn, pg, runs, start, sight)
+            J, count, n_run, head, start = _forward(pos, *tgt, growth, reduction, q0, sensors,
+                                                    dt, pm, pn, pg, runs, start, sight)
         elif split:
-            args = (pos, tgt[0], growth, reduction, q0, rad, dt, grid, sight)
+            args = (pos, tgt[0], growth, reduction, q0, sensors, dt, grid, sight)
             flags = ((False, True), (True, False))  # (pairs, clips): Q and clips, then pairs
             (J, _, n_run, head, _, _), (_, count, _, _, _, _) = parallel.run_each(
                 _grid_pass, [(*args, p, c, pm, pn, pg, runs, start, False, _dense(q0))
                              for p, c in flags])
         else:
             J, count, n_run, head, start, _ = _grid_pass(
-                pos, tgt[0], growth, reduction, q0, rad, dt, grid, sight, True, True, pm, pn,
+                pos, tgt[0], growth, reduction, q0, sensors, dt, grid, sight, True, True, pm, pn,
                 pg, runs, start, False, _dense(q0))
         if count <= cap and n_run <= run_cap:
             break
@@ -739,12 +780,12 @@ def _gradient(pos, reduction, dt, rec, weights, grad):
 
 
 def cost_and_position_gradient(positions, targets, growth_rate, reduction_rate, initial, radius,
-                               time_step, obstacles=None, work=None):
+                               time_step, obstacles=None, work=None, sensing=None):
     """J and ``dJ/ds`` of shape ``(N, K+1, 2)`` (``work``'s if a
     :class:`~persistmon.workspace.Workspace` is given)."""
-    pos, tgt, growth, q0, rad, obs = _prepare(positions, targets, growth_rate, initial, radius,
-                                              obstacles)
-    J, rec = _forward_records(pos, tgt, growth, float(reduction_rate), q0, rad, float(time_step),
+    pos, tgt, growth, q0, sen, obs = _prepare(positions, targets, growth_rate, initial, radius,
+                                              obstacles, sensing)
+    J, rec = _forward_records(pos, tgt, growth, float(reduction_rate), q0, sen, float(time_step),
                               obs)
     G = _gradient(pos, float(reduction_rate), float(time_step), rec, np.ones(tgt[0].shape[1]),
                   workspace.take(work, "G", pos.shape))
@@ -752,12 +793,12 @@ def cost_and_position_gradient(positions, targets, growth_rate, reduction_rate, 
 
 
 def per_target_position_gradients(positions, targets, growth_rate, reduction_rate, initial,
-                                  radius, time_step, obstacles=None):
+                                  radius, time_step, obstacles=None, sensing=None):
     """``dJ_m/ds`` for every target m (``J_m = int Q_m dt``): a list of ``(N, K+1, 2)``
     arrays, one forward pass and one reverse pass per target (thesis eq. 3.57, sec. 5.2)."""
-    pos, tgt, growth, q0, rad, obs = _prepare(positions, targets, growth_rate, initial, radius,
-                                              obstacles)
-    _, rec = _forward_records(pos, tgt, growth, float(reduction_rate), q0, rad, float(time_step),
+    pos, tgt, growth, q0, sen, obs = _prepare(positions, targets, growth_rate, initial, radius,
+                                              obstacles, sensing)
+    _, rec = _forward_records(pos, tgt, growth, float(reduction_rate), q0, sen, float(time_step),
                               obs)
     M = tgt[0].shape[1]
     out = []
@@ -767,3 +808,7 @@ def per_target_position_gradients(positions, targets, growth_rate, reduction_rat
         out.append(_gradient(pos, float(reduction_rate), float(time_step), rec, onehot,
                              np.empty(pos.shape)))
     return out
+
+
+# the kernels inline sensing.miss_slope: their cache goes stale with sensing.py too
+cache_with_models(_grid_pass, _forward, _simulate, _detect_row)
