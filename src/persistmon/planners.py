@@ -35,6 +35,7 @@ import numpy as np
 from numba import njit
 
 from .costs import feasibility
+from .sensing import cache_with_models, miss_slope, pack, sensor
 from .uncertainty import _visible, cost_from_positions
 
 if TYPE_CHECKING:
@@ -122,32 +123,37 @@ def _sample_path(path_xy, frac):
 
 
 @njit(cache=True)
-def _miss(pos, targets, radius, obs):
-    """``prod`` factor ``1 - p(w_m, s)`` of one agent at every sample, ``(L+1, M)``."""
+def _miss(pos, targets, sensors, n, obs):
+    """``prod`` factor ``1 - p(w_m, s)`` of agent ``n`` (of the team's ``sensors``,
+    :func:`persistmon.sensing.pack`) at every sample ``pos``, ``(L+1, M)``."""
     L1 = pos.shape[0]
     M = targets.shape[0]
     out = np.ones((L1, M))
-    r2 = radius * radius
+    kind, const, reach2 = sensors
+    model = sensor(kind, const, n)
     for k in range(L1):
         for m in range(M):
             dx = pos[k, 0] - targets[m, 0]
             dy = pos[k, 1] - targets[m, 1]
             d2 = dx * dx + dy * dy
-            if d2 < r2 and _visible(pos[k, 0], pos[k, 1], targets[m, 0], targets[m, 1], obs):
-                out[k, m] = np.sqrt(d2) / radius
+            if d2 < reach2[n] and _visible(pos[k, 0], pos[k, 1], targets[m, 0], targets[m, 1],
+                                           obs):
+                out[k, m] = miss_slope(model, np.sqrt(d2))[0]
     return out
 
 
 @njit(cache=True)
 def _score(seqs, nbr, nodes, start, frac, others_miss, others_pos, q0, targets, growth, B,
-           radius, dl, obs, terminal, length, separation):
+           sensors, n, dl, obs, terminal, length, separation):
     """The look-ahead score of every move sequence (``inf`` where a move is not allowed;
     ``1e200 (1 + violations)`` where it comes closer than ``separation`` to another agent)."""
     S, H = seqs.shape
     M = targets.shape[0]
     sub = frac.shape[0]
     L = H * sub
-    r2 = radius * radius
+    kind, const, reach2 = sensors
+    model = sensor(kind, const, n)
+    r2 = reach2[n]
     sep2 = separation * separation
     n_others = others_pos.shape[0]
     scores = np.empty(S)
@@ -186,7 +192,7 @@ def _score(seqs, nbr, nodes, start, frac, others_miss, others_pos, q0, targets, 
                 d2 = dx * dx + dy * dy
                 own = 1.0
                 if d2 < r2 and _visible(pos[k, 0], pos[k, 1], targets[m, 0], targets[m, 1], obs):
-                    own = np.sqrt(d2) / radius
+                    own = miss_slope(model, np.sqrt(d2))[0]
                 p = 1.0 - own * others_miss[k, m]
                 if k > 0:
                     nq = q[m] + dl * (growth[m] - 0.5 * B * (p_prev[m] + p))
@@ -215,10 +221,11 @@ def _score(seqs, nbr, nodes, start, frac, others_miss, others_pos, q0, targets, 
 
 
 @njit(cache=True)
-def _advance(q, pos_all, targets, growth, B, radius, dl, obs):
+def _advance(q, pos_all, targets, growth, B, sensors, dl, obs):
     """Q after the samples ``pos_all`` ``(N, L+1, 2)`` (Lindley, trapezoid in P)."""
     N, L1, _ = pos_all.shape
     M = targets.shape[0]
+    kind, const, reach2 = sensors
     q = q.copy()
     p_prev = np.empty(M)
     for k in range(L1):
@@ -228,9 +235,9 @@ def _advance(q, pos_all, targets, growth, B, radius, dl, obs):
                 dx = pos_all[n, k, 0] - targets[m, 0]
                 dy = pos_all[n, k, 1] - targets[m, 1]
                 d2 = dx * dx + dy * dy
-                if d2 < radius[n] * radius[n] and _visible(pos_all[n, k, 0], pos_all[n, k, 1],
-                                                           targets[m, 0], targets[m, 1], obs):
-                    miss *= np.sqrt(d2) / radius[n]
+                if d2 < reach2[n] and _visible(pos_all[n, k, 0], pos_all[n, k, 1],
+                                               targets[m, 0], targets[m, 1], obs):
+                    miss *= miss_slope(sensor(kind, const, n), np.sqrt(d2))[0]
             p = 1.0 - miss
             if k > 0:
                 nq = q[m] + dl * (growth[m] - 0.5 * B * (p_prev[m] + p))
@@ -307,6 +314,7 @@ def grid_plan(problem: Problem, spacing: float | None = None, horizon_steps: int
     growth = np.ascontiguousarray(p.growth, dtype=float)
     B = float(p.reduction)
     sep = float(p.min_separation)
+    sensors = pack(p.sensors, radius)[0]
 
     # starts: the nearest free node to each agent's given or seeded start
     if start is None:
@@ -335,24 +343,24 @@ def grid_plan(problem: Problem, spacing: float | None = None, horizon_steps: int
                 p.scenario.target_positions_at([step_index * plan_dt])[0])
         plans[:, 0] = cur
         samples = np.stack([_sample_path(nodes[plans[n]], frac) for n in range(N)])
-        misses = np.stack([_miss(samples[n], targets, radius[n], obs) for n in range(N)])
+        misses = np.stack([_miss(samples[n], targets, sensors, n, obs) for n in range(N)])
         for n in range(N):
             others = [i for i in range(N) if i != n]
             om = (np.prod(misses[others], axis=0) if others else np.ones((L + 1, len(targets))))
             opos = samples[others] if others else np.zeros((0, L + 1, 2))
             scores = _score(seqs, nbr, nodes, int(cur[n]), frac, np.ascontiguousarray(om),
-                            np.ascontiguousarray(opos), q, targets, growth, B, float(radius[n]),
-                            dl, obs, terminal, length, sep)
+                            np.ascontiguousarray(opos), q, targets, growth, B, sensors, n, dl,
+                            obs, terminal, length, sep)
             best = int(np.argmin(scores))
             path = [int(cur[n])]
             for d in seqs[best]:
                 path.append(int(nbr[path[-1], d]))
             plans[n] = path
             samples[n] = _sample_path(nodes[plans[n]], frac)
-            misses[n] = _miss(samples[n], targets, radius[n], obs)
+            misses[n] = _miss(samples[n], targets, sensors, n, obs)
         # every agent makes its first move; Q follows at the look-ahead resolution
         step = np.ascontiguousarray(samples[:, : sub + 1])
-        q = _advance(q, step, targets, growth, B, radius, dl, obs)
+        q = _advance(q, step, targets, growth, B, sensors, dl, obs)
         cur = plans[:, 1].copy()
         visited.append(cur.copy())
         plans = np.concatenate([plans[:, 1:], plans[:, -1:]], axis=1)  # shift, then stay
@@ -373,6 +381,10 @@ def grid_plan(problem: Problem, spacing: float | None = None, horizon_steps: int
         "seconds": time.perf_counter() - t0,
     }
     return positions, info
+
+
+# the kernels inline sensing.miss_slope: their cache goes stale with sensing.py too
+cache_with_models(_miss, _score, _advance)
 
 
 __all__ = ["MOVES", "grid_graph", "grid_plan"]

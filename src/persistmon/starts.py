@@ -23,6 +23,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from .errors import DegenerateTrajectoryError
+from .sensing import LINEAR, SensingModel
 from .tours import (
     POLYGON_SIDES,
     ObstaclePaths,
@@ -213,7 +214,7 @@ def _best_fit(problem: Problem, loops: list[Array], offsets: list[float],
                 parts.append(fit_fourier_to_targets(
                     fam, loop, problem.width, problem.height, targets[group], growth[group],
                     problem.reduction, float(problem.radius[n]), horizon, float(v), share,
-                    offset=off, cache=cache))
+                    offset=off, cache=cache, sensing=problem.sensors[n]))
             else:
                 parts.append(fit_family(fam, loop, problem.width, problem.height, offset=off,
                                         speed_hint=v, hit_targets=mode != "plain",
@@ -466,7 +467,8 @@ def _fit_lissajous(verts: Array, frequencies: tuple[int, int], offset: float) ->
 def fit_fourier_to_targets(family: FourierFamily, waypoints: Array, width: float, height: float,
                            targets: Array, growth: Array, reduction: float, radius: float,
                            horizon: float, speed: float = 1.0, share: int = 1,
-                           offset: float = 0.0, cache: dict | None = None) -> Array:
+                           offset: float = 0.0, cache: dict | None = None,
+                           sensing: SensingModel = LINEAR) -> Array:
     """Internal ``z`` of a Fourier curve (``fx = 1``) that patrols ``targets`` along the closed
     polyline ``waypoints`` (their tour), fitted for what the cost sees rather than for the
     shape.
@@ -492,21 +494,22 @@ def fit_fourier_to_targets(family: FourierFamily, waypoints: Array, width: float
     point fitted to ``waypoints[0]``, so ``share`` agents with offsets ``n / share`` fly it
     evenly spaced. Kept inside the mission and within ``family.bounds`` as
     :func:`fit_family` does. ``cache`` (a dict) keeps the fitted harmonics for further calls
-    that differ only in ``offset``.
+    that differ only in ``offset``. ``sensing``: the agent's detection model (with
+    ``radius``), whose dose the patrol cost counts.
     """
     verts = np.asarray(waypoints, dtype=float).reshape(-1, 2)
     G = family.order
     tgt = np.asarray(targets, dtype=float).reshape(-1, 2)
     rates = np.asarray(growth, dtype=float).reshape(-1)
     key = (verts.tobytes(), G, tgt.tobytes(), rates.tobytes(), float(reduction),
-           float(radius), float(horizon), float(speed), int(share))
+           float(radius), float(horizon), float(speed), int(share), sensing.key)
     if cache is not None and key in cache:
         coef, u0 = cache[key]
     else:
         coef, u0 = _corrected_harmonics(verts, G)
         if len(tgt):
             coef = _patrol_polish(coef, G, tgt, rates, float(reduction), float(radius),
-                                  float(horizon), float(speed), int(share))
+                                  float(horizon), float(speed), int(share), sensing)
         if cache is not None:
             cache[key] = (coef, u0)
     z = _z_of_harmonics(coef, G, _arc_parameter(coef, G, u0, offset))
@@ -573,15 +576,17 @@ def _corrected_harmonics(verts: Array, order: int) -> tuple[Array, float]:
 
 def _patrol_cost(coef: Array, order: int, targets: Array, growth: Array, reduction: float,
                  radius: float, horizon: float, speed: float, share: int,
-                 samples: int = PATROL_SAMPLES) -> tuple[float, Array]:
+                 samples: int = PATROL_SAMPLES,
+                 sensing: SensingModel = LINEAR) -> tuple[float, Array]:
     """A smooth model of J for ``share`` agents evenly spaced on the curve, and its gradient
     in the harmonics (flattened).
 
     With ``L`` the curve's length, the revisit period is ``P = L / (share v)``; a pass gives
-    target m the dose ``D_m = integral of max(0, 1 - ||c - w_m|| / r)`` over the flight
-    time. A target whose growth ``A_m P`` beats its reduction ``B D_m`` per period
-    accumulates uncertainty at the rate ``A_m - B D_m / P``; every target's uncertainty also
-    saws up to about ``A_m P`` between visits. Over the horizon ``T``:
+    target m the dose ``D_m = integral of p(||c - w_m||)`` over the flight time (``p`` the
+    agent's ``sensing`` model with ``radius``; by default the thesis' linear one). A target
+    whose growth ``A_m P`` beats its reduction ``B D_m`` per period accumulates uncertainty
+    at the rate ``A_m - B D_m / P``; every target's uncertainty also saws up to about
+    ``A_m P`` between visits. Over the horizon ``T``:
     ``sum_m T (A_m P / 2 + max(0, A_m - B D_m / P) T / 2)``.
     """
     K = samples
@@ -593,7 +598,7 @@ def _patrol_cost(coef: Array, order: int, targets: Array, growth: Array, reducti
     P = L / (share * speed)
     rel = c[None] - targets[:, None, :]  # (M, K, 2)
     dist = np.maximum(np.hypot(rel[..., 0], rel[..., 1]), 1e-12)
-    h = np.maximum(0.0, 1.0 - dist / radius)
+    h = sensing.detection(dist, radius)
     dose = (h * sp[None]).mean(axis=1) / speed
     over = growth - reduction * dose / P
     active = over > 0
@@ -602,8 +607,7 @@ def _patrol_cost(coef: Array, order: int, targets: Array, growth: Array, reducti
     d_P = np.sum(T * growth / 2) + np.sum(np.where(active, T * T / 2 * reduction * dose / P**2,
                                                     0.0))
     d_dose = np.where(active, -T * T / 2 * reduction / P, 0.0)  # (M,)
-    inside = dist < radius
-    wgt = d_dose[:, None] * inside * (-1.0 / radius) * sp[None] / (K * speed)
+    wgt = d_dose[:, None] * sensing.slope(dist, radius) * sp[None] / (K * speed)
     g_c = np.einsum("mk,mkj->kj", wgt, rel / dist[..., None])
     g_sp = (d_dose[:, None] * h).sum(axis=0) / (K * speed) + d_P / (share * speed * K)
     g_c1 = g_sp[:, None] * c1 / sp[:, None]
@@ -622,10 +626,12 @@ def _sample_designs(order: int, samples: int) -> tuple[Array, Array]:
 
 
 def _patrol_polish(coef: Array, order: int, targets: Array, growth: Array, reduction: float,
-                   radius: float, horizon: float, speed: float, share: int) -> Array:
+                   radius: float, horizon: float, speed: float, share: int,
+                   sensing: SensingModel = LINEAR) -> Array:
     """The harmonics after :data:`PATROL_ITERATIONS` of :func:`_descend` on
     :func:`_patrol_cost` from ``coef``."""
-    args = (order, targets, growth, reduction, radius, horizon, speed, share)
+    args = (order, targets, growth, reduction, radius, horizon, speed, share, PATROL_SAMPLES,
+            sensing)
     x = _descend(lambda v: _patrol_cost(v, *args), np.asarray(coef, dtype=float).ravel(),
                  PATROL_ITERATIONS)
     return x.reshape(np.shape(coef))
