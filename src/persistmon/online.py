@@ -39,6 +39,7 @@ from .costs import Coverage, feasibility
 from .problem import Problem
 from .results import Result
 from .scenario import Scenario, Target
+from .sensing import Team, pack, team
 from .trajectories.pinned import shifted
 
 #: a growth rate counts as learned (a surprise worth a re-plan) when it differs from the
@@ -165,13 +166,21 @@ def belief_scenario(truth: Scenario, belief: Belief, step: int,
 
 
 def detections(positions: np.ndarray, points: np.ndarray, radius: np.ndarray,
-               sight: np.ndarray | None = None) -> np.ndarray:
+               sight: np.ndarray | None = None, sensing: Team = None) -> np.ndarray:
     """Whether any agent detects each point at each step: ``(S, P)`` bool for positions
     ``(N, S, 2)`` and points ``(P, 2)`` (or ``(S, P, 2)``, moving); ``sight`` obstacles
-    ``(O, 3)`` block the view."""
+    ``(O, 3)`` block the view. Detected: a positive detection probability of the agent's
+    ``sensing`` model (:mod:`persistmon.sensing`; None: the thesis' linear one) within its
+    support, as the uncertainty kernels count it."""
     pts = points[None] if points.ndim == 2 else points  # (1 or S, P, 2)
     d = positions[:, :, None, :] - pts[None]  # (N, S, P, 2)
-    seen = np.einsum("nspa,nspa->nsp", d, d) < (radius * radius)[:, None, None]
+    d2 = np.einsum("nspa,nspa->nsp", d, d)
+    radius = np.asarray(radius, dtype=float).reshape(-1)
+    reach2 = pack(sensing, radius)[0][2]
+    models = team(sensing, len(radius))
+    seen = d2 < reach2[:, None, None]
+    for n, model in enumerate(models):
+        seen[n] &= model.detection(np.sqrt(d2[n]), radius[n]) > 0.0
     if sight is not None and len(sight):
         for o in sight:
             # the segment agent -> point passes through the disc: blocked
@@ -186,10 +195,12 @@ def detections(positions: np.ndarray, points: np.ndarray, radius: np.ndarray,
 
 
 def edge_detections(positions: np.ndarray, obstacles: np.ndarray,
-                    radius: np.ndarray) -> np.ndarray:
-    """Whether an obstacle's edge is within an agent's sensing range: ``(S, O)`` bool."""
+                    radius: np.ndarray, sensing: Team = None) -> np.ndarray:
+    """Whether an obstacle's edge is within an agent's sensing range (the support of its
+    ``sensing`` model): ``(S, O)`` bool."""
     d = np.linalg.norm(positions[:, :, None, :] - obstacles[None, None, :, :2], axis=-1)
-    return ((d - obstacles[None, None, :, 2]) < radius[:, None, None]).any(axis=0)
+    reach = pack(sensing, radius)[1]
+    return ((d - obstacles[None, None, :, 2]) < reach[:, None, None]).any(axis=0)
 
 
 @dataclass
@@ -327,7 +338,7 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
         if every is not None:
             stop = min(stop, last_replan + every)
         learned_at, obstacle_at = _first_news(truth, belief, seg, k, targets, obstacles,
-                                              radius, sight_all)
+                                              radius, sight_all, world.sensors)
         if learned_at is not None and learned_at < stop:
             # act on it, but not sooner than min_interval after the last re-plan ...
             stop = min(K, max(learned_at, last_replan + gap))
@@ -335,7 +346,7 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
             stop = obstacle_at  # ... except on an obstacle ahead: at once
         flown[:, k:stop + 1] = plan_pos[:, k - plan_step:stop - plan_step + 1]
         news = _update_belief(truth, belief, world, flown[:, :stop + 1], k, stop, targets,
-                              obstacles, radius, sight_all)
+                              obstacles, radius, sight_all, world.sensors)
         for item in news:
             discoveries.append(item)
         k = stop
@@ -384,8 +395,8 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
         explore=explore)
 
 
-def _first_news(truth, belief, seg, k, targets, obstacles, radius,
-                sight) -> tuple[int | None, int | None]:
+def _first_news(truth, belief, seg, k, targets, obstacles, radius, sight,
+                sensors=None) -> tuple[int | None, int | None]:
     """The first step after ``k`` at which flying ``seg`` (steps k..) teaches the planner
     something (a hidden target or obstacle detected, or a growth rate other than believed),
     and the first at which it senses a hidden obstacle (None: never)."""
@@ -396,13 +407,15 @@ def _first_news(truth, belief, seg, k, targets, obstacles, radius,
     surprise &= belief.last_seen < 0
     if surprise.any():
         # line of sight is blocked by every obstacle, known or not: the world decides
-        hit = detections(seg[:, 1:], targets[k + 1:k + seg.shape[1], surprise], radius, sight)
+        hit = detections(seg[:, 1:], targets[k + 1:k + seg.shape[1], surprise], radius, sight,
+                         sensors)
         rows = np.flatnonzero(hit.any(axis=1))
         if rows.size:
             first = k + 1 + int(rows[0])
     hidden = ~belief.known_obstacles
     if hidden.any():
-        rows = np.flatnonzero(edge_detections(seg[:, 1:], obstacles[hidden], radius).any(axis=1))
+        rows = np.flatnonzero(edge_detections(seg[:, 1:], obstacles[hidden], radius,
+                                              sensors).any(axis=1))
         if rows.size:
             obstacle_at = k + 1 + int(rows[0])
             first = obstacle_at if first is None else min(first, obstacle_at)
@@ -410,7 +423,7 @@ def _first_news(truth, belief, seg, k, targets, obstacles, radius,
 
 
 def _update_belief(truth, belief, world, flown, k, stop, targets, obstacles, radius,
-                   sight) -> list[dict[str, Any]]:
+                   sight, sensors=None) -> list[dict[str, Any]]:
     """Learn from the steps ``k+1 .. stop`` flown: detections reveal targets, their
     uncertainty and growth rate; sensed edges reveal obstacles. Returns what was new."""
     from .uncertainty import uncertainty_history
@@ -420,7 +433,7 @@ def _update_belief(truth, belief, world, flown, k, stop, targets, obstacles, rad
     seg = flown[:, k + 1:stop + 1]
     if seg.shape[1] == 0:
         return news
-    hit = detections(seg, targets[k + 1:stop + 1], radius, sight)  # (S, M)
+    hit = detections(seg, targets[k + 1:stop + 1], radius, sight, sensors)  # (S, M)
     seen = hit.any(axis=0)
     if seen.any():
         args, kw = world.sensing()
@@ -446,10 +459,10 @@ def _update_belief(truth, belief, world, flown, k, stop, targets, obstacles, rad
             belief.last_seen[i] = after
             belief.observed[i] = Q[after, i]
     if len(belief.cells):
-        belief.explored |= detections(seg, belief.cells, radius).any(axis=0)
+        belief.explored |= detections(seg, belief.cells, radius, sensing=sensors).any(axis=0)
     hidden = np.flatnonzero(~belief.known_obstacles)
     if hidden.size:
-        edge = edge_detections(seg, obstacles[hidden], radius)
+        edge = edge_detections(seg, obstacles[hidden], radius, sensors)
         for j, o in enumerate(hidden):
             rows = np.flatnonzero(edge[:, j])
             if rows.size:

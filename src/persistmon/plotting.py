@@ -75,6 +75,14 @@ def _lighten(rgb: tuple[float, float, float], amount: float) -> tuple[float, flo
     return tuple(float(v) for v in c + (1.0 - c) * amount)
 
 
+
+def _footprint(problem: Problem, n: int) -> float:
+    """The radius of agent ``n``'s footprint disc: where its detection model's support ends
+    (for a model of unbounded support, its sensing radius)."""
+    r = float(problem.radius[n])
+    reach = problem.sensors[n].support(r)
+    return r if reach is None else float(reach)
+
 def _curves(problem: Problem, x: Any, tol: float = 3.0) -> list[np.ndarray] | None:
     """Each agent's path ``(k, 2)`` for public parameters ``x``, cut to its first lap (see
     :func:`_first_lap`); None when ``x`` is absent or does not fit the scenario's families
@@ -155,7 +163,7 @@ def plot_trajectories(result: Result, path: str | Path, every: int = 10) -> Path
     final = _curves(problem, result.parameters, tol=0.6)
     if final is None or len(final) != positions.shape[0]:
         final = [_first_lap(p, tol=0.6) for p in positions]  # positions only
-    radius = [float(a.sensing_radius) for a in scn.agents]
+    radius = [_footprint(problem, n) for n in range(len(scn.agents))]
 
     fig, ax = _new_figure()
     handles: list[Any] = []
@@ -513,9 +521,9 @@ def animate(result: Result, path: str | Path, frames: int = GIF_FRAMES,
                         linewidths=0.6, zorder=7.5)
     hidden = np.array([not t.known for t in scn.targets], dtype=bool)
     discs, trails, dots = [], [], []
-    for n, agent in enumerate(scn.agents):
+    for n in range(len(scn.agents)):
         c = _agent_colour(n)
-        disc = Circle(tuple(pos[n, 0]), agent.sensing_radius, facecolor=(*c, 0.12),
+        disc = Circle(tuple(pos[n, 0]), _footprint(problem, n), facecolor=(*c, 0.12),
                       edgecolor=c, lw=1.0, zorder=5)
         ax.add_patch(disc)
         discs.append(disc)

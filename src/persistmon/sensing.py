@@ -128,7 +128,8 @@ class SensingModel:
     def _inside(self, distance: ArrayLike, radius: ArrayLike):
         D, r = np.broadcast_arrays(np.asarray(distance, dtype=float),
                                    np.asarray(radius, dtype=float))
-        inside = D < r if self.bounded else np.ones(D.shape, dtype=bool)
+        reach = self.support(r)
+        inside = np.ones(D.shape, dtype=bool) if reach is None else D < reach
         with np.errstate(divide="ignore", invalid="ignore"):
             miss, slope = type(self).formula(D, *self.constants(r))
         return inside, np.broadcast_to(miss, D.shape), np.broadcast_to(slope, D.shape)
@@ -156,7 +157,8 @@ class SensingModel:
         import jax.numpy as jnp
 
         miss, _ = _rebound(type(self).formula, np=jnp)(distance, *self.constants(radius))
-        return jnp.where(distance < radius, miss, 1.0) if self.bounded else miss
+        reach = self.support(radius)
+        return miss if reach is None else jnp.where(distance < reach, miss, 1.0)
 
     @property
     def key(self) -> tuple:

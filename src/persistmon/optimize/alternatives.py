@@ -174,7 +174,7 @@ def jax_available() -> bool:
 
 
 #: jitted value-and-gradient functions by static configuration (agents' orders, panel
-#: counts and parameter slices, steps, cost terms, line of sight)
+#: counts and parameter slices, steps, cost terms, line of sight, the agents' sensing models)
 _JAX_CACHE: dict[tuple, Any] = {}
 #: Newton steps of the arc-length inversion (the engine converges to machine precision)
 JAX_NEWTON = 8
@@ -189,7 +189,7 @@ def _build_jax(config: tuple):
 
     from .. import motion
 
-    agents, K, kinds, sight = config
+    agents, K, kinds, sight, sensors = config
     nodes = jnp.asarray(motion.NODES)
     W8 = jnp.asarray(motion.WEIGHTS)
     LAM = jnp.asarray(motion._LAM)  # (9, 8)
@@ -273,10 +273,12 @@ def _build_jax(config: tuple):
             if kind == "coverage":
                 tgt, r = data["targets"], data["radius"] * data["radius_scale"][i]
                 d2 = jnp.sum((pos[:, :, None, :] - tgt[None]) ** 2, -1)  # tgt (1|K+1, M, 2)
-                near = d2 < (r * r)[:, None, None]
-                if sight:
-                    near = near & lax.stop_gradient(visible(pos, tgt, data["sight"]))
-                miss = jnp.prod(jnp.where(near, safe_sqrt(d2) / r[:, None, None], 1.0), 0)
+                dist = safe_sqrt(d2)
+                seen = lax.stop_gradient(visible(pos, tgt, data["sight"])) if sight else None
+                miss = 1.0
+                for n, model in enumerate(sensors):  # each agent's model, in jax.numpy
+                    f = model.jax_miss(dist[n], r[n])  # 1 beyond its support
+                    miss = miss * (f if seen is None else jnp.where(seen[n], f, 1.0))
                 P = 1.0 - miss  # (K+1, M)
                 A, B, q0 = data["growth"], data["reduction"], data["q0"]
 
@@ -395,7 +397,7 @@ class JaxObjective:
             (G, 1.0 / ppu, max(self.units[n] for n in members) * ppu,
              tuple((n, p.slices[n].start) for n in members))
             for (G, ppu), members in groups.items())
-        config = (agents, p.steps, self.kinds, p.sight is not None)
+        config = (agents, p.steps, self.kinds, p.sight is not None, tuple(p.sensors))
         fn = _JAX_CACHE.get(config)
         if fn is None:
             fn = _JAX_CACHE[config] = _build_jax(config)
