@@ -66,10 +66,19 @@ def linear_formula(D, r, rinv):
     return D * rinv, -rinv
 
 
+def quadratic_formula(D, r, rinv):
+    """``1 - p`` and ``dp/dD`` of ``p(D) = 1 - (D / r)^2`` inside ``D < r``, with the
+    constants ``(r, 1 / r)``."""
+    u = D * rinv
+    return u * u, -2.0 * u * rinv
+
+
 _linear = njit(cache=True, nogil=True, inline="always")(linear_formula)
+_quadratic = njit(cache=True, nogil=True, inline="always")(quadratic_formula)
 
 #: the kernels' model ids
 LINEAR_KIND = 0
+QUADRATIC_KIND = 1
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -88,6 +97,8 @@ def miss_slope(model, D):
     kind, c = model
     if kind == LINEAR_KIND:
         return _linear(D, c[0], c[1])
+    if kind == QUADRATIC_KIND:
+        return _quadratic(D, c[0], c[1])
     return 1.0, 0.0  # no such model: it never detects (pack() makes none)
 
 
@@ -177,11 +188,24 @@ class Linear(SensingModel):
         return (radius, 1.0 / radius)
 
 
+@dataclass(frozen=True)
+class Quadratic(SensingModel):
+    """``p(D) = max(0, 1 - (D / r)^2)``: flat near the agent, steep at the edge."""
+
+    name: ClassVar[str] = "quadratic"
+    kind: ClassVar[int] = QUADRATIC_KIND
+    formula: ClassVar[Callable] = staticmethod(quadratic_formula)
+
+    def constants(self, radius):
+        return (radius, 1.0 / radius)
+
+
 #: the default model of every agent
 LINEAR = Linear()
+QUADRATIC = Quadratic()
 
 #: the models by name
-MODELS: dict[str, type[SensingModel]] = {"linear": Linear}
+MODELS: dict[str, type[SensingModel]] = {"linear": Linear, "quadratic": Quadratic}
 
 
 def make_model(name: str = "linear", **params: float) -> SensingModel:
@@ -282,5 +306,5 @@ def cache_with_models(*dispatchers: Any) -> None:
     salt_cache(dispatchers, _DIGEST)
 
 
-__all__ = ["LINEAR", "MODELS", "Linear", "SensingModel", "detection", "joint_detection",
-           "make_model", "miss_slope", "pack", "sensor", "team"]
+__all__ = ["LINEAR", "MODELS", "QUADRATIC", "Linear", "Quadratic", "SensingModel",
+           "detection", "joint_detection", "make_model", "miss_slope", "pack", "sensor", "team"]
