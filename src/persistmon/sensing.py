@@ -9,33 +9,40 @@ plots' footprints.
 
 How a model is written
 ----------------------
-A model's formula is ONE Python function ``formula(D, c) -> (1 - p, dp/dD)`` for ``D``
-inside its support (``D < support``; beyond it ``p = 0``), with ``c`` the model's constants
-for one agent (:meth:`SensingModel.constants`: the radius ``r`` first, then whatever the
-model precomputes, e.g. ``1 / r``). It uses only arithmetic and ``np.`` functions, so the
-same lines serve three ways:
+A model's formula is ONE Python function ``formula(D, *c) -> (1 - p, dp/dD)`` for ``D``
+inside its support (``D < support``, the sensing radius ``r`` unless the model is unbounded;
+beyond it ``p = 0``), with ``c`` the model's constants for one agent
+(:meth:`SensingModel.constants`: ``r`` first, then what the model precomputes, e.g.
+``1 / r``). It uses only arithmetic and ``np.`` functions, so the same lines serve three
+ways:
 
-* compiled by numba (scalars; ``c`` one agent's row) inside the kernels, through
-  :func:`miss_slope`, which dispatches on the model's integer :attr:`SensingModel.kind`;
-* numpy (arrays; ``c`` with the constants on the leading axis, broadcast against ``D``):
-  :meth:`SensingModel.detection`, :meth:`~SensingModel.slope`, :meth:`~SensingModel.miss`;
+* compiled by numba (scalars) inside the kernels, through :func:`miss_slope`, which
+  dispatches on the model's integer :attr:`SensingModel.kind` (:func:`sensor` reads an
+  agent's kind and constants as scalars, once per agent outside a loop over targets);
+* numpy (arrays, broadcast): :meth:`SensingModel.detection`, :meth:`~SensingModel.slope`,
+  :meth:`~SensingModel.miss`;
 * jax.numpy (the function rebound to ``np = jax.numpy``): :meth:`SensingModel.jax_miss`,
   what the JAX cross-check differentiates.
 
 The kernels take a team's models as per-agent arrays (:func:`pack`): ``kind`` ``(N,)``,
-``constants`` ``(N, C)`` and the squared support ``reach2`` ``(N,)`` (``inf``: unbounded).
-Mixed teams are then a matter of different rows, the kernels are compiled once for every
-model (and cached on disk: a kernel that took the formula as a function argument would be
-compiled per function and never load from the cache), and for a team of one model the
-dispatch is a branch the CPU predicts. The returned ``1 - p`` is the factor of the miss
-product (for :data:`LINEAR` exactly ``D / r``, as the thesis writes it); the gradient uses
-``dp/dD`` and the product of the other agents' factors, never an identity of one model.
+``constants`` ``(N, C)`` and the squared support ``reach2`` ``(N,)`` (``inf``: unbounded;
+the grid culling then stands aside). Mixed teams are a matter of different rows; the
+kernels are compiled once for all built-in models and cached on disk (a kernel that took
+the formula as a function argument is compiled per function and never loads from numba's
+cache: its type is the function object), and for a team of one model the dispatch is a
+branch the CPU predicts. The returned ``1 - p`` is the factor of the miss product (for
+:data:`LINEAR` exactly ``D / r``, as the thesis writes it); the gradient uses ``dp/dD`` and
+the product of the other agents' factors, never an identity of one model.
 
-A new model (issue 14's ``quadratic``, ``gaussian`` with ``sigma`` and ``peak``) is a
-formula, a constants method, a new :attr:`~SensingModel.kind`, one branch in
-:func:`miss_slope` and an entry in :data:`MODELS`. A model that also depends on the
-agent's heading (a forward camera: ``p = p_range(D) a(cos beta)``) needs the kernels to see
-the headings and record ``dP/dh`` beside ``dP/ds``; its range part is a model as above.
+A new model (issue 14's ``gaussian`` with ``sigma`` and ``peak``) is a formula, a
+constants method, a new :attr:`~SensingModel.kind`, one branch in :func:`miss_slope`
+(:data:`N_CONSTANTS` and :func:`sensor` widened if it needs more constants), an entry in
+:data:`MODELS` and its parameters in :func:`make_model`; :data:`QUADRATIC` is one. A model
+that also depends on the agent's heading (a forward camera,
+``p = p_range(D) a(cos beta)``) needs the kernels to see each agent's unit tangent and to
+record ``dP/dh`` beside ``dP/ds`` (for motion's pullback through the tangent); its range
+part is a model as above. A model defined outside the package cannot add a branch to the
+cached :func:`miss_slope`: it would need kernels compiled for it (uncached).
 
 numba caches a kernel under its own file's stamp only, so a kernel in another file that
 inlines :func:`miss_slope` would keep an old formula after this file changed:
