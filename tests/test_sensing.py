@@ -326,3 +326,11 @@ def test_online_detection_uses_the_models_support():
         assert hit.tolist() == [[True, False], [True, False]]
     assert edge_detections(pos, np.array([[2.5, 0.0, 0.6]]), np.array([1.0]),
                            [QUADRATIC]).tolist() == [[False], [True]]
+
+
+def test_an_unbounded_support_turns_the_grid_off():
+    """The grid culls by the supports; with an unbounded one (reach inf) every target is in
+    range of that agent, and the plain loop runs instead."""
+    tgt = np.random.default_rng(0).uniform(0.0, 5.0, (1, 20, 2))
+    assert unc._make_grid(tgt, 0, np.array([1.0, 1.5])) is not None
+    assert unc._make_grid(tgt, 0, np.array([1.0, np.inf])) is None

@@ -427,9 +427,10 @@ def _close_runs(runs, head, clip_at):
             runs[hm, 1] = clip_at[m]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _detect_row(pos, k, targets, stride, sensors, out, obs):
-    """Joint detection ``P_m`` of every target at step ``k`` into ``out``."""
+    """Joint detection ``P_m`` of every target at step ``k`` into ``out``. Inlined: called,
+    it reads the agents' models from memory at every step (10% of the plain J loop)."""
     n_agents = pos.shape[0]
     kind, const, reach2 = sensors
     row = k * stride
