@@ -187,3 +187,21 @@ def test_paths_of_their_own_keep_their_place():
     assert _lanes([one, one + 2.0], 6.0) == [0, 0]
     assert _lanes([one, one[::-1], one + 2.0], 6.0) == [-1, 1, 0]
     assert _lanes([one, one + 2.0, one.copy(), one], 6.0) == [-2, 0, 0, 2]
+
+
+def test_a_huge_sensing_radius_is_drawn_as_a_disc_over_the_whole_picture(tmp_path):
+    """A footprint far larger than the mission is capped (matplotlib took minutes to clip a
+    circle of radius 1e90), and the baseline's plots are written."""
+    from persistmon.compare import baseline
+    from persistmon.plotting import _footprint
+    from persistmon.problem import Problem
+    from persistmon.scenario import default_scenario_path, load_scenario
+
+    scn = load_scenario(default_scenario_path())
+    scn = dataclasses.replace(scn, agents=tuple(dataclasses.replace(a, sensing_radius=1e90)
+                                                for a in scn.agents))
+    m = scn.mission
+    assert _footprint(Problem(scn), 0) == pytest.approx(2 * np.hypot(m.width, m.height))
+    assert _footprint(Problem(load_scenario(default_scenario_path())), 0) == 1.0
+    result = baseline(scn, "lawnmower")
+    assert plot_trajectories(result, tmp_path / "t.png").stat().st_size > 0

@@ -151,10 +151,14 @@ def _lighten(rgb: tuple[float, float, float], amount: float) -> tuple[float, flo
 
 def _footprint(problem: Problem, n: int) -> float:
     """The radius of agent ``n``'s footprint disc: where its detection model's support ends
-    (for a model of unbounded support, its sensing radius)."""
+    (for a model of unbounded support, its sensing radius), at most twice the mission's
+    diagonal: a larger disc covers the whole picture all the same, and matplotlib takes
+    minutes to clip a circle of radius 1e90."""
     r = float(problem.radius[n])
     reach = problem.sensors[n].support(r)
-    return r if reach is None else float(reach)
+    m = problem.scenario.mission
+    return min(r if reach is None else float(reach), 2.0 * float(np.hypot(m.width, m.height)))
+
 
 def _curves(problem: Problem, x: Any, tol: float = 3.0) -> list[np.ndarray] | None:
     """Each agent's path ``(k, 2)`` for public parameters ``x``, cut to its first lap (see
