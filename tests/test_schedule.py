@@ -1,6 +1,6 @@
-"""The default's race (successive halving): as good as the default before it on the thesis
-two-agent mission, in fewer evaluations; the same result for any number of workers; the
-coarse-grid variant reports J on the scenario's own grid."""
+"""The default's race (successive halving on a coarse time grid, polished on the scenario's):
+as good as the default before it on the thesis two-agent mission, in fewer evaluations; the
+same result for any number of workers; J reported on the scenario's own grid."""
 
 from __future__ import annotations
 
@@ -37,7 +37,7 @@ def test_default_is_no_worse_than_the_old_default_on_thesis_multi_agent(multi):
 
 
 def test_the_race_stops_the_worse_half_after_the_first_round(small):
-    res = optimize(small, "default", seed=0, iterations=12, workers=1)
+    res = optimize(small, "default-fine", seed=0, iterations=12, workers=1)
     rounds = [s["round"] for s in res.starts]
     assert rounds.count(2) == len(rounds) // 2
     chosen = res.starts[res.extra["chosen_start"]]
@@ -46,11 +46,11 @@ def test_the_race_stops_the_worse_half_after_the_first_round(small):
     assert all("stopped after round 1" in s["message"] for s in stopped)
     # a stopped start was worse after round 1 than the chosen one, which only improved since
     assert all(s["cost"] >= chosen["cost"] for s in stopped if s["feasible"])
-    # every start's J is its J on the scenario's grid (no coarse grid for the default)
+    # every start's J is its J on the scenario's grid (no coarse grid here)
     assert all(s["coarse_evaluations"] == 0 for s in res.starts)
 
 
-@pytest.mark.parametrize("method", ["default", "default-coarse"])
+@pytest.mark.parametrize("method", ["default", "default-fine"])
 def test_same_seed_same_result_any_workers(small, method):
     a = optimize(small, method, seed=3, iterations=9, workers=1)
     b = optimize(small, method, seed=3, iterations=9, workers=2)
@@ -59,12 +59,12 @@ def test_same_seed_same_result_any_workers(small, method):
     assert [s["cost"] for s in a.starts] == [s["cost"] for s in b.starts]
 
 
-def test_coarse_variant_reports_the_fine_cost(multi):
+def test_the_default_reports_the_cost_on_the_scenarios_grid(multi):
     short = dataclasses.replace(multi, mission=dataclasses.replace(multi.mission, horizon=20.0))
     coarse = schedule.coarse_scenario(short)
     assert coarse.mission.time_step == pytest.approx(0.05)
     assert coarse.mission.steps * coarse.mission.time_step == pytest.approx(20.0)
-    res = optimize(short, "default-coarse", seed=0, iterations=9, workers=1)
+    res = optimize(short, "default", seed=0, iterations=9, workers=1)
     assert res.cost == pytest.approx(pm.cost(short, res.parameters), rel=1e-12)
     assert res.time_step == short.mission.time_step
     polished = [s for s in res.starts if s.get("round") and s["coarse_evaluations"] < s[

@@ -53,10 +53,10 @@ from .stochastic import stochastic_comparison
 #: methods that :func:`optimize` accepts besides the local ones
 GLOBAL_METHODS = {
     "default": "multi-start from target tours and random starts, L-BFGS-B with a "
-               "sensing-radius continuation, raced: a fifth of the budget for every start, "
-               "then the full budget for the better half (no step size, no hand-picked start)",
-    "default-coarse": "the default with its rounds on a coarse time grid (dt = 0.05 on the "
-                      "thesis missions), the best two polished on the scenario's grid",
+               "sensing-radius continuation, raced on a coarse time grid (a fifth of the "
+               "budget for every start, the full budget for the better half), the best two "
+               "polished on the scenario's grid (no step size, no hand-picked start)",
+    "default-fine": "the default's race on the scenario's own time grid, no polish",
     "default-v1": "the default before successive halving: every start descended to the end "
                   "(kept for comparison, bench/time_to_plan.py)",
     "stochastic-comparison": "thesis chapter 4: local descents from two seeded sample sets, "
@@ -67,7 +67,7 @@ GLOBAL_METHODS = {
 #: comparison's noisy comparisons (see :mod:`persistmon.optimize.stochastic`)
 GLOBAL_OPTIONS = {
     "default": {},
-    "default-coarse": {},
+    "default-fine": {},
     "default-v1": {},
     "stochastic-comparison": {"repeats": 0, "noise": 0.0},
 }
@@ -75,7 +75,7 @@ GLOBAL_OPTIONS = {
 #: (local method, starts, iterations, tour starts) when the user gives none
 _DEFAULTS = {
     "default": ("continuation", 8, 150, True),
-    "default-coarse": ("continuation", 8, 150, True),
+    "default-fine": ("continuation", 8, 150, True),
     "default-v1": ("continuation", 8, 150, True),
     "stochastic-comparison": ("lbfgsb", 8, 60, False),
 }
@@ -392,9 +392,9 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
         start_list, not_made = _make_starts(problem, n_starts + 1 if stochastic else n_starts,
                                             seed, tours=tours and not stochastic)
     seeds = _start_seeds(seed + 1, len(start_list))
-    if method in ("default", "default-coarse"):
+    if method in ("default", "default-fine"):
         runs = schedule.race(scenario, start_list, seeds, options, n_iter, _map_local, workers,
-                             executor, callback, coarse=method == "default-coarse")
+                             executor, callback, coarse=method == "default")
     else:
         runs = _map_local(scenario, local, start_list, n_iter, seeds, options, workers,
                           executor, callback)

@@ -1,27 +1,28 @@
-"""The default's schedule: race the starts (successive halving), optionally on a coarse
-time grid.
+"""The default's schedule: race the starts (successive halving) on a coarse time grid,
+polish the best on the scenario's own.
 
-Most of the evaluations of a multi-start went to starts that end far from the best. The
-default (``"default"``):
+Most of the evaluations of a multi-start went to starts that end far from the best, and
+most of the time to evaluations on a time grid finer than the search needs. The default
+(``"default"``):
 
 1. descends every start for :data:`FIRST_SHARE` of the iteration budget (the sensing-radius
    continuation for random starts, as before);
 2. keeps the better half (feasible first, then the lower J; ties by start order) and
-   descends it on for the shares of :data:`LATER_SHARES` more, halving again before each.
+   descends it on for the shares of :data:`LATER_SHARES` more, halving again before each;
+3. polishes the :data:`POLISHED` best on the scenario's own grid (L-BFGS-B, a third of the
+   budget); J and feasibility are the fine grid's, for every start.
 
-With the 150 iterations and 8 starts of the default: 30 iterations for all eight, then 150
-more for the best four (1,388 evaluations on thesis-multi-agent against 1,999 before, J 755.0
-against 756.5; thesis 5.1, seeds 0-4: J 2,769.0 on four seeds and 2,744.4 on one, against
-2,775.2 on all five).
-
-``"default-coarse"`` runs those rounds on a coarse grid (a step of :data:`COARSE_FRACTION`
-of the time an agent flies its sensing radius: ``dt = 0.05`` on the thesis missions, whose
-``dt`` is 0.01) and polishes the :data:`POLISHED` best on the scenario's own grid; the J
-reported is the fine one. J on the coarse grid tracks J on the fine one at the same point
-(5.1: 3,072.2 against 3,072.4), but the coarse J is rougher (the detections are counted in
-steps five times longer) and L-BFGS-B stops in other, mostly worse, local minima: from
-thesis 5.1's own start it ends at 3,152 at ``dt = 0.05`` and 3,059 at 0.025, against 2,775
-at 0.01. So the default keeps the scenario's grid; bench/time_to_plan.py measures both.
+Rounds 1 and 2 run on a coarse grid: a step of :data:`COARSE_FRACTION` of the time an agent
+flies its sensing radius (``dt = 0.05`` on the thesis missions, whose ``dt`` is 0.01; 0.1 on
+search-and-rescue, whose is 0.05), used only if it is at least :data:`COARSE_MIN_RATIO`
+times the scenario's. J on the coarse grid tracks J on the fine one at the same point
+(thesis 5.1: 3,072.2 against 3,072.4), but it is rougher (the detections are counted in
+steps five times longer), so a descent may stop in another local minimum: from thesis 5.1's
+own start L-BFGS-B ends at 3,152 at ``dt = 0.05`` and 2,775 at 0.01. Over seeds the
+multi-start absorbs it (5.1 seeds 0-4: median 2,769.0, worst 2,893.7, against 2,775.7 for
+every seed before, the TSP patrol 2,976.4), and the time falls to a half or a third
+(bench/time_to_plan.py). ``"default-fine"`` runs the same race on the scenario's grid,
+without the polish.
 
 A start stopped early is reported with its J on the scenario's grid where it stopped. Every
 round runs its starts in start order on the executor, and each start's result depends only
