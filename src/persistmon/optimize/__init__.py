@@ -392,7 +392,7 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
         start_list, not_made = _make_starts(problem, n_starts + 1 if stochastic else n_starts,
                                             seed, tours=tours and not stochastic)
     seeds = _start_seeds(seed + 1, len(start_list))
-    if method in ("default", "default-fine"):
+    if method in ("default", "default-fine") and len(start_list) > 1:  # one start: no race
         runs = schedule.race(scenario, start_list, seeds, options, n_iter, _map_local, workers,
                              executor, callback, coarse=method == "default")
     else:

@@ -24,6 +24,9 @@ every seed before, the TSP patrol 2,976.4), and the time falls to a half or a th
 (bench/time_to_plan.py). ``"default-fine"`` runs the same race on the scenario's grid,
 without the polish.
 
+With one start (``starts=1``) there is nothing to race: :func:`persistmon.optimize.optimize`
+descends it as before, the whole budget on the scenario's grid.
+
 A start stopped early is reported with its J on the scenario's grid where it stopped. Every
 round runs its starts in start order on the executor, and each start's result depends only
 on its own inputs, so the result is the same for any number of workers.
