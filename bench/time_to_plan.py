@@ -12,7 +12,9 @@ in the machine's load hits both alike. ``wall`` is the whole process, ``opt`` th
 (``Result.seconds``), ``CPU`` the CPU time of the process and its workers (steadier than the
 wall time on a loaded machine); evaluations count coarse and fine ones alike (``coarse``
 says how many of them were on the coarse grid). J/TSP is J over the TSP-tour patrol's J on
-the scenario's own grid. The load average is printed at the start and the end.
+the scenario's own grid (agents evenly spaced on one tour; J/TSP-partitioned: one tour per
+agent's group of targets, ``persistmon baseline --kind tsp-partitioned``). The load
+average is printed at the start and the end.
 """
 
 from __future__ import annotations
@@ -58,7 +60,8 @@ import json, sys
 import persistmon as pm
 from persistmon.baselines import tsp_patrol_cost
 from persistmon.problem import Problem
-print("RESULT " + json.dumps(tsp_patrol_cost(Problem(pm.load_scenario(sys.argv[1])))))
+P = Problem(pm.load_scenario(sys.argv[1]))
+print("RESULT " + json.dumps([tsp_patrol_cost(P), tsp_patrol_cost(P, partitioned=True)]))
 """
 
 
@@ -104,7 +107,7 @@ def main() -> int:
     print(f"load average at start: {_load()} ({os.cpu_count()} CPUs, {args.workers} workers)")
     rows: list[dict] = []
     for name, (path, seeds) in cases.items():
-        tsp, _, _ = _child(TSP, str(path))
+        (tsp, tsp_part), _, _ = _child(TSP, str(path))
         for seed in seeds:
             runs: dict[str, list[dict]] = {m: [] for m in args.methods}
             for rep in range(args.repeats):
@@ -119,6 +122,7 @@ def main() -> int:
             for method in args.methods:
                 rs = runs[method]
                 rows.append({"case": name, "seed": seed, "method": method, "tsp": tsp,
+                             "tsp_part": tsp_part,
                              "wall": statistics.median(r["wall"] for r in rs),
                              "opt": statistics.median(r["opt"] for r in rs),
                              "cpu": statistics.median(r["cpu"] for r in rs),
@@ -129,13 +133,14 @@ def main() -> int:
     print(f"load average at end: {_load()}")
     print()
     print("| case | seed | method | wall s | optimizing s | CPU s | evaluations (coarse) | J "
-          "| J/TSP | won |")
-    print("|---|--:|---|--:|--:|--:|--:|--:|--:|---|")
+          "| J/TSP | J/TSP-partitioned | won |")
+    print("|---|--:|---|--:|--:|--:|--:|--:|--:|--:|---|")
     for r in rows:
         print(f"| {r['case']} | {r['seed']} | {r['method']} | {r['wall']:.1f} | {r['opt']:.1f} "
               f"| {r['cpu']:.1f} "
               f"| {r['evaluations']} ({r['coarse']}) | {r['J']:.1f}"
               f"{'' if r['feasible'] else ' (infeasible)'} | {r['J'] / r['tsp']:.3f} "
+              f"| {r['J'] / r['tsp_part']:.3f} "
               f"| {r['chosen']} |")
     multi = [r for r in rows if r["case"] == "5.1"]
     if multi:
