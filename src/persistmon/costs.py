@@ -17,6 +17,7 @@ import numpy as np
 from numba import njit
 
 from .motion import Motion
+from .plugins import GROUPS, Registry, target_of
 from .trajectories.base import Array
 from .uncertainty import cost_and_position_gradient, cost_from_positions
 from .workspace import Workspace, take, work_kw
@@ -406,19 +407,39 @@ class CostSpec:
         return self.make({**self.options, **opts}, float(radius_scale))
 
 
-#: name -> :class:`CostSpec`, in registration order (``--cost``'s choices)
-COSTS: dict[str, CostSpec] = {}
+def _adopt_cost(name: str, obj: Any) -> None:
+    """Register a cost found by its entry point ``name``: a ``make`` function decorated with
+    :func:`register_cost` (whose module was imported before, so the decorator does not run
+    again), or a :class:`CostSpec`."""
+    spec = obj if isinstance(obj, CostSpec) else getattr(obj, "cost_spec", None)
+    if not isinstance(spec, CostSpec):
+        raise TypeError(f"expected a function decorated with persistmon.costs.register_cost "
+                        f"or a CostSpec, got {obj!r}")
+    if spec.name != name:
+        raise ValueError(f"it is registered as {spec.name!r}, not as the entry point's name "
+                         f"{name!r}")
+    COSTS[name] = spec
+
+
+#: name -> :class:`CostSpec`, in registration order (``--cost``'s choices): the built-ins,
+#: and the costs of the ``persistmon.costs`` entry points (looked up when a name is not known
+#: yet; :mod:`persistmon.plugins`)
+COSTS: Registry[CostSpec] = Registry(GROUPS["costs"], "cost", adopt=_adopt_cost,
+                                     target=lambda spec: target_of(spec.make))
 
 
 def register_cost(name: str, description: str, *, options: Mapping[str, Any] | None = None,
                   scaled: bool = True):
     """Register ``make(options, radius_scale) -> CostTerm`` as the cost ``name`` (the way
     :func:`persistmon.optimize.register` registers a method); ``options`` the option names
-    it accepts with their defaults."""
+    it accepts with their defaults. Outside the package, also declare ``make`` as an entry
+    point of the group ``persistmon.costs`` under ``name``, so that every process finds it
+    (``docs/extending.md``)."""
 
     def deco(make):
-        COSTS[name] = CostSpec(name, description, make, MappingProxyType(dict(options or {})),
-                               scaled)
+        spec = CostSpec(name, description, make, MappingProxyType(dict(options or {})), scaled)
+        COSTS[name] = spec
+        make.cost_spec = spec
         return make
 
     return deco

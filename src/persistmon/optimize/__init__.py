@@ -73,7 +73,8 @@ _DEFAULTS = {
 
 
 def method_names() -> list[str]:
-    """Every name :func:`optimize` accepts."""
+    """Every name :func:`optimize` accepts (the plug-ins' too: it loads every entry point of
+    ``persistmon.methods``)."""
     return list(GLOBAL_METHODS) + list(OPTIMIZERS)
 
 
@@ -345,7 +346,7 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
             ``method="point-to-point"`` (section 5.2's update rule, which descends J): it
             warns (``FutureWarning``) and runs that method on J.
     """
-    if method not in method_names():
+    if method not in GLOBAL_METHODS and method not in OPTIMIZERS:  # a plug-in is found by name
         raise ValueError(f"unknown method {method!r}; choose one of: {', '.join(method_names())}")
     spec = COSTS.get(cost)
     if spec is None:

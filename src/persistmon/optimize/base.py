@@ -24,6 +24,7 @@ from ..costs import (
     acceleration_limits,
     feasibility,
 )
+from ..plugins import GROUPS, Registry
 from ..problem import Problem
 from ..trajectories.base import Array
 
@@ -31,13 +32,37 @@ from ..trajectories.base import Array
 #: the optimizer aims a little inside the limit, which leaves a tracking controller room
 ACCELERATION_MARGIN = 0.05
 
-#: name -> optimizer function ``f(context, z0) -> LocalResult`` (see :func:`register`)
-OPTIMIZERS: dict[str, Callable[..., LocalResult]] = {}
-#: name -> one-line description (for ``--help`` and docs)
-DESCRIPTIONS: dict[str, str] = {}
+#: the modules that register the built-in methods when imported (``persistmon.optimize``
+#: imports them; the registry imports them too before it asks the entry points)
+BUILTIN_MODULES = tuple(f"persistmon.optimize.{m}"
+                        for m in ("alternatives", "continuation", "descent", "lbfgs"))
+
+
+def _adopt(name: str, fn: Any) -> None:
+    """Register a method found by its entry point ``name``: a function decorated with
+    :func:`register` (whose module was imported before, so the decorator does not run
+    again)."""
+    registered = getattr(fn, "optimizer_name", None)
+    if registered is None or not callable(fn):
+        raise TypeError(f"expected a function decorated with persistmon.optimize.register, "
+                        f"got {fn!r}")
+    if registered != name:
+        raise ValueError(f"it is registered as {registered!r}, not as the entry point's name "
+                         f"{name!r}")
+    register(name, fn.description, fn.options)(fn)
+
+
+#: name -> optimizer function ``f(context, z0) -> LocalResult`` (see :func:`register`): the
+#: built-ins, and the methods of the ``persistmon.methods`` entry points (looked up when a
+#: name is not known yet, in any process; :mod:`persistmon.plugins`)
+OPTIMIZERS: Registry[Callable[..., LocalResult]] = Registry(
+    GROUPS["methods"], "method", adopt=_adopt, builtins=BUILTIN_MODULES)
+#: name -> one-line description (for ``--help`` and docs); follows :data:`OPTIMIZERS`
+DESCRIPTIONS: Registry[str] = Registry(GROUPS["methods"], "method", owner=OPTIMIZERS)
 #: name -> the options the method accepts and their defaults (``None``: chosen at run time,
-#: see the method), besides :data:`COMMON_OPTIONS`
-OPTIONS: dict[str, Mapping[str, Any]] = {}
+#: see the method), besides :data:`COMMON_OPTIONS`; follows :data:`OPTIMIZERS`
+OPTIONS: Registry[Mapping[str, Any]] = Registry(GROUPS["methods"], "method",
+                                                owner=OPTIMIZERS)
 
 #: options every method accepts: they shape the objective all methods share
 #: (:meth:`Context.objective`): the penalty weights' factor, and the weight (in units of the
@@ -49,13 +74,16 @@ COMMON_OPTIONS: Mapping[str, Any] = MappingProxyType({"penalty_scale": 1.0,
 def register(name: str, description: str, options: Mapping[str, Any] | None = None):
     """Register an optimizer under ``name`` (Nevergrad-style registry), with the options it
     accepts and their defaults (``None``: chosen at run time); the method reads them with
-    :meth:`Context.settings`. Every method also accepts :data:`COMMON_OPTIONS`."""
+    :meth:`Context.settings`. Every method also accepts :data:`COMMON_OPTIONS`. Outside the
+    package, also declare the function as an entry point of the group ``persistmon.methods``
+    under ``name``, so that every process finds it (``docs/extending.md``)."""
 
     def deco(fn):
         OPTIMIZERS[name] = fn
         DESCRIPTIONS[name] = description
         OPTIONS[name] = MappingProxyType(dict(options or {}))
         fn.optimizer_name = name
+        fn.description = description
         fn.options = OPTIONS[name]
         return fn
 
