@@ -85,6 +85,7 @@ class Registry(MutableMapping[str, T], Generic[T]):
         self._target = target
         self._store: dict[str, T] = {}
         self._builtins_done = not builtins
+        _ALL.append(self)
 
     # -- the mapping ------------------------------------------------------------------------
     def __getitem__(self, name: str) -> T:
@@ -95,6 +96,19 @@ class Registry(MutableMapping[str, T], Generic[T]):
         if isinstance(name, str):
             self.find(name)
         return self._store[name]
+
+    def __contains__(self, name: object) -> bool:
+        """Whether ``name`` is registered or its entry point registers it; a broken entry
+        point is not (a ``RuntimeWarning`` says why: looked up with ``[]`` it raises)."""
+        if name in self._store:
+            return True
+        if not isinstance(name, str):
+            return False
+        try:
+            return self.find(name)
+        except PluginError as exc:
+            warnings.warn(str(exc), RuntimeWarning, stacklevel=2)
+            return False
 
     def __setitem__(self, name: str, value: T) -> None:
         self._store[name] = value
@@ -190,4 +204,19 @@ class Registry(MutableMapping[str, T], Generic[T]):
                 warnings.warn(f"{exc}; skipped", RuntimeWarning, stacklevel=3)
 
 
-__all__ = ["GROUPS", "PluginError", "Registry", "target_of"]
+#: every registry made, in the order made
+_ALL: list[Registry] = []
+
+#: the modules that make the registries
+_REGISTRY_MODULES = ("persistmon.trajectories", "persistmon.costs", "persistmon.optimize")
+
+
+def registries() -> tuple[Registry, ...]:
+    """Every registry of the package (families, costs, methods with their descriptions and
+    options, ...)."""
+    for module in _REGISTRY_MODULES:
+        importlib.import_module(module)
+    return tuple(_ALL)
+
+
+__all__ = ["GROUPS", "PluginError", "Registry", "registries", "target_of"]
