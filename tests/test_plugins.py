@@ -6,9 +6,11 @@ the registries, and the built-ins need no metadata at all."""
 
 from __future__ import annotations
 
+import configparser
 import dataclasses
 import json
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -441,3 +443,21 @@ def test_cli_optimize_and_compare_with_plugins(circles, tmp_path):
               "--out", str(tmp_path / "cmp"))
     assert cmp.returncode == 0, cmp.stderr
     assert "normalized-steps" in cmp.stdout
+
+
+# -- docs/extending.md quotes the plug-in as it is ------------------------------------------
+def test_the_extending_page_quotes_the_plugin_as_it_is():
+    text = (ROOT / "docs" / "extending.md").read_text()
+    plugin = ROOT / "tests" / "plugins"
+    sources = "\n".join(p.read_text() for p in [*sorted(plugin.rglob("*.py")), Path(__file__)])
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    assert len(blocks) >= 7
+    for block in blocks:
+        assert block in sources, block[:200]
+    listed = (plugin / "persistmon_testplugin-0.1.dist-info" / "entry_points.txt").read_text()
+    assert re.findall(r"```ini\n(.*?)```", text, re.S) == [listed]
+    declared = tomllib.loads(re.findall(r"```toml\n(.*?)```", text, re.S)[0])
+    ini = configparser.ConfigParser(delimiters=("=",))
+    ini.optionxform = str
+    ini.read_string(listed)
+    assert declared["project"]["entry-points"] == {g: dict(ini[g]) for g in ini.sections()}
