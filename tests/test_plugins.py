@@ -16,6 +16,7 @@ import sys
 import textwrap
 import tomllib
 import warnings
+from importlib.metadata import EntryPoint
 from pathlib import Path
 
 import numpy as np
@@ -111,6 +112,12 @@ def test_pyproject_declares_every_builtin_and_only_them():
     }
     for group, names in builtin.items():
         assert declared[group] == names, group
+    for group, names in declared.items():
+        registry = {plugins.GROUPS["families"]: FAMILIES, plugins.GROUPS["costs"]: COSTS,
+                    plugins.GROUPS["methods"]: OPTIMIZERS}.get(group)
+        for name, value in names.items():
+            loaded = EntryPoint(name, value, group).load()
+            assert loaded is (registry[name].make if registry is COSTS else registry[name])
     assert "point-to-point" not in declared[plugins.GROUPS["costs"]]  # an alias, not a cost
 
 
