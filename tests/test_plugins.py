@@ -375,7 +375,9 @@ def test_default_on_circles(circles):
     required methods: the tour starts are fitted by the family protocol's generic fit."""
     res = optimize(circles, iterations=5, starts=3, seed=0)
     assert res.feasible and res.cost < res.initial_cost
-    assert any(s["label"].startswith("tour") for s in res.starts)
+    labels = [s["label"] for s in res.starts]
+    assert {"partitioned", "shared"} <= set(labels)  # the tours through the targets
+    assert not any(s.get("skipped") for s in res.starts)
 
 
 @pytest.mark.slow
