@@ -12,7 +12,6 @@ from persistmon.starts import (
     _descend,
     _design,
     _patrol_cost,
-    _z_of_harmonics,
     fit_family,
     fit_fourier_to_targets,
     tour_starts,
@@ -49,7 +48,7 @@ def test_shifted_harmonics_are_the_curve_shifted():
     coef = rng.normal(size=(1 + 2 * G, 2))
     fam = FourierFamily(G)
     for shift in (0.0, 0.13, 0.5, 0.91):
-        z = _z_of_harmonics(coef, G, shift)
+        z = fam.from_harmonics(coef, shift)
         assert z[-1] == 1.0  # fx
         np.testing.assert_allclose(fam.curve(z, RHO, 0), _design(RHO + shift, G) @ coef,
                                    atol=1e-12)

@@ -25,7 +25,7 @@ from .online import Simulation, simulate
 from .parallel import set_threads, threads
 from .problem import Problem
 from .scenario import Agent, Mission, Obstacle, Scenario, Target, TargetMotion, load_scenario
-from .trajectories import FAMILIES, TrajectoryFamily
+from .trajectories import FAMILIES, TrajectoryFamily, register_family
 
 __version__ = "0.1.0"
 
@@ -49,6 +49,7 @@ __all__ = [
     "load_scenario",
     "parameter_names",
     "positions",
+    "register_family",
     "set_threads",
     "simulate",
     "simulate_uncertainty",

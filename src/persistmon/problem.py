@@ -19,7 +19,6 @@ from .parallel import run_each
 from .scenario import Scenario
 from .trajectories import TrajectoryFamily, make_family
 from .trajectories.base import Array
-from .trajectories.pinned import PinnedStart
 from .uncertainty import cost_and_position_gradient, cost_from_positions, uncertainty_history
 from .workspace import Workspace, take
 
@@ -55,7 +54,7 @@ class Problem:
             except ValueError as exc:
                 raise ScenarioError(f"{src}: agents[{i}].{exc}") from None
             if agent.start is not None:  # the curve begins where the agent is
-                family = PinnedStart(family, agent.start)
+                family = family.pinned(agent.start)
             families.append(family)
         self.families = tuple(families)
         sizes = [f.size for f in self.families]

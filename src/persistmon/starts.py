@@ -24,7 +24,6 @@ from scipy.optimize import minimize
 
 from .errors import DegenerateTrajectoryError
 from .tours import (
-    POLYGON_SIDES,
     ObstaclePaths,
     assign_groups,
     closed_cumulative,
@@ -33,24 +32,19 @@ from .tours import (
     obstacle_array,
     obstacle_gap,
     partition_candidates,
-    points_at_arc,
     problem_paths,
-    segment_gaps,
 )
-from .trajectories import EllipseFamily, FourierFamily, LissajousFamily, SplineFamily
-from .trajectories.base import Array, TrajectoryFamily
-from .trajectories.pinned import PinnedStart
+from .trajectories import FourierFamily
+from .trajectories.base import FIT_SAMPLES, MARGIN, VERTEX_WEIGHT, Array, TrajectoryFamily
 
 if TYPE_CHECKING:
     from .problem import Problem
 
 TWO_PI = 2.0 * np.pi
-#: the curve keeps this fraction of the mission's larger side from its edges
-MARGIN = 1e-3
-#: samples of the closed polyline for the least-squares fits
-FIT_SAMPLES = 256
-#: Fourier fits: weight of the vertices (targets) against the whole polyline's
-VERTEX_WEIGHT = 10.0
+# MARGIN (the curve's distance from the mission's edges), FIT_SAMPLES and VERTEX_WEIGHT (of
+# the fits to a polyline) are the trajectories' (trajectories/base.py)
+__all__ = ["FIT_SAMPLES", "MARGIN", "VERTEX_WEIGHT", "fit_family", "fit_fourier_to_targets",
+           "tour_starts"]
 #: candidate partitions whose fitted starts :func:`tour_starts` evaluates
 PARTITION_TRIALS = 4
 #: Fourier fits to the targets (:func:`fit_fourier_to_targets`): rounds of parameter
@@ -73,10 +67,13 @@ def fit_family(family: TrajectoryFamily, waypoints: Array, width: float, height:
     The curve starts (``rho = 0``) at fraction ``offset`` of the polyline's arc length and is
     flown in the polyline's direction. It is kept inside ``[0, width] x [0, height]``: if it
     leaves the mission, its deviations from its centroid are shrunk until it fits, then it is
-    shifted in; ``z`` is finally clipped to ``family.bounds``.
+    shifted in; ``z`` is finally clipped to ``family.bounds``. The family fits itself
+    (:meth:`~persistmon.trajectories.base.TrajectoryFamily.fit_polyline`: exact fits for the
+    package's families, least squares for any other); a family pinned to a start
+    (:class:`~persistmon.trajectories.pinned.PinnedStart`) begins the polyline nearest it.
 
     Args:
-        family: the agent's trajectory family (spline, Fourier, ellipse or Lissajous).
+        family: the agent's trajectory family.
         waypoints: ``(V, 2)`` vertices of the closed polyline, in flight order.
         offset: where on the polyline the curve starts, a fraction of its length.
         speed_hint: accepted for a uniform signature; the fits do not depend on the speed.
@@ -95,28 +92,8 @@ def fit_family(family: TrajectoryFamily, waypoints: Array, width: float, height:
     """
     del speed_hint  # the shape, not the timing, is fitted: motion flies at full speed
     verts = np.asarray(waypoints, dtype=float).reshape(-1, 2)
-    if isinstance(family, PinnedStart):
-        # the curve is translated to begin at the agent's start: begin the tour nearest it
-        offset = _fraction_of(verts, family.anchor)
-        family = family.base
-    obs = obstacle_array(obstacles)
-    if isinstance(family, SplineFamily):
-        z = _spline_points(verts, family.K, offset, hit_targets, obs, clearance).ravel()
-    elif isinstance(family, FourierFamily):
-        z = _fit_fourier(verts, family.order, offset, VERTEX_WEIGHT if hit_targets else 0.0)
-    elif isinstance(family, EllipseFamily):
-        z = _fit_ellipse(verts, offset, VERTEX_WEIGHT if hit_targets else 0.0)
-    elif isinstance(family, LissajousFamily):
-        z = _fit_lissajous(verts, family.frequencies, offset)
-    else:
-        raise TypeError(f"no tour fit for the {family.kind!r} trajectory family")
-    z = _keep_inside(family, z, width, height)
-    if isinstance(family, SplineFamily) and len(obs):
-        margin = MARGIN * max(width, height)
-        lo_box = np.array([margin, margin])
-        hi_box = np.array([width - margin, height - margin])
-        z = _push_out_spline(family, z, obs, 0.5 * clearance, lo_box, hi_box)
-        z = _keep_inside(family, z, width, height)
+    z = family.fit_polyline(verts, width, height, offset, hit_targets=hit_targets,
+                            obstacles=obstacle_array(obstacles), clearance=clearance)
     lo, hi = family.bounds(width, height)
     return np.clip(z, lo, hi)
 
@@ -149,8 +126,8 @@ def tour_starts(problem: Problem, seed: int = 0,
     radius = np.asarray(problem.radius, dtype=float)
     paths = problem_paths(problem, clearance)
     dist = None if paths is None else paths.distances
-    sizes = [getattr(f, "base", f).K for f in problem.families
-             if isinstance(getattr(f, "base", f), SplineFamily)]
+    sizes = [f.vertex_capacity() for f in problem.families
+             if f.vertex_capacity() is not None]
     candidates = partition_candidates(targets, N, seed=seed, weights=problem.growth,
                                       max_size=min(sizes) if sizes else None, distances=dist)
     # the fits that follow the tour's shape, and (Fourier agents) those fitted to the targets,
@@ -200,7 +177,8 @@ def _best_fit(problem: Problem, loops: list[Array], offsets: list[float],
     horizon = float(problem.times[-1])
     cache: dict[tuple, tuple[Array, float]] = {}
     for mode in modes:
-        if mode == "hit" and not any(_hit_changes(fam, loop) for fam, loop, _, _ in agents):
+        if mode == "hit" and not any(fam.hit_targets_changes_fit(loop)
+                                     for fam, loop, _, _ in agents):
             continue
         if mode == "targets" and (served is None or not any(
                 isinstance(fam, FourierFamily) for fam in problem.families)):
@@ -229,237 +207,6 @@ def _best_fit(problem: Problem, loops: list[Array], offsets: list[float],
             best = (key, z)
     assert best is not None
     return best
-
-
-def _hit_changes(family: TrajectoryFamily, loop: Array) -> bool:
-    """Whether ``hit_targets`` changes the fit of ``family`` to ``loop``."""
-    family = getattr(family, "base", family)  # a PinnedStart fits its wrapped family
-    if isinstance(family, SplineFamily):
-        return len(loop) > family.K
-    return isinstance(family, FourierFamily | EllipseFamily)
-
-
-# -- the fits -----------------------------------------------------------------------------------
-
-def _spline_points(verts: Array, K: int, offset: float, salient: bool = False,
-                   obstacles: Array | None = None, clearance: float = 0.0) -> Array:
-    """K control points on the closed polyline, the first at fraction ``offset``.
-
-    With at most K vertices every vertex is a control point (the spline interpolates them, so
-    it passes through every target). With more, K points equally spaced by arc length, or
-    (``salient``) the polyline's K - 1 most salient vertices and the starting point. With
-    ``obstacles``, the vertices the polyline needs to keep clear of them (:func:`_needed`)
-    come first: the other points are spread by arc length between them, or (``salient``)
-    the most salient other vertices are added to them.
-    """
-    if closed_cumulative(verts)[-1] <= 0.0:
-        return closed_polyline_resample(verts, K, offset)
-    if len(verts) <= K:
-        return _through_vertices(verts, K, offset)
-    need = None
-    if obstacles is not None and len(obstacles):
-        need = _needed(verts, obstacles, clearance)
-        if not need.any():
-            need = None
-    if not salient:
-        if need is None:
-            return closed_polyline_resample(verts, K, offset)
-        if need.sum() <= K - 1:
-            return _arc_spread(verts, need, K, offset)
-    simple = _simplify(verts, K - 1, need)
-    start = closed_polyline_resample(verts, 1, offset)[0]
-    return _through_vertices(simple, K, _fraction_of(simple, start))
-
-
-def _salience(pts: Array) -> Array:
-    """Distance of each vertex of the closed polyline to the segment joining its neighbours."""
-    a, b = np.roll(pts, 1, axis=0), np.roll(pts, -1, axis=0)
-    ab = b - a
-    t = np.clip(np.einsum("ij,ij->i", pts - a, ab)
-                / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0.0, 1.0)
-    return np.hypot(*(a + t[:, None] * ab - pts).T)
-
-
-def _simplify(verts: Array, keep: int, protect: Array | None = None) -> Array:
-    """The closed polyline with only ``keep`` vertices: drop, one at a time, the vertex
-    nearest the segment joining its neighbours (the least salient one); the ``protect`` ed
-    vertices (a mask) only when no other is left."""
-    idx = list(range(len(verts)))
-    big = 0.0
-    if protect is not None:
-        big = 1e6 * float(np.ptp(verts, axis=0).max() + 1.0)
-    while len(idx) > max(keep, 2):
-        dist = _salience(verts[idx])
-        if protect is not None:
-            dist = dist + big * protect[idx]
-        del idx[int(np.argmin(dist))]
-    return verts[idx]
-
-
-def _shortcut_free(pts: Array, obstacles: Array, clearance: float) -> Array:
-    """Whether dropping each vertex of the closed polyline keeps the shortcut between its
-    neighbours at least ``radius + clearance / 2`` from every obstacle centre."""
-    a, b = np.roll(pts, 1, axis=0), np.roll(pts, -1, axis=0)
-    gaps = segment_gaps(a, b, obstacles[:, :2])
-    return np.all(gaps >= obstacles[None, :, 2] + 0.5 * clearance, axis=1)
-
-
-def _needed(verts: Array, obstacles: Array, clearance: float) -> Array:
-    """Mask of the detour vertices the closed polyline needs to keep clear of the obstacles.
-
-    Detour vertices: those on the polygons :func:`~persistmon.tours.obstacle_distances` puts
-    about the obstacles inflated by ``clearance`` (no farther from a centre than their
-    vertices). Drop, one at a time, the least salient detour vertex whose shortcut keeps
-    ``radius + clearance / 2`` from every obstacle (:func:`_shortcut_free`); the detour
-    vertices left are needed.
-    """
-    centres = obstacles[:, :2]
-    reach = (obstacles[:, 2] + clearance) / np.cos(np.pi / POLYGON_SIDES)
-    tol = 1e-6 * float(np.abs(verts).max() + reach.max())
-    gap = np.hypot(*(verts[:, None, :] - centres[None]).transpose(2, 0, 1))
-    detour = np.any(gap <= reach[None, :] + tol, axis=1)
-    idx = np.arange(len(verts))
-    while len(idx) > 3:
-        pts = verts[idx]
-        droppable = detour[idx] & _shortcut_free(pts, obstacles, clearance)
-        if not droppable.any():
-            break
-        idx = np.delete(idx, int(np.argmin(np.where(droppable, _salience(pts), np.inf))))
-    mask = np.zeros(len(verts), dtype=bool)
-    mask[idx[detour[idx]]] = True
-    return mask
-
-
-def _arc_spread(verts: Array, fixed: Array, K: int, offset: float) -> Array:
-    """K points on the closed polyline: the ``fixed`` vertices (a mask, fewer than K), the
-    point at fraction ``offset`` (first), and the rest spread by arc length between them
-    (each spare to the gap whose pieces are longest so far, equally spaced in each gap)."""
-    cum = closed_cumulative(verts)
-    total = cum[-1]
-    s0 = (offset % 1.0) * total
-    rel = np.sort((cum[:-1][fixed] - s0) % total)
-    rel = rel[(rel > 1e-9 * total) & (rel < total * (1 - 1e-9))]
-    rel = np.concatenate([[0.0], rel])
-    gaps = np.diff(np.concatenate([rel, [total]]))
-    spare = np.zeros(len(rel), dtype=np.int64)
-    for _ in range(K - len(rel)):
-        spare[int(np.argmax(gaps / (spare + 1)))] += 1
-    s = np.concatenate([r + gaps[i] * np.arange(spare[i] + 1) / (spare[i] + 1)
-                        for i, r in enumerate(rel)])
-    return points_at_arc(verts, cum, (s0 + s) % total)
-
-
-def _fraction_of(verts: Array, point: Array) -> float:
-    """Arc-length fraction of the point of the closed polyline nearest ``point``."""
-    a = verts
-    ab = np.roll(verts, -1, axis=0) - a
-    t = np.clip(np.einsum("ij,ij->i", point - a, ab)
-                / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0.0, 1.0)
-    e = int(np.argmin(np.hypot(*(a + t[:, None] * ab - point).T)))
-    cum = closed_cumulative(verts)
-    return float((cum[e] + t[e] * (cum[e + 1] - cum[e])) / cum[-1])
-
-
-def _through_vertices(verts: Array, K: int, offset: float) -> Array:
-    """K control points: every vertex (at most K of them), the point at fraction ``offset``
-    if one is spare, the rest on the longest edges (each spare to the edge whose pieces are
-    longest so far); rotated so the one at (or nearest) ``offset`` comes first."""
-    V = len(verts)
-    cum = closed_cumulative(verts)
-    total = cum[-1]
-    s0 = (offset % 1.0) * total
-    # the starting point: an existing vertex, or a new one when a control point is spare
-    near = int(np.argmin(np.abs((cum[:V] - s0 + total / 2) % total - total / 2)))
-    on_vertex = abs((cum[near] - s0 + total / 2) % total - total / 2) <= 1e-9 * total
-    if not on_vertex and V < K:
-        e = int(np.clip(np.searchsorted(cum, s0, side="right") - 1, 0, V - 1))
-        t = (s0 - cum[e]) / (cum[e + 1] - cum[e])
-        point = verts[e] + t * (verts[(e + 1) % V] - verts[e])
-        verts = np.insert(verts, e + 1, point, axis=0)
-        start = e + 1
-    else:
-        start = near
-    Va = len(verts)
-    lengths = np.diff(closed_cumulative(verts))
-    spare = np.zeros(Va, dtype=np.int64)
-    for _ in range(K - Va):
-        spare[int(np.argmax(lengths / (spare + 1)))] += 1
-    out = []
-    first = 0
-    for i in range(Va):
-        if i == start:
-            first = len(out)
-        a, b = verts[i], verts[(i + 1) % Va]
-        out.append(a)
-        for j in range(1, spare[i] + 1):
-            out.append(a + j / (spare[i] + 1) * (b - a))
-    return np.roll(np.array(out), -first, axis=0)
-
-
-def _harmonics(verts: Array, order: int, offset: float,
-               vertex_weight: float = 0.0) -> tuple[Array, Array]:
-    """Least-squares ``[c0, s_1..G, c_1..G]`` per axis, shape ``(1 + 2G, 2)``, of the polyline
-    against ``u``, its arc-length fraction from ``offset``; the vertices (targets) weigh
-    ``vertex_weight`` in all against 1 for the whole polyline."""
-    count = max(FIT_SAMPLES, 32 * order)
-    u = np.arange(count) / count
-    pts = closed_polyline_resample(verts, count, offset)
-    weight = np.full(count, 1.0 / count)
-    if vertex_weight > 0.0 and len(verts) > 1:
-        cum = closed_cumulative(verts)
-        u = np.concatenate([u, (cum[:-1] / cum[-1] - offset) % 1.0])
-        pts = np.concatenate([pts, verts])
-        weight = np.concatenate([weight, np.full(len(verts), vertex_weight / len(verts))])
-    g = np.arange(1, order + 1)
-    arg = TWO_PI * np.outer(u, g)
-    design = np.column_stack([np.ones(u.size), np.sin(arg), np.cos(arg)])
-    root = np.sqrt(weight)[:, None]
-    coef, *_ = np.linalg.lstsq(design * root, pts * root, rcond=None)
-    return coef, pts
-
-
-def _fit_fourier(verts: Array, order: int, offset: float, vertex_weight: float = 0.0) -> Array:
-    coef, _ = _harmonics(verts, order, offset, vertex_weight)
-    G = order
-    x, y = coef[:, 0], coef[:, 1]
-    return np.concatenate([[x[0], y[0]], x[1 : 1 + G], x[1 + G :], y[1 : 1 + G], y[1 + G :],
-                           [1.0]])
-
-
-def _fit_ellipse(verts: Array, offset: float, vertex_weight: float = 0.0) -> Array:
-    """The first harmonic ``c0 + M (cos t, sin t)`` as ``R(rot) diag(a, b) R(phase)``."""
-    coef, _ = _harmonics(verts, 1, offset, vertex_weight)
-    # rows: x, y; columns: cos t, sin t
-    Mx = np.array([[coef[2, 0], coef[1, 0]], [coef[2, 1], coef[1, 1]]])
-    U, S, Vt = np.linalg.svd(Mx)
-    du, dv = np.sign(np.linalg.det(U)), np.sign(np.linalg.det(Vt))
-    du = du if du != 0 else 1.0
-    dv = dv if dv != 0 else 1.0
-    U = U @ np.diag([1.0, du])
-    Vt = np.diag([1.0, dv]) @ Vt
-    a, b = S[0], S[1] * du * dv
-    rot = np.arctan2(U[1, 0], U[0, 0])
-    phase = np.arctan2(Vt[1, 0], Vt[0, 0])
-    return np.array([coef[0, 0], coef[0, 1], a, b, rot, phase])
-
-
-def _fit_lissajous(verts: Array, frequencies: tuple[int, int], offset: float) -> Array:
-    """Centre and amplitudes from the polyline's box; each phase by a grid search (the
-    squared distance to the arc-length resampled polyline separates into x and y parts)."""
-    count = FIT_SAMPLES
-    u = np.arange(count) / count
-    pts = closed_polyline_resample(verts, count, offset)
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    centre = (lo + hi) / 2
-    amp = np.maximum((hi - lo) / 2, 1e-9)
-    phases = np.linspace(-np.pi, np.pi, 720, endpoint=False)
-    best = []
-    for axis, freq in enumerate(frequencies):
-        curve = centre[axis] + amp[axis] * np.sin(TWO_PI * freq * u[None, :] + phases[:, None])
-        err = ((curve - pts[None, :, axis]) ** 2).sum(axis=1)
-        best.append(phases[int(np.argmin(err))])
-    return np.array([centre[0], centre[1], amp[0], amp[1], best[0], best[1]])
-
 
 # -- Fourier curves fitted to the targets they serve -----------------------------------------
 
@@ -509,15 +256,16 @@ def fit_fourier_to_targets(family: FourierFamily, waypoints: Array, width: float
                                   float(horizon), float(speed), int(share))
         if cache is not None:
             cache[key] = (coef, u0)
-    z = _z_of_harmonics(coef, G, _arc_parameter(coef, G, u0, offset))
-    z = _keep_inside(family, z, width, height)
+    z = family.from_harmonics(coef, _arc_parameter(coef, G, u0, offset))
+    z = family.keep_inside(z, width, height)
     lo, hi = family.bounds(width, height)
     return np.clip(z, lo, hi)
 
 
 def _design(u: Array, order: int, d: int = 0) -> Array:
     """Rows ``[1, sin(2 pi g u), cos(2 pi g u)]`` (g = 1..order) or their ``d``-th
-    u-derivative (``d`` 0, 1 or 2), the layout of :func:`_harmonics`' coefficients."""
+    u-derivative (``d`` 0, 1 or 2), the layout of
+    :func:`~persistmon.trajectories.fourier.polyline_harmonics`' coefficients."""
     w = TWO_PI * np.arange(1, order + 1)
     arg = np.outer(u, w)
     sin, cos = np.sin(arg), np.cos(arg)
@@ -652,123 +400,3 @@ def _arc_parameter(coef: Array, order: int, u0: float, fraction: float,
     if arc[-1] <= 0.0:
         return u0 + fraction
     return float(np.interp(fraction * arc[-1], arc, u))
-
-
-def _z_of_harmonics(coef: Array, order: int, shift: float = 0.0) -> Array:
-    """Internal Fourier parameters (``fx = 1``) of ``rho -> c(rho + shift)``, ``c`` the curve
-    of the harmonics ``coef`` (:func:`_harmonics`' layout)."""
-    ph = TWO_PI * np.arange(1, order + 1) * shift
-    cos, sin = np.cos(ph), np.sin(ph)
-    out = [coef[0, 0], coef[0, 1]]
-    parts = []
-    for axis in range(2):
-        s, c = coef[1 : 1 + order, axis], coef[1 + order :, axis]
-        parts += [s * cos - c * sin, s * sin + c * cos]
-    return np.concatenate([out, *parts, [1.0]])
-
-
-# -- keeping the curve inside ----------------------------------------------------------------
-
-def _push_in_spline(family: SplineFamily, z: Array, lo: Array, hi: Array,
-                    rounds: int = 60) -> Array:
-    """Move the two control points around each knot interval where the spline leaves the box
-    ``[lo, hi]`` by the amount it sticks out there (and back into the box), a few rounds."""
-    K = family.K
-    per = 32
-    rho = (np.arange(K * per) + 0.5) / (K * per)
-    pts = np.clip(np.array(z, dtype=float).reshape(K, 2), lo, hi)
-    for _ in range(rounds):
-        c = family.curve(pts.ravel(), rho, 0).reshape(K, per, 2)
-        under = np.maximum(lo - c.min(axis=1), 0.0)  # (K, 2) per knot interval
-        over = np.maximum(c.max(axis=1) - hi, 0.0)
-        if not (under.any() or over.any()):
-            break
-        push = under - over  # interval j lies between control points j and j + 1
-        move = np.zeros_like(pts)
-        for side in (push, np.roll(push, 1, axis=0)):
-            move = np.where(np.abs(side) > np.abs(move), side, move)
-        pts = np.clip(pts + 1.5 * move, lo, hi)
-    return pts.ravel()
-
-
-def _push_out_spline(family: SplineFamily, z: Array, obstacles: Array, margin: float,
-                     lo: Array, hi: Array, rounds: int = 60) -> Array:
-    """Move the two control points around each knot interval where the spline comes nearer
-    an obstacle than its radius plus ``margin`` outwards (away from the centre, by how far it
-    is in), a few rounds, keeping them in the box ``[lo, hi]``; the spline's version of
-    following the detours where its uniform knots make it swing into an obstacle."""
-    K = family.K
-    per = 32
-    rho = (np.arange(K * per) + 0.5) / (K * per)
-    pts = np.array(z, dtype=float).reshape(K, 2)
-    reach = obstacles[:, 2] + margin
-    for _ in range(rounds):
-        c = family.curve(pts.ravel(), rho, 0)  # (K per, 2)
-        rel = c[:, None, :] - obstacles[None, :, :2]  # (K per, O, 2)
-        dist = np.hypot(rel[..., 0], rel[..., 1])
-        depth = reach[None, :] - dist
-        if not (depth > 0).any():
-            break
-        worst = np.argmax(depth, axis=1)  # per sample, its deepest obstacle
-        rows = np.arange(len(c))
-        d = depth[rows, worst]
-        away = rel[rows, worst] / np.maximum(dist[rows, worst], 1e-12)[:, None]
-        d = d.reshape(K, per)
-        at = np.argmax(d, axis=1)  # the deepest sample of each knot interval
-        push = np.where((d[np.arange(K), at] > 0)[:, None],
-                        d[np.arange(K), at][:, None] * away.reshape(K, per, 2)[np.arange(K), at],
-                        0.0)
-        move = np.zeros_like(pts)  # interval j lies between control points j and j + 1
-        for side in (push, np.roll(push, 1, axis=0)):
-            bigger = np.hypot(*side.T) > np.hypot(*move.T)
-            move = np.where(bigger[:, None], side, move)
-        pts = np.clip(pts + 1.5 * move, lo, hi)
-    return pts.ravel()
-
-
-def _transform(family: TrajectoryFamily, z: Array, scale: Array, centre: Array,
-               shift: Array) -> Array:
-    """Parameters of ``centre + scale * (c - centre) + shift`` for the curve ``c`` of ``z``
-    (``scale`` per axis; the ellipse takes the smaller, its axes being rotated)."""
-    z = np.array(z, dtype=float)
-    if isinstance(family, SplineFamily):
-        pts = z.reshape(-1, 2)
-        return (centre + scale * (pts - centre) + shift).ravel()
-    if isinstance(family, EllipseFamily):
-        scale = np.full(2, scale.min())
-    z[:2] = centre + scale * (z[:2] - centre) + shift
-    if isinstance(family, FourierFamily):
-        G = family.order
-        z[2 : 2 + 2 * G] *= scale[0]
-        z[2 + 2 * G : 2 + 4 * G] *= scale[1]
-    else:  # ellipse (cx, cy, a, b, ...) and Lissajous (cx, cy, ax, ay, ...)
-        z[2:4] *= scale
-    return z
-
-
-def _keep_inside(family: TrajectoryFamily, z: Array, width: float, height: float) -> Array:
-    """Keep the curve in the mission less a margin: a spline first pushes in the control
-    points next to where it overshoots (a local fix that keeps the other targets on the curve);
-    what still sticks out is handled by shrinking the curve's deviations from its centroid (per
-    axis) until it fits, then shifting it in."""
-    margin = MARGIN * max(width, height)
-    lo = np.array([margin, margin])
-    hi = np.array([width - margin, height - margin])
-    if isinstance(family, SplineFamily):
-        z = _push_in_spline(family, z, lo, hi)
-    rho = np.linspace(0.0, 1.0, 4097)
-    for _ in range(4):
-        c = family.curve(z, rho, 0)
-        cmin, cmax = c.min(axis=0), c.max(axis=0)
-        if np.all(cmin >= lo - 1e-12) and np.all(cmax <= hi + 1e-12):
-            break
-        scale = np.minimum(1.0, (hi - lo) / np.maximum(cmax - cmin, 1e-300))
-        scale = np.where(scale < 1.0, scale * (1.0 - 1e-9), 1.0)
-        if isinstance(family, EllipseFamily):
-            scale = np.full(2, scale.min())
-        centroid = c.mean(axis=0)
-        new_min = centroid + scale * (cmin - centroid)
-        new_max = centroid + scale * (cmax - centroid)
-        shift = np.maximum(lo - new_min, 0.0) - np.maximum(new_max - hi, 0.0)
-        z = _transform(family, z, scale, centroid, shift)
-    return z

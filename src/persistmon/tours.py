@@ -326,6 +326,17 @@ def closed_cumulative(vertices: Array) -> Array:
     return np.concatenate([[0.0], np.cumsum(np.hypot(edges[:, 0], edges[:, 1]))])
 
 
+def polyline_fraction(verts: Array, point: Array) -> float:
+    """Arc-length fraction of the point of the closed polyline nearest ``point``."""
+    a = verts
+    ab = np.roll(verts, -1, axis=0) - a
+    t = np.clip(np.einsum("ij,ij->i", point - a, ab)
+                / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0.0, 1.0)
+    e = int(np.argmin(np.hypot(*(a + t[:, None] * ab - point).T)))
+    cum = closed_cumulative(verts)
+    return float((cum[e] + t[e] * (cum[e + 1] - cum[e])) / cum[-1])
+
+
 def points_at_arc(verts: Array, cum: Array, s: Array) -> Array:
     """Points at arc lengths ``s`` in ``[0, total)`` on the closed polyline (vectorized)."""
     V = len(verts)

@@ -38,6 +38,7 @@ from ..costs import (
 )
 from ..errors import DegenerateTrajectoryError
 from ..problem import Problem
+from ..trajectories.fourier import fourier_layout
 from .base import Context, LocalResult, finish, register
 from .lbfgs import run_lbfgsb
 
@@ -148,10 +149,10 @@ def _build_jax(config: tuple):
         return jnp.where(ok, jnp.sqrt(jnp.where(ok, x, 1.0)), 0.0)
 
     def fly(zn, G, h, n_panels, v, dt):
-        x0, y0 = zn[0], zn[1]
-        xs, xc = zn[2:2 + G], zn[2 + G:2 + 2 * G]
-        ys, yc = zn[2 + 2 * G:2 + 3 * G], zn[2 + 3 * G:2 + 4 * G]
-        fx = zn[2 + 4 * G]
+        lay = fourier_layout(G)  # the family's parameter order
+        x0, y0 = zn[lay.x0], zn[lay.y0]
+        xs, xc, ys, yc = zn[lay.xs], zn[lay.xc], zn[lay.ys], zn[lay.yc]
+        fx = zn[lay.fx]
         g = jnp.arange(1, G + 1, dtype=jnp.float64)
         wx, wy = two_pi * g * fx, two_pi * g
         rho_n = (jnp.arange(n_panels, dtype=jnp.float64)[:, None] + nodes[None, :]) * h
@@ -203,7 +204,7 @@ def _build_jax(config: tuple):
         pos_list, lengths = [], []
         order = []
         for G, h, n_panels, members in agents:  # agents of one structure: vmapped
-            Zg = jnp.stack([z[start:start + 4 * G + 3] for _, start in members])
+            Zg = jnp.stack([z[start:start + fourier_layout(G).size] for _, start in members])
             idx = np.array([n for n, _ in members])
             p, L = jax.vmap(lambda zn, v, G=G, h=h, n_panels=n_panels:
                             fly(zn, G, h, n_panels, v, dt))(Zg, data["speed"][idx])

@@ -1,4 +1,9 @@
-"""Trajectory families, registered by name (the ``trajectory`` value of a scenario agent)."""
+"""Trajectory families, registered by name (the ``trajectory`` value of a scenario agent).
+
+A family defined elsewhere joins with :func:`register_family`; one that implements only the
+required methods of :class:`TrajectoryFamily` (``curve``, ``jacobian``, ``bounds``,
+``default``) works with every method and command (the fits and shifts fall back to least
+squares on its curve)."""
 
 from __future__ import annotations
 
@@ -8,10 +13,34 @@ from .fourier import FourierFamily
 from .lissajous import LissajousFamily
 from .spline import SplineFamily
 
-#: name -> family class; add a family by adding it here
+#: name -> family class (:func:`register_family` adds one)
 FAMILIES: dict[str, type[TrajectoryFamily]] = {
     cls.kind: cls for cls in (FourierFamily, EllipseFamily, LissajousFamily, SplineFamily)
 }
+
+
+def register_family(name: str, cls: type[TrajectoryFamily]) -> type[TrajectoryFamily]:
+    """Register ``cls`` as the trajectory family ``name`` (a scenario agent's
+    ``trajectory = name``); sets ``cls.kind`` to ``name`` if it has none. Returns ``cls``.
+
+    Raises ``ValueError`` if ``name`` is taken by another class, ``TypeError`` if ``cls`` is
+    not a :class:`TrajectoryFamily` subclass with the required methods."""
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"a family name must be a non-empty string (got {name!r})")
+    if not (isinstance(cls, type) and issubclass(cls, TrajectoryFamily)):
+        raise TypeError(f"{cls!r} is not a TrajectoryFamily subclass")
+    missing = sorted(getattr(cls, "__abstractmethods__", ()))
+    if missing:
+        raise TypeError(f"{cls.__name__} does not implement {', '.join(missing)}")
+    if FAMILIES.get(name, cls) is not cls:
+        raise ValueError(f"trajectory family {name!r} is already registered "
+                         f"({FAMILIES[name].__name__})")
+    if not cls.kind:
+        cls.kind = name
+    elif cls.kind != name:
+        raise ValueError(f"{cls.__name__}.kind is {cls.kind!r}, not {name!r}")
+    FAMILIES[name] = cls
+    return cls
 
 
 def make_family(kind: str, options: dict | None = None) -> TrajectoryFamily:
@@ -26,4 +55,4 @@ def make_family(kind: str, options: dict | None = None) -> TrajectoryFamily:
 
 
 __all__ = ["FAMILIES", "EllipseFamily", "FourierFamily", "LissajousFamily", "SplineFamily",
-           "TrajectoryFamily", "make_family"]
+           "TrajectoryFamily", "make_family", "register_family"]

@@ -12,6 +12,16 @@ the sine/cosine form of a Fourier series). ``x`` are the *public* coordinates th
 files, the Python API and the results speak (e.g. the thesis' amplitude and phase). A family
 maps between them with :meth:`to_internal`, :meth:`to_public` and
 :meth:`internal_jacobian` (``dz/dx``). For most families both are the same.
+
+Fits and transforms
+-------------------
+The tour-shaped starts and re-planning ask a family for a curve that follows a closed
+polyline (:meth:`fit_polyline`), for the parameters of its curve moved and scaled
+(:meth:`transformed`, :meth:`keep_inside`), begun further along (:meth:`shifted`), or
+translated to begin at a given point (:meth:`pinned`). Each has a generic version built on
+:meth:`curve` and :meth:`jacobian` alone (least squares), so a family that gives only the
+required methods works with every method and command; the package's families override them
+with their exact or closed-form versions.
 """
 
 from __future__ import annotations
@@ -23,9 +33,22 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from ..tours import closed_cumulative, closed_polyline_resample
 from ..workspace import Workspace
 
 Array = NDArray[np.float64]
+
+#: the curve keeps this fraction of the mission's larger side from its edges
+MARGIN = 1e-3
+#: samples of the closed polyline for the least-squares fits
+FIT_SAMPLES = 256
+#: fits with ``hit_targets``: weight of the vertices (targets) against the whole polyline's
+VERTEX_WEIGHT = 10.0
+#: generic fits (:meth:`TrajectoryFamily.fit_polyline`): seeded default starts tried
+FIT_TRIALS = 4
+#: generic shifts (:meth:`TrajectoryFamily.shifted`): at most this fraction of a period per
+#: least-squares step (each step warm-started from the last, so phases are followed)
+SHIFT_STEP = 1.0 / 16.0
 
 
 class TrajectoryFamily(ABC):
@@ -126,6 +149,151 @@ class TrajectoryFamily(ABC):
     @abstractmethod
     def default(self, width: float, height: float, rng: np.random.Generator) -> Array:
         """A seeded random start (internal ``z``) whose curve stays inside the mission."""
+
+    # -- fits and transforms (tour starts, keeping inside, re-planning) ----------------------
+    #: whether the curves can only be scaled alike in x and y (e.g. a rotated ellipse):
+    #: :meth:`keep_inside` then shrinks both axes by the smaller factor
+    uniform_scale: bool = False
+
+    def fit_polyline(self, waypoints: Array, width: float, height: float, offset: float = 0.0,
+                     *, hit_targets: bool = False, obstacles: Array | None = None,
+                     clearance: float = 0.0) -> Array:
+        """Internal ``z`` of a curve that follows the closed polyline ``waypoints`` ``(V, 2)``
+        (in flight order), begins (``rho = 0``) at fraction ``offset`` of its arc length, and
+        is kept inside ``[0, width] x [0, height]`` (:meth:`keep_inside`; not yet clipped to
+        :meth:`bounds`). ``hit_targets``: favour passing through the vertices; ``obstacles``
+        ``(O, 3)`` discs the polyline goes around with ``clearance``.
+
+        Generic version: least squares of ``c(u T)`` (``T`` the period, else 1) against the
+        polyline at arc-length fraction ``u`` (and, with ``hit_targets``, its vertices,
+        weighing :data:`VERTEX_WEIGHT` in all), from :data:`FIT_TRIALS` seeded
+        :meth:`default` starts; obstacles are left to the optimizer.
+        """
+        del obstacles, clearance
+        verts = np.asarray(waypoints, dtype=float).reshape(-1, 2)
+        count = max(FIT_SAMPLES, 2 * self.size)
+        u = np.arange(count) / count
+        pts = closed_polyline_resample(verts, count, offset)
+        weight = np.full(count, 1.0 / count)
+        cum = closed_cumulative(verts)
+        if hit_targets and len(verts) > 1 and cum[-1] > 0.0:
+            u = np.concatenate([u, (cum[:-1] / cum[-1] - offset) % 1.0])
+            pts = np.concatenate([pts, verts])
+            weight = np.concatenate([weight, np.full(len(verts), VERTEX_WEIGHT / len(verts))])
+        rho = u * (self.period or 1.0)
+        rng = np.random.default_rng(0)
+        best, best_cost = None, np.inf
+        for _ in range(FIT_TRIALS):
+            z, cost = self._fit_points(self.default(width, height, rng), rho, pts, weight)
+            if best is None or cost < best_cost:
+                best, best_cost = z, cost
+        assert best is not None
+        return self.keep_inside(best, width, height)
+
+    def hit_targets_changes_fit(self, waypoints: Array) -> bool:
+        """Whether ``hit_targets`` changes :meth:`fit_polyline`'s fit to ``waypoints`` (the
+        starts try it only where it does)."""
+        return len(np.asarray(waypoints).reshape(-1, 2)) > 1
+
+    def vertex_capacity(self) -> int | None:
+        """How many tour vertices :meth:`fit_polyline` can pass through (a spline's control
+        points: the tour starts split the targets into groups no larger where they can), or
+        ``None`` for no such limit."""
+        return None
+
+    def transformed(self, z: Array, scale: Array, centre: Array, shift: Array) -> Array:
+        """Parameters of the curve ``centre + scale * (c - centre) + shift`` (``scale`` per
+        axis) for the curve ``c`` of ``z``.
+
+        Generic version: least squares of the curve against the transformed one, from ``z``
+        (exact where the family can express the transform, the nearest curve otherwise)."""
+        scale = np.asarray(scale, dtype=float)
+        if self.uniform_scale:
+            scale = np.full(2, scale.min())
+        rho = self._samples()
+        target = centre + scale * (self.curve(z, rho, 0) - centre) + shift
+        return self._fit_points(np.array(z, dtype=float), rho, target)[0]
+
+    def keep_inside(self, z: Array, width: float, height: float) -> Array:
+        """The curve kept in the mission less a margin (:data:`MARGIN` of its larger side):
+        what sticks out is handled by shrinking the curve's deviations from its centroid (per
+        axis, or alike if :attr:`uniform_scale`) until it fits, then shifting it in
+        (:meth:`transformed`), at most four rounds."""
+        margin = MARGIN * max(width, height)
+        lo = np.array([margin, margin])
+        hi = np.array([width - margin, height - margin])
+        rho = np.linspace(0.0, 1.0, 4097)
+        for _ in range(4):
+            c = self.curve(z, rho, 0)
+            cmin, cmax = c.min(axis=0), c.max(axis=0)
+            if np.all(cmin >= lo - 1e-12) and np.all(cmax <= hi + 1e-12):
+                break
+            scale = np.minimum(1.0, (hi - lo) / np.maximum(cmax - cmin, 1e-300))
+            scale = np.where(scale < 1.0, scale * (1.0 - 1e-9), 1.0)
+            if self.uniform_scale:
+                scale = np.full(2, scale.min())
+            centroid = c.mean(axis=0)
+            new_min = centroid + scale * (cmin - centroid)
+            new_max = centroid + scale * (cmax - centroid)
+            shift = np.maximum(lo - new_min, 0.0) - np.maximum(new_max - hi, 0.0)
+            z = self.transformed(z, scale, centroid, shift)
+        return z
+
+    def shifted(self, z: Array, rho0: float) -> Array:
+        """Parameters ``z'`` with ``c(rho; z') = c(rho + rho0; z)``: the curve from where an
+        agent is now, a warm start for re-planning.
+
+        Generic version: least squares against the curve begun further along, in steps of
+        at most :data:`SHIFT_STEP` of a period (``rho0`` taken modulo the period), each from
+        the last step's parameters, so that phase-like parameters are followed."""
+        z = np.array(z, dtype=float)
+        period = self.period
+        if period is not None:
+            rho0 = float(rho0) % period
+        unit = period or 1.0
+        steps = min(int(np.ceil(abs(rho0) / (SHIFT_STEP * unit))), 256)
+        rho = self._samples()
+        out = z
+        for k in range(1, steps + 1):
+            out = self._fit_points(out, rho, self.curve(z, rho + rho0 * k / steps, 0))[0]
+        return out
+
+    def pinned(self, anchor) -> TrajectoryFamily:
+        """The family whose curve is this one's translated to begin (``rho = 0``) at
+        ``anchor`` (an agent's known start): a
+        :class:`~persistmon.trajectories.pinned.PinnedStart`."""
+        from .pinned import PinnedStart
+
+        return PinnedStart(self, anchor)
+
+    def _samples(self) -> Array:
+        """Curve parameters the generic transforms compare curves at: a period (or a unit)."""
+        count = max(128, 2 * self.size)
+        return np.arange(count) / count * (self.period or 1.0)
+
+    def _fit_points(self, z0: Array, rho: Array, points: Array,
+                    weight: Array | None = None) -> tuple[Array, float]:
+        """``(z, cost)``: least squares ``sum_i w_i ||c(rho_i; z) - p_i||^2`` from ``z0`` (scipy's
+        trust-region reflective method on :meth:`jacobian`); never worse than ``z0``."""
+        from scipy.optimize import least_squares
+
+        rho = np.asarray(rho, dtype=float)
+        points = np.asarray(points, dtype=float)
+        root = np.ones(len(rho)) if weight is None else np.sqrt(np.asarray(weight, dtype=float))
+
+        def residual(z):
+            return ((self.curve(z, rho, 0) - points) * root[:, None]).ravel()
+
+        def jac(z):
+            return (self.jacobian(z, rho, 0) * root[:, None, None]).reshape(-1, self.size)
+
+        z0 = np.array(z0, dtype=float)
+        cost0 = 0.5 * float(np.sum(residual(z0) ** 2))
+        sol = least_squares(residual, z0, jac=jac, method="trf", xtol=1e-12, ftol=1e-12,
+                            gtol=1e-12, max_nfev=200)
+        if np.all(np.isfinite(sol.x)) and np.isfinite(sol.cost) and sol.cost <= cost0:
+            return np.array(sol.x, dtype=float), float(sol.cost)
+        return z0, cost0
 
     # -- public <-> internal ------------------------------------------------------------
     def to_internal(self, x: Array) -> Array:

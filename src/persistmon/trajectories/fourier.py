@@ -13,15 +13,62 @@ with ``xs_g = ax_g cos ph``, ``xc_g = ax_g sin ph``.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
 
+from ..tours import closed_cumulative, closed_polyline_resample
 from ..workspace import Workspace, take
-from .base import Array, TrajectoryFamily, _check_known, _require_int
+from .base import FIT_SAMPLES, VERTEX_WEIGHT, Array, TrajectoryFamily, _check_known, _require_int
 
 TWO_PI = 2.0 * np.pi
+
+
+class FourierLayout(NamedTuple):
+    """Where the parts of a Fourier series' internal ``z`` (order ``G``) lie: the centre
+    ``x0, y0``, the harmonics' sine and cosine coefficients per axis (``G`` each) and ``fx``;
+    ``size = 2 + 4 G + 1``. The only place that knows the order of the parameters."""
+
+    x0: int
+    y0: int
+    xs: slice
+    xc: slice
+    ys: slice
+    yc: slice
+    fx: int
+    size: int
+
+
+def fourier_layout(order: int) -> FourierLayout:
+    """The :class:`FourierLayout` of order ``order``."""
+    G = int(order)
+    return FourierLayout(0, 1, slice(2, 2 + G), slice(2 + G, 2 + 2 * G),
+                         slice(2 + 2 * G, 2 + 3 * G), slice(2 + 3 * G, 2 + 4 * G), 2 + 4 * G,
+                         3 + 4 * G)
+
+
+def polyline_harmonics(verts: Array, order: int, offset: float,
+                       vertex_weight: float = 0.0) -> tuple[Array, Array]:
+    """Least-squares ``[c0, s_1..G, c_1..G]`` per axis, shape ``(1 + 2G, 2)``, of the closed
+    polyline against ``u``, its arc-length fraction from ``offset``; the vertices (targets)
+    weigh ``vertex_weight`` in all against 1 for the whole polyline. Returns the harmonics
+    and the resampled polyline."""
+    count = max(FIT_SAMPLES, 32 * order)
+    u = np.arange(count) / count
+    pts = closed_polyline_resample(verts, count, offset)
+    weight = np.full(count, 1.0 / count)
+    if vertex_weight > 0.0 and len(verts) > 1:
+        cum = closed_cumulative(verts)
+        u = np.concatenate([u, (cum[:-1] / cum[-1] - offset) % 1.0])
+        pts = np.concatenate([pts, verts])
+        weight = np.concatenate([weight, np.full(len(verts), vertex_weight / len(verts))])
+    g = np.arange(1, order + 1)
+    arg = TWO_PI * np.outer(u, g)
+    design = np.column_stack([np.ones(u.size), np.sin(arg), np.cos(arg)])
+    root = np.sqrt(weight)[:, None]
+    coef, *_ = np.linalg.lstsq(design * root, pts * root, rcond=None)
+    return coef, pts
 
 
 # The fundamental's sin and cos along a sequence of points, ``trig[k] = (s1x, c1x, s1y, c1y)``
@@ -414,6 +461,7 @@ class FourierFamily(TrajectoryFamily):
         if order < 1:
             raise ValueError(f"order must be an integer >= 1 (got {order!r})")
         self.order = G = int(order)
+        self.layout = fourier_layout(G)
         self.fx_bounds = (float(fx_bounds[0]), float(fx_bounds[1]))
         g = range(1, G + 1)
         self.names = (
@@ -448,10 +496,67 @@ class FourierFamily(TrajectoryFamily):
 
     # -- internal layout ----------------------------------------------------------------
     def _split(self, z: Array):
-        G = self.order
+        lay = self.layout
         z = np.asarray(z, dtype=float)
-        return (z[0], z[1], z[2 : 2 + G], z[2 + G : 2 + 2 * G], z[2 + 2 * G : 2 + 3 * G],
-                z[2 + 3 * G : 2 + 4 * G], z[2 + 4 * G])
+        return z[lay.x0], z[lay.y0], z[lay.xs], z[lay.xc], z[lay.ys], z[lay.yc], z[lay.fx]
+
+    def pack(self, x0: float, y0: float, xs: Array, xc: Array, ys: Array, yc: Array,
+             fx: float) -> Array:
+        """Internal ``z`` of the parts :meth:`_split` returns (the inverse of it)."""
+        return np.concatenate([[x0, y0], xs, xc, ys, yc, [fx]])
+
+    def from_harmonics(self, coef: Array, shift: float = 0.0) -> Array:
+        """Internal parameters (``fx = 1``) of ``rho -> c(rho + shift)``, ``c`` the curve of
+        the harmonics ``coef`` (``(1 + 2G, 2)``: per axis ``[c0, s_1..G, c_1..G]``, the
+        layout of :func:`polyline_harmonics`)."""
+        order = self.order
+        ph = TWO_PI * np.arange(1, order + 1) * shift
+        cos, sin = np.cos(ph), np.sin(ph)
+        parts = []
+        for axis in range(2):
+            s, c = coef[1 : 1 + order, axis], coef[1 + order :, axis]
+            parts += [s * cos - c * sin, s * sin + c * cos]
+        return self.pack(coef[0, 0], coef[0, 1], *parts, 1.0)
+
+    # -- fits and transforms ------------------------------------------------------------
+    def fit_polyline(self, waypoints: Array, width: float, height: float, offset: float = 0.0,
+                     *, hit_targets: bool = False, obstacles: Array | None = None,
+                     clearance: float = 0.0) -> Array:
+        """A least-squares fit of the harmonics (``fx = 1``) to the polyline by arc length
+        (:func:`polyline_harmonics`), kept inside."""
+        verts = np.asarray(waypoints, dtype=float).reshape(-1, 2)
+        coef, _ = polyline_harmonics(verts, self.order, offset,
+                                     VERTEX_WEIGHT if hit_targets else 0.0)
+        G = self.order
+        x, y = coef[:, 0], coef[:, 1]
+        z = self.pack(x[0], y[0], x[1 : 1 + G], x[1 + G :], y[1 : 1 + G], y[1 + G :], 1.0)
+        return self.keep_inside(z, width, height)
+
+    def hit_targets_changes_fit(self, waypoints: Array) -> bool:
+        return True
+
+    def transformed(self, z: Array, scale: Array, centre: Array, shift: Array) -> Array:
+        """Exact: the centre moves, the harmonics of each axis scale."""
+        z = np.array(z, dtype=float)
+        lay = self.layout
+        z[:2] = centre + scale * (z[:2] - centre) + shift
+        z[lay.xs.start : lay.xc.stop] *= scale[0]
+        z[lay.ys.start : lay.yc.stop] *= scale[1]
+        return z
+
+    def shifted(self, z: Array, rho0: float) -> Array:
+        """Exact: each harmonic's sine and cosine coefficients turn by its phase advance."""
+        lay = self.layout
+        g = np.arange(1, self.order + 1)
+        z = np.array(z, dtype=float)
+        fx = z[lay.fx]
+        for s_idx, c_idx, freq in ((lay.xs, lay.xc, fx), (lay.ys, lay.yc, 1.0)):
+            b = TWO_PI * g * freq * rho0
+            s, c = z[s_idx].copy(), z[c_idx].copy()
+            # s sin(a + b) + c cos(a + b) = (s cos b - c sin b) sin a + (s sin b + c cos b) cos a
+            z[s_idx] = s * np.cos(b) - c * np.sin(b)
+            z[c_idx] = s * np.sin(b) + c * np.cos(b)
+        return z
 
     def curve(self, z: Array, rho: Array, d: int = 0) -> Array:
         if d not in (0, 1, 2):
@@ -488,7 +593,6 @@ class FourierFamily(TrajectoryFamily):
         return vel, trig
 
     def jacobian(self, z: Array, rho: Array, d: int = 0) -> Array:
-        G = self.order
         x0, y0, xs, xc, ys, yc, fx = self._split(z)
         rho = np.asarray(rho, dtype=float)
         wx = TWO_PI * self._g * fx
@@ -498,8 +602,7 @@ class FourierFamily(TrajectoryFamily):
         sx, cx, sy, cy = np.sin(tx), np.cos(tx), np.sin(ty), np.cos(ty)
         dtx = np.multiply.outer(rho, TWO_PI * self._g)  # d(tx)/d(fx)
         jac = np.zeros(rho.shape + (2, self.size))
-        ixs, ixc = slice(2, 2 + G), slice(2 + G, 2 + 2 * G)
-        iys, iyc = slice(2 + 2 * G, 2 + 3 * G), slice(2 + 3 * G, 2 + 4 * G)
+        ixs, ixc, iys, iyc = self.layout.xs, self.layout.xc, self.layout.ys, self.layout.yc
         if d == 0:
             jac[..., 0, 0] = 1.0
             jac[..., 1, 1] = 1.0

@@ -12,7 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from .base import Array, TrajectoryFamily, _check_known
+from ..tours import closed_polyline_resample
+from .base import FIT_SAMPLES, Array, TrajectoryFamily, _check_known
+from .ellipse import wrap_phase
 
 TWO_PI = 2.0 * np.pi
 
@@ -96,3 +98,45 @@ class LissajousFamily(TrajectoryFamily):
         ax = rng.uniform(0.5, 0.9) * min(cx, width - cx)
         ay = rng.uniform(0.5, 0.9) * min(cy, height - cy)
         return np.array([cx, cy, ax, ay, rng.uniform(-np.pi, np.pi), rng.uniform(-np.pi, np.pi)])
+
+    # -- fits and transforms ------------------------------------------------------------
+    def fit_polyline(self, waypoints: Array, width: float, height: float, offset: float = 0.0,
+                     *, hit_targets: bool = False, obstacles: Array | None = None,
+                     clearance: float = 0.0) -> Array:
+        """Centre and amplitudes from the polyline's box; each phase by a grid search (the
+        squared distance to the arc-length resampled polyline separates into x and y
+        parts); kept inside."""
+        verts = np.asarray(waypoints, dtype=float).reshape(-1, 2)
+        count = FIT_SAMPLES
+        u = np.arange(count) / count
+        pts = closed_polyline_resample(verts, count, offset)
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        centre = (lo + hi) / 2
+        amp = np.maximum((hi - lo) / 2, 1e-9)
+        phases = np.linspace(-np.pi, np.pi, 720, endpoint=False)
+        best = []
+        for axis, freq in enumerate(self.frequencies):
+            curve = centre[axis] + amp[axis] * np.sin(TWO_PI * freq * u[None, :]
+                                                      + phases[:, None])
+            err = ((curve - pts[None, :, axis]) ** 2).sum(axis=1)
+            best.append(phases[int(np.argmin(err))])
+        z = np.array([centre[0], centre[1], amp[0], amp[1], best[0], best[1]])
+        return self.keep_inside(z, width, height)
+
+    def hit_targets_changes_fit(self, waypoints: Array) -> bool:
+        return False  # the box and the phases do not weigh the vertices
+
+    def transformed(self, z: Array, scale: Array, centre: Array, shift: Array) -> Array:
+        """Exact: the centre moves, the amplitudes scale."""
+        z = np.array(z, dtype=float)
+        z[:2] = centre + scale * (z[:2] - centre) + shift
+        z[2:4] *= scale
+        return z
+
+    def shifted(self, z: Array, rho0: float) -> Array:
+        """Exact: both phases advance (wrapped into ``[-pi, pi)``)."""
+        z = np.array(z, dtype=float)
+        p, q = self.frequencies
+        z[4] = wrap_phase(z[4] + TWO_PI * p * rho0)
+        z[5] = wrap_phase(z[5] + TWO_PI * q * rho0)
+        return z

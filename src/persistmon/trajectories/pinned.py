@@ -11,14 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..tours import polyline_fraction
 from ..workspace import Workspace, take, work_kw
 from .base import Array, TrajectoryFamily
-from .ellipse import EllipseFamily
-from .fourier import FourierFamily
-from .lissajous import LissajousFamily
-from .spline import SplineFamily
-
-TWO_PI = 2.0 * np.pi
 
 
 class PinnedStart(TrajectoryFamily):
@@ -94,48 +89,36 @@ class PinnedStart(TrajectoryFamily):
     def internal_jacobian(self, x: Array) -> Array:
         return self.base.internal_jacobian(x)
 
+    # -- fits and shifts: the wrapped family's ------------------------------------------
+    def fit_polyline(self, waypoints: Array, width: float, height: float, offset: float = 0.0,
+                     *, hit_targets: bool = False, obstacles: Array | None = None,
+                     clearance: float = 0.0) -> Array:
+        """The wrapped family's fit, begun where the polyline passes nearest the anchor (the
+        curve is translated to begin there; ``offset`` is not used)."""
+        verts = np.asarray(waypoints, dtype=float).reshape(-1, 2)
+        return self.base.fit_polyline(verts, width, height, polyline_fraction(verts, self.anchor),
+                                      hit_targets=hit_targets, obstacles=obstacles,
+                                      clearance=clearance)
+
+    def hit_targets_changes_fit(self, waypoints: Array) -> bool:
+        return self.base.hit_targets_changes_fit(waypoints)
+
+    def vertex_capacity(self) -> int | None:
+        return self.base.vertex_capacity()
+
+    def shifted(self, z: Array, rho0: float) -> Array:
+        """The wrapped family's shift: a re-plan pins the shifted curve to where the agent is
+        then."""
+        return self.base.shifted(z, rho0)
+
     def __repr__(self) -> str:  # pragma: no cover - cosmetic
         return f"PinnedStart({self.base!r}, anchor={self.anchor.tolist()})"
 
 
-def _wrap(phase: float) -> float:
-    """The same angle in [-pi, pi): a phase stays inside the family's bounds."""
-    return float((phase + np.pi) % TWO_PI - np.pi)
-
-
 def shifted(family: TrajectoryFamily, z: Array, rho0: float) -> Array:
     """Parameters ``z'`` of the same family with ``c(rho; z') = c(rho + rho0; z)``: the curve
-    from where an agent is now, a warm start for re-planning.
-
-    Exact for Fourier, ellipse and Lissajous curves; a spline's control points are resampled
-    on the curve at ``rho0 + i / K`` (the same curve when ``rho0 K`` is an integer, close to
-    it otherwise).
-    """
-    if isinstance(family, PinnedStart):
-        family = family.base
-    z = np.array(z, dtype=float)
-    if isinstance(family, FourierFamily):
-        G = family.order
-        g = np.arange(1, G + 1)
-        fx = z[2 + 4 * G]
-        for axis, freq in ((0, fx), (1, 1.0)):
-            s_idx = slice(2 + 2 * axis * G, 2 + (2 * axis + 1) * G)
-            c_idx = slice(2 + (2 * axis + 1) * G, 2 + (2 * axis + 2) * G)
-            b = TWO_PI * g * freq * rho0
-            s, c = z[s_idx].copy(), z[c_idx].copy()
-            # s sin(a + b) + c cos(a + b) = (s cos b - c sin b) sin a + (s sin b + c cos b) cos a
-            z[s_idx] = s * np.cos(b) - c * np.sin(b)
-            z[c_idx] = s * np.sin(b) + c * np.cos(b)
-        return z
-    if isinstance(family, EllipseFamily):
-        z[5] = _wrap(z[5] + TWO_PI * rho0)
-        return z
-    if isinstance(family, LissajousFamily):
-        p, q = family.frequencies
-        z[4] = _wrap(z[4] + TWO_PI * p * rho0)
-        z[5] = _wrap(z[5] + TWO_PI * q * rho0)
-        return z
-    if isinstance(family, SplineFamily):
-        rho = rho0 + np.arange(family.K) / family.K
-        return family.curve(z, rho, 0).ravel()
-    raise TypeError(f"no shift for the {family.kind!r} trajectory family")
+    from where an agent is now, a warm start for re-planning
+    (:meth:`~persistmon.trajectories.base.TrajectoryFamily.shifted`: exact for Fourier,
+    ellipse and Lissajous curves; a spline's control points resampled on the curve; least
+    squares for any other family)."""
+    return family.shifted(z, rho0)
