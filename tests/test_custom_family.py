@@ -200,3 +200,44 @@ def test_simulate_replans_pinned(circle):
     # the flown path is continuous where each re-plan takes over (pinned to the agent)
     steps = np.linalg.norm(np.diff(sim.positions[0], axis=0), axis=1)
     assert steps.max() <= 1.0 * scn.mission.time_step * (1 + 1e-6)
+
+
+@pytest.mark.parametrize("kind, options, rho0", [
+    ("fourier", {"order": 2}, 0.37), ("ellipse", {}, 0.61), ("lissajous", {}, 0.23),
+    ("spline", {"control_points": 8}, 3 / 8),  # a whole number of knots: the shift is exact
+])
+def test_generic_versions_agree_with_the_exact_ones(kind, options, rho0):
+    """The least-squares fallbacks of the protocol give the curves of the families' own
+    closed-form shifts and transforms."""
+    from persistmon.trajectories import make_family
+
+    fam = make_family(kind, options)
+    z = fam.default(10.0, 8.0, np.random.default_rng(4))
+    rho = np.linspace(0.0, 1.0, 201)
+    generic = pm.TrajectoryFamily.shifted(fam, z, rho0)
+    np.testing.assert_allclose(fam.curve(generic, rho), fam.curve(fam.shifted(z, rho0), rho),
+                               atol=1e-7)
+    np.testing.assert_allclose(fam.curve(fam.shifted(z, rho0), rho), fam.curve(z, rho + rho0),
+                               atol=1e-9)
+    scale = np.array([0.8, 0.8]) if fam.uniform_scale else np.array([0.7, 0.9])
+    args = (scale, np.array([4.0, 3.0]), np.array([0.2, -0.1]))
+    np.testing.assert_allclose(fam.curve(pm.TrajectoryFamily.transformed(fam, z, *args), rho),
+                               fam.curve(fam.transformed(z, *args), rho), atol=1e-7)
+
+
+def test_commands(circle, tmp_path, capsys):
+    """The command line (in this process, where the family is registered): optimize,
+    evaluate its result, simulate."""
+    from persistmon.cli import main
+
+    path = tmp_path / "circle.toml"
+    path.write_text(SCENARIO.format(hidden=HIDDEN, agent=""), encoding="utf-8")
+    out = tmp_path / "run"
+    assert main(["optimize", str(path), "--iterations", "5", "--starts", "2", "--quiet",
+                 "--workers", "1", "--out", str(out)]) == 0
+    result = next(out.glob("*.json"))
+    assert main(["evaluate", str(path), "--params", str(result), "--json"]) == 0
+    assert main(["simulate", str(path), "--iterations", "5", "--starts", "1",
+                 "--replan-iterations", "5", "--no-reference", "--no-animation", "--quiet",
+                 "--workers", "1", "--out", str(tmp_path / "sim")]) == 0
+    assert "Traceback" not in capsys.readouterr().err
