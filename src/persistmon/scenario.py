@@ -27,6 +27,7 @@ import numpy as np
 
 from .errors import ScenarioError
 from .trajectories import FAMILIES
+from .trajectories.fourier import fourier_layout
 
 
 @dataclass(frozen=True)
@@ -989,7 +990,7 @@ def _agent_parts(path: str, kind: str, size: int | None, points: int, targets: i
     field_ = f"{path}.{_SIZE_OPTION.get(kind, 'trajectory')}"
     if kind == "fourier":
         G = 1 if size is None else size
-        P = 4 * G + 3
+        P = fourier_layout(G).size
         # not periodic in rho (fx is a parameter): panels for the flown length, as motion.fly
         # tabulates them (16 G max(1, fx_max = 3) per unit of rho, 12% spare), at most
         # MAX_PANELS

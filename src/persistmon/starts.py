@@ -2,9 +2,10 @@
 problem, section 3.6 / chapter 4).
 
 Split the targets among the agents, build a short tour for each, and fit each agent's
-trajectory family to its tour: for the spline its control points on the tour (every target
-one of them when there are enough), for Fourier a least-squares fit of the harmonics, for the
-ellipse the first harmonic's ellipse, for Lissajous its box and best phases. Fourier agents
+trajectory family to its tour (the family's own ``fit_polyline``): for the spline its control
+points on the tour (every target one of them when there are enough), for Fourier a
+least-squares fit of the harmonics, for the ellipse the first harmonic's ellipse, for
+Lissajous its box and best phases, for any other family least squares on its curve. Fourier agents
 are also fitted to the targets they serve, for a model of the cost rather than for the
 tour's shape (:func:`fit_fourier_to_targets`). These go besides the seeded random starts of
 :meth:`Problem.initial`.
