@@ -24,7 +24,11 @@ def register_family(name: str, cls: type[TrajectoryFamily]) -> type[TrajectoryFa
     ``trajectory = name``); sets ``cls.kind`` to ``name`` if it has none. Returns ``cls``.
 
     Raises ``ValueError`` if ``name`` is taken by another class, ``TypeError`` if ``cls`` is
-    not a :class:`TrajectoryFamily` subclass with the required methods."""
+    not a :class:`TrajectoryFamily` subclass with the required methods.
+
+    The registry is per process: forked workers (``workers > 1`` on Linux) inherit it, but
+    workers started fresh (the forkserver used once JAX is loaded, spawn on macOS and
+    Windows) know only the package's families; use ``workers=1`` there."""
     if not isinstance(name, str) or not name:
         raise ValueError(f"a family name must be a non-empty string (got {name!r})")
     if not (isinstance(cls, type) and issubclass(cls, TrajectoryFamily)):
