@@ -20,7 +20,6 @@ from .scenario import Scenario
 from .sensing import SensingModel, team
 from .trajectories import TrajectoryFamily, make_family
 from .trajectories.base import Array
-from .trajectories.pinned import PinnedStart
 from .uncertainty import cost_and_position_gradient, cost_from_positions, uncertainty_history
 from .workspace import Workspace, take
 
@@ -56,7 +55,7 @@ class Problem:
             except ValueError as exc:
                 raise ScenarioError(f"{src}: agents[{i}].{exc}") from None
             if agent.start is not None:  # the curve begins where the agent is
-                family = PinnedStart(family, agent.start)
+                family = family.pinned(agent.start)
             families.append(family)
         self.families = tuple(families)
         sizes = [f.size for f in self.families]
