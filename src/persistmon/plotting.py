@@ -148,6 +148,18 @@ def _lighten(rgb: tuple[float, float, float], amount: float) -> tuple[float, flo
     return tuple(float(v) for v in c + (1.0 - c) * amount)
 
 
+
+def _footprint(problem: Problem, n: int) -> float:
+    """The radius of agent ``n``'s footprint disc: where its detection model's support ends
+    (for a model of unbounded support, its sensing radius), at most twice the mission's
+    diagonal: a larger disc covers the whole picture all the same, and matplotlib takes
+    minutes to clip a circle of radius 1e90."""
+    r = float(problem.radius[n])
+    reach = problem.sensors[n].support(r)
+    m = problem.scenario.mission
+    return min(r if reach is None else float(reach), 2.0 * float(np.hypot(m.width, m.height)))
+
+
 def _curves(problem: Problem, x: Any, tol: float = 3.0) -> list[np.ndarray] | None:
     """Each agent's path ``(k, 2)`` for public parameters ``x``, cut to its first lap (see
     :func:`_first_lap`); None when ``x`` is absent or does not fit the scenario's families
@@ -228,7 +240,7 @@ def plot_trajectories(result: Result, path: str | Path, every: int = 10) -> Path
     final = _curves(problem, result.parameters, tol=0.6)
     if final is None or len(final) != positions.shape[0]:
         final = [_first_lap(p, tol=0.6) for p in positions]  # positions only
-    radius = [float(a.sensing_radius) for a in scn.agents]
+    radius = [_footprint(problem, n) for n in range(len(scn.agents))]
 
     fig, ax = _new_figure()
     handles: list[Any] = []
@@ -597,9 +609,9 @@ def animate(result: Result, path: str | Path, frames: int = GIF_FRAMES,
                         linewidths=0.6, zorder=7.5)
     hidden = np.array([not t.known for t in scn.targets], dtype=bool)
     discs, trails, dots = [], [], []
-    for n, agent in enumerate(scn.agents):
+    for n in range(len(scn.agents)):
         c = _agent_colour(n)
-        disc = Circle(tuple(pos[n, 0]), agent.sensing_radius, facecolor=(*c, 0.12),
+        disc = Circle(tuple(pos[n, 0]), _footprint(problem, n), facecolor=(*c, 0.12),
                       edgecolor=c, lw=1.0, zorder=5)
         ax.add_patch(disc)
         discs.append(disc)

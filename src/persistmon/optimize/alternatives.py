@@ -38,6 +38,7 @@ from ..costs import (
 )
 from ..errors import DegenerateTrajectoryError
 from ..problem import Problem
+from ..trajectories.fourier import fourier_layout
 from .base import Context, LocalResult, finish, register
 from .lbfgs import run_lbfgsb
 
@@ -121,7 +122,7 @@ def jax_available() -> bool:
 
 
 #: jitted value-and-gradient functions by static configuration (agents' orders, panel
-#: counts and parameter slices, steps, cost terms, line of sight)
+#: counts and parameter slices, steps, cost terms, line of sight, the agents' sensing models)
 _JAX_CACHE: dict[tuple, Any] = {}
 #: Newton steps of the arc-length inversion (the engine converges to machine precision)
 JAX_NEWTON = 8
@@ -136,7 +137,7 @@ def _build_jax(config: tuple):
 
     from .. import motion
 
-    agents, K, kinds, sight = config
+    agents, K, kinds, sight, sensors = config
     nodes = jnp.asarray(motion.NODES)
     W8 = jnp.asarray(motion.WEIGHTS)
     LAM = jnp.asarray(motion._LAM)  # (9, 8)
@@ -148,10 +149,10 @@ def _build_jax(config: tuple):
         return jnp.where(ok, jnp.sqrt(jnp.where(ok, x, 1.0)), 0.0)
 
     def fly(zn, G, h, n_panels, v, dt):
-        x0, y0 = zn[0], zn[1]
-        xs, xc = zn[2:2 + G], zn[2 + G:2 + 2 * G]
-        ys, yc = zn[2 + 2 * G:2 + 3 * G], zn[2 + 3 * G:2 + 4 * G]
-        fx = zn[2 + 4 * G]
+        lay = fourier_layout(G)  # the family's parameter order
+        x0, y0 = zn[lay.x0], zn[lay.y0]
+        xs, xc, ys, yc = zn[lay.xs], zn[lay.xc], zn[lay.ys], zn[lay.yc]
+        fx = zn[lay.fx]
         g = jnp.arange(1, G + 1, dtype=jnp.float64)
         wx, wy = two_pi * g * fx, two_pi * g
         rho_n = (jnp.arange(n_panels, dtype=jnp.float64)[:, None] + nodes[None, :]) * h
@@ -203,7 +204,7 @@ def _build_jax(config: tuple):
         pos_list, lengths = [], []
         order = []
         for G, h, n_panels, members in agents:  # agents of one structure: vmapped
-            Zg = jnp.stack([z[start:start + 4 * G + 3] for _, start in members])
+            Zg = jnp.stack([z[start:start + fourier_layout(G).size] for _, start in members])
             idx = np.array([n for n, _ in members])
             p, L = jax.vmap(lambda zn, v, G=G, h=h, n_panels=n_panels:
                             fly(zn, G, h, n_panels, v, dt))(Zg, data["speed"][idx])
@@ -220,10 +221,12 @@ def _build_jax(config: tuple):
             if kind == "coverage":
                 tgt, r = data["targets"], data["radius"] * data["radius_scale"][i]
                 d2 = jnp.sum((pos[:, :, None, :] - tgt[None]) ** 2, -1)  # tgt (1|K+1, M, 2)
-                near = d2 < (r * r)[:, None, None]
-                if sight:
-                    near = near & lax.stop_gradient(visible(pos, tgt, data["sight"]))
-                miss = jnp.prod(jnp.where(near, safe_sqrt(d2) / r[:, None, None], 1.0), 0)
+                dist = safe_sqrt(d2)
+                seen = lax.stop_gradient(visible(pos, tgt, data["sight"])) if sight else None
+                miss = 1.0
+                for n, model in enumerate(sensors):  # each agent's model, in jax.numpy
+                    f = model.jax_miss(dist[n], r[n])  # 1 beyond its support
+                    miss = miss * (f if seen is None else jnp.where(seen[n], f, 1.0))
                 P = 1.0 - miss  # (K+1, M)
                 A, B, q0 = data["growth"], data["reduction"], data["q0"]
 
@@ -342,7 +345,7 @@ class JaxObjective:
             (G, 1.0 / ppu, max(self.units[n] for n in members) * ppu,
              tuple((n, p.slices[n].start) for n in members))
             for (G, ppu), members in groups.items())
-        config = (agents, p.steps, self.kinds, p.sight is not None)
+        config = (agents, p.steps, self.kinds, p.sight is not None, tuple(p.sensors))
         fn = _JAX_CACHE.get(config)
         if fn is None:
             fn = _JAX_CACHE[config] = _build_jax(config)
