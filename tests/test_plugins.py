@@ -1,4 +1,5 @@
-"""Plug-ins by entry point: a family, a cost and a method defined outside persistmon
+"""Plug-ins by entry point: a family, a sensing model, a cost and a method defined outside
+persistmon
 (tests/plugins/persistmon_testplugin, found through its hand-written dist-info, no
 installation) work by name in this process, in fresh worker processes (forkserver, a Dask
 cluster) and through every command; the built-ins' entry points in pyproject.toml agree with
@@ -27,6 +28,7 @@ from persistmon import plugins
 from persistmon.costs import COSTS, Coverage, Objective, cost_names
 from persistmon.optimize import DESCRIPTIONS, OPTIMIZERS, OPTIONS, method_names, optimize
 from persistmon.problem import Problem
+from persistmon.sensing import LINEAR, MODELS
 from persistmon.trajectories import FAMILIES, make_family
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,6 +55,7 @@ trajectory = "circle"
 [[agents]]
 sensing_radius = 1.0
 trajectory = "circle"
+sensing_model = "short-linear"
 """
 
 
@@ -105,6 +108,7 @@ def test_pyproject_declares_every_builtin_and_only_them():
     declared = _declared()
     builtin = {
         plugins.GROUPS["families"]: {n: plugins.target_of(FAMILIES[n]) for n in FAMILIES.known()},
+        plugins.GROUPS["sensing"]: {n: plugins.target_of(MODELS[n]) for n in MODELS.known()},
         plugins.GROUPS["costs"]: {n: plugins.target_of(COSTS[n].make) for n in COSTS.known()
                                   if COSTS[n].alias_of_method is None},
         plugins.GROUPS["methods"]: {n: plugins.target_of(OPTIMIZERS[n])
@@ -113,8 +117,8 @@ def test_pyproject_declares_every_builtin_and_only_them():
     for group, names in builtin.items():
         assert declared[group] == names, group
     for group, names in declared.items():
-        registry = {plugins.GROUPS["families"]: FAMILIES, plugins.GROUPS["costs"]: COSTS,
-                    plugins.GROUPS["methods"]: OPTIMIZERS}.get(group)
+        registry = {plugins.GROUPS["families"]: FAMILIES, plugins.GROUPS["sensing"]: MODELS,
+                    plugins.GROUPS["costs"]: COSTS, plugins.GROUPS["methods"]: OPTIMIZERS}[group]
         for name, value in names.items():
             loaded = EntryPoint(name, value, group).load()
             assert loaded is (registry[name].make if registry is COSTS else registry[name])
@@ -130,8 +134,9 @@ def test_builtins_need_no_metadata():
         import persistmon as pm
         from persistmon.costs import cost_names
         from persistmon.optimize import OPTIMIZERS, optimize
+        from persistmon.sensing import MODELS
         from persistmon.trajectories import FAMILIES
-        print(repr((sorted(FAMILIES), cost_names(), sorted(OPTIMIZERS))))
+        print(repr((sorted(FAMILIES), sorted(MODELS), cost_names(), sorted(OPTIMIZERS))))
         scn = pm.load_scenario({str(ROOT / "examples/thesis-single-agent.toml")!r})
         scn = dataclasses.replace(scn, mission=dataclasses.replace(scn.mission, horizon=4.0,
                                                                    time_step=0.05))
@@ -143,6 +148,7 @@ def test_builtins_need_no_metadata():
                          check=True).stdout.splitlines()
     declared = _declared()
     assert out[0] == repr((sorted(declared[plugins.GROUPS["families"]]),
+                           sorted(declared[plugins.GROUPS["sensing"]]),
                           list(declared[plugins.GROUPS["costs"]]),
                           sorted(declared[plugins.GROUPS["methods"]])))
     assert out[1] == "True"
@@ -150,7 +156,7 @@ def test_builtins_need_no_metadata():
 
 # -- finding plug-ins by name ---------------------------------------------------------------
 @pytest.mark.parametrize("registry, name, module", [
-    (FAMILIES, "circle", "circle"), (COSTS, "pull", "pull"),
+    (FAMILIES, "circle", "circle"), (MODELS, "short-linear", "sensing"), (COSTS, "pull", "pull"),
     (OPTIMIZERS, "normalized-steps", "steps")])
 def test_a_name_not_known_is_found_by_its_entry_point(plugin_path, registry, name, module):
     """Nothing imported the plug-in: asking for the name loads its entry point (only that
@@ -174,7 +180,7 @@ def test_the_method_brings_its_description_and_options(plugin_path):
     assert "test plug-in" in DESCRIPTIONS["normalized-steps"]
     assert OPTIMIZERS["normalized-steps"].optimizer_name == "normalized-steps"
     assert "normalized-steps" in method_names()
-    assert "pull" in cost_names() and "circle" in FAMILIES
+    assert "pull" in cost_names() and "circle" in FAMILIES and "short-linear" in MODELS
 
 
 def test_unknown_names_stay_unknown(plugin_path):
@@ -323,6 +329,52 @@ def test_exact_pull_gradient(circles):
                                rtol=1e-5, atol=1e-6 * obj.evaluate(z, False).value)
 
 
+def test_short_linear_slope_is_the_derivative_of_its_detection(plugin_path):
+    model = MODELS["short-linear"]()
+    D = np.array([0.05, 0.2, 0.4, 0.6, 0.69])  # inside the support 0.7 (the kink at 0.7)
+    h = 1e-7
+    fd = (model.detection(D + h, 1.0) - model.detection(D - h, 1.0)) / (2 * h)
+    np.testing.assert_allclose(model.slope(D, 1.0), fd, rtol=1e-7)
+    assert model.detection(0.7, 1.0) == 0.0 and model.detection(0.0, 1.0) == 1.0
+
+
+def test_the_plugin_sensing_model_reaches_the_kernels(circles):
+    """'short-linear' is the linear model over 70% of the radius: J and its exact gradient
+    are those of a linear agent of radius 0.7 r (the kernels, their culling and the reverse
+    pass ask the model for its constants and support)."""
+    assert [type(m).__name__ for m in Problem(circles).sensors] == ["Linear", "ShortLinear"]
+    second = circles.agents[1]
+    shorter = dataclasses.replace(circles, agents=(circles.agents[0], dataclasses.replace(
+        second, sensing_model="linear", sensing_radius=0.7 * second.sensing_radius)))
+    assert Problem(shorter).sensors == (LINEAR, LINEAR)
+    for seed in (0, 3):
+        x = pm.initial_parameters(circles, seed=seed)
+        J, g = pm.cost_and_gradient(circles, x)
+        J_ref, g_ref = pm.cost_and_gradient(shorter, x)
+        assert J == pytest.approx(J_ref, rel=1e-12)
+        np.testing.assert_allclose(g, g_ref, rtol=1e-10, atol=1e-12 * abs(J))
+        assert J != pytest.approx(pm.cost(dataclasses.replace(
+            circles, agents=(circles.agents[0], dataclasses.replace(
+                second, sensing_model="linear"))), x), rel=1e-6)
+
+
+def test_sensing_model_in_the_scenario(circles, tmp_path):
+    from persistmon.errors import ScenarioError
+    from persistmon.results import scenario_toml
+    from persistmon.scenario import parse_scenario
+
+    again = parse_scenario(tomllib.loads(scenario_toml(circles)))
+    assert [a.sensing_model for a in again.agents] == ["linear", "short-linear"]
+    assert "sensing_model" not in scenario_toml(dataclasses.replace(
+        circles, agents=(circles.agents[0],)))
+    bad = tmp_path / "bad.toml"
+    bad.write_text(CIRCLES.replace('"short-linear"', '"cone"'))
+    with pytest.raises(ScenarioError) as info:
+        pm.load_scenario(bad)
+    assert str(info.value) == (f"{bad}: agents[1].sensing_model must be one of: linear, "
+                               "quadratic, short-linear (got 'cone')")
+
+
 # -- through optimize, compare and the CLI, in this process ---------------------------------
 def test_lbfgsb_and_the_plugin_method_on_circles(circles):
     for method in ("lbfgsb", "normalized-steps"):
@@ -411,7 +463,8 @@ def test_dask_workers_find_the_plugins_by_entry_point(circles):
         a = optimize(circles, "normalized-steps", executor=client.get_executor(), **kw)
         after = client.run(_probe_modules)
     assert all(mods == [] for mods in before.values())
-    assert any(f"{PLUGIN}.steps" in mods for mods in after.values())
+    every = {f"{PLUGIN}.{m}" for m in ("circle", "sensing", "pull", "steps")}
+    assert any(every <= set(mods) for mods in after.values())
     b = optimize(circles, "normalized-steps", **kw)
     np.testing.assert_array_equal(a.parameters, b.parameters)
     assert a.cost == b.cost
@@ -465,7 +518,9 @@ def test_the_extending_page_quotes_the_plugin_as_it_is():
         assert block in sources, block[:200]
     listed = (plugin / "persistmon_testplugin-0.1.dist-info" / "entry_points.txt").read_text()
     assert re.findall(r"```ini\n(.*?)```", text, re.S) == [listed]
-    declared = tomllib.loads(re.findall(r"```toml\n(.*?)```", text, re.S)[0])
+    tables = re.findall(r"```toml\n(.*?)```", text, re.S)
+    assert tables[1] in CIRCLES  # the agent with the plug-in's family and sensing model
+    declared = tomllib.loads(tables[0])
     ini = configparser.ConfigParser(delimiters=("=",))
     ini.optionxform = str
     ini.read_string(listed)

@@ -1,7 +1,7 @@
 """Registries by name that find plug-ins through entry points, in any process.
 
-Trajectory families, cost terms and optimization methods (and sensing models) are looked up
-by name in a :class:`Registry`. The built-ins register themselves when their modules are
+Trajectory families, sensing models, cost terms and optimization methods are looked up by
+name in a :class:`Registry`. The built-ins register themselves when their modules are
 imported (the package imports them); anything else is declared as an entry point of its
 distribution, in the group the registry names::
 
@@ -208,7 +208,8 @@ class Registry(MutableMapping[str, T], Generic[T]):
 _ALL: list[Registry] = []
 
 #: the modules that make the registries
-_REGISTRY_MODULES = ("persistmon.trajectories", "persistmon.costs", "persistmon.optimize")
+_REGISTRY_MODULES = ("persistmon.trajectories", "persistmon.sensing", "persistmon.costs",
+                     "persistmon.optimize")
 
 
 def registries() -> tuple[Registry, ...]:

@@ -315,6 +315,8 @@ def scenario_toml(scenario: Scenario) -> str:
         for key in ("max_acceleration", "start", "start_heading"):
             if getattr(a, key) is not None:
                 lines.append(f"{key} = {_toml_value(getattr(a, key))}")
+        if a.sensing_model != "linear":
+            lines.append(f"sensing_model = {_toml_value(a.sensing_model)}")
     for o in scenario.obstacles:
         lines += ["", "[[obstacles]]", f"x = {_toml_value(o.x)}", f"y = {_toml_value(o.y)}",
                   f"radius = {_toml_value(o.radius)}", f"known = {_toml_value(o.known)}"]

@@ -26,6 +26,7 @@ from typing import Any, NoReturn
 import numpy as np
 
 from .errors import ScenarioError
+from .sensing import MODELS
 from .trajectories import FAMILIES
 from .trajectories.fourier import fourier_layout
 
@@ -144,18 +145,22 @@ class Agent:
     #: with ``start`` and ``max_acceleration``: the direction of flight just before t = 0 in
     #: degrees; the first step then turns no faster than the limit allows
     start_heading: float | None = None
+    #: the detection model, a name of :data:`persistmon.sensing.MODELS` (a plug-in's too)
+    sensing_model: str = "linear"
 
     def __reduce__(self):
         # MappingProxyType does not pickle; worker processes need scenarios
         return (_make_agent, (self.sensing_radius, self.speed, self.trajectory,
                               dict(self.options), dict(self.initial), self.max_acceleration,
-                              self.start, self.start_heading))
+                              self.start, self.start_heading, self.sensing_model))
 
 
 def _make_agent(sensing_radius, speed, trajectory, options, initial,
-                max_acceleration=None, start=None, start_heading=None) -> Agent:
+                max_acceleration=None, start=None, start_heading=None,
+                sensing_model="linear") -> Agent:
     return Agent(sensing_radius, speed, trajectory, MappingProxyType(options),
-                 MappingProxyType(initial), max_acceleration, start, start_heading)
+                 MappingProxyType(initial), max_acceleration, start, start_heading,
+                 sensing_model)
 
 
 @dataclass(frozen=True)
@@ -234,7 +239,7 @@ TARGET_KEYS = ("x", "y", "growth_rate", "initial", "motion", "known", "believed_
 MOTION_KEYS = {"linear": ("kind", "velocity"), "circle": ("kind", "center", "period")}
 GRID_KEYS = ("x", "y", "shape")
 AGENT_KEYS = ("sensing_radius", "speed", "trajectory", "initial", "max_acceleration", "start",
-              "start_heading")
+              "start_heading", "sensing_model")
 OBSTACLE_KEYS = ("x", "y", "radius", "known")
 
 DEFAULT_SCENARIO = "thesis-multi-agent.toml"
@@ -792,9 +797,13 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Missio
             # penalty); without a limit it would change nothing
             check.fail(f"{path}.start_heading", "needs max_acceleration (the heading only "
                        "limits the first step's turn to the agent's max_acceleration)")
+    model = table.get("sensing_model", "linear")
+    if not isinstance(model, str) or model not in MODELS:
+        check.fail(f"{path}.sensing_model", f"must be one of: {', '.join(MODELS)}", model)
     return Agent(sensing_radius=radius, speed=speed, trajectory=kind,
                  options=MappingProxyType(options), initial=MappingProxyType(initial),
-                 max_acceleration=max_acc, start=start, start_heading=heading)
+                 max_acceleration=max_acc, start=start, start_heading=heading,
+                 sensing_model=model)
 
 
 def _flight_fits(check: _Checker, family, speed: float, path: str, mission: Mission) -> None:

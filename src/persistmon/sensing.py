@@ -43,7 +43,10 @@ that also depends on the agent's heading (a forward camera,
 ``p = p_range(D) a(cos beta)``) needs the kernels to see each agent's unit tangent and to
 record ``dP/dh`` beside ``dP/ds`` (for motion's pullback through the tangent); its range
 part is a model as above. A model defined outside the package cannot add a branch to the
-cached :func:`miss_slope`: it would need kernels compiled for it (uncached).
+cached :func:`miss_slope`: it would need kernels compiled for it (uncached). It can reuse a
+compiled formula (one of :data:`COMPILED_KINDS`) with constants and a support of its own,
+and joins :data:`MODELS` as an entry point of the group ``persistmon.sensing``
+(``docs/extending.md``); a scenario agent picks a model by name, ``sensing_model = "NAME"``.
 
 numba caches a kernel under its own file's stamp only, so a kernel in another file that
 inlines :func:`miss_slope` would keep an old formula after this file changed:
@@ -62,6 +65,8 @@ from typing import Any, ClassVar
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
+
+from .plugins import GROUPS, Registry
 
 #: constants per agent in the kernels' ``constants`` array (the widest model's)
 N_CONSTANTS = 2
@@ -212,14 +217,39 @@ class Quadratic(SensingModel):
 LINEAR = Linear()
 QUADRATIC = Quadratic()
 
-#: the models by name
-MODELS: dict[str, type[SensingModel]] = {"linear": Linear, "quadratic": Quadratic}
+#: the kinds :func:`miss_slope` compiles a branch for: a model outside the package reuses
+#: one of these formulas with constants and a support of its own
+COMPILED_KINDS = (LINEAR_KIND, QUADRATIC_KIND)
+
+
+def _adopt(name: str, cls: Any) -> None:
+    """Register a model class found by its entry point ``name`` (group
+    ``persistmon.sensing``)."""
+    if not (isinstance(cls, type) and issubclass(cls, SensingModel)):
+        raise TypeError(f"expected a subclass of persistmon.sensing.SensingModel, got {cls!r}")
+    if getattr(cls, "name", None) != name:
+        raise ValueError(f"its name is {getattr(cls, 'name', None)!r}, not the entry point's "
+                         f"name {name!r}")
+    if getattr(cls, "kind", None) not in COMPILED_KINDS:
+        raise ValueError(f"its kind {getattr(cls, 'kind', None)!r} is none the kernels compile "
+                         f"({', '.join(map(str, COMPILED_KINDS))}): a model outside the package "
+                         "reuses a compiled formula with its own constants and support")
+    MODELS[name] = cls
+
+
+#: the models by name: the built-ins, and the models of the ``persistmon.sensing`` entry
+#: points (looked up when a name is not known yet, in any process; :mod:`persistmon.plugins`,
+#: ``docs/extending.md``); a scenario agent chooses one with ``sensing_model = "NAME"``
+MODELS: Registry[type[SensingModel]] = Registry(GROUPS["sensing"], "sensing model",
+                                                adopt=_adopt)
+MODELS["linear"] = Linear
+MODELS["quadratic"] = Quadratic
 
 
 def make_model(name: str = "linear", **params: float) -> SensingModel:
     """The model ``name`` with ``params``; ValueError naming what is wrong."""
     if name not in MODELS:
-        raise ValueError(f"unknown sensing model {name!r} (known: {', '.join(sorted(MODELS))})")
+        raise ValueError(f"unknown sensing model {name!r} (known: {', '.join(MODELS)})")
     if params:
         raise ValueError(f"the {name} sensing model takes no parameters (got "
                          f"{', '.join(sorted(params))})")
@@ -314,5 +344,5 @@ def cache_with_models(*dispatchers: Any) -> None:
     salt_cache(dispatchers, _DIGEST)
 
 
-__all__ = ["LINEAR", "MODELS", "QUADRATIC", "Linear", "Quadratic", "SensingModel",
+__all__ = ["COMPILED_KINDS", "LINEAR", "MODELS", "QUADRATIC", "Linear", "Quadratic", "SensingModel",
            "detection", "joint_detection", "make_model", "miss_slope", "pack", "sensor", "team"]
