@@ -125,6 +125,7 @@ def test_pyproject_declares_every_builtin_and_only_them():
     assert "point-to-point" not in declared[plugins.GROUPS["costs"]]  # an alias, not a cost
 
 
+@pytest.mark.slow
 def test_builtins_need_no_metadata():
     """A source checkout on PYTHONPATH with no entry points at all (no installed metadata)
     has every built-in, and optimizes."""
@@ -432,7 +433,6 @@ def test_default_on_circles(circles):
     assert not any(s.get("skipped") for s in res.starts)
 
 
-@pytest.mark.slow
 def test_simulate_on_circles(circles):
     """Closed loop with a re-plan every 2 s: every re-plan pins the circle to where the
     agent is (the family protocol's generic shift)."""
