@@ -199,8 +199,21 @@ missing = no_such_module.anywhere:Family
 not-a-family = persistmon_testplugin.pull:Pull
 wrong-kind = persistmon_testplugin.circle:CircleFamily
 
+[persistmon.sensing]
+gaussian = persistmon_broken:Gaussian
+
 [persistmon.methods]
 undecorated = persistmon_testplugin.pull:Pull
+"""
+
+#: a model with a formula of its own: the kernels have no branch for it
+GAUSSIAN = """\
+from persistmon.sensing import Linear
+
+
+class Gaussian(Linear):
+    name = "gaussian"
+    kind = 7
 """
 
 
@@ -212,11 +225,13 @@ def broken(plugin_path, tmp_path, monkeypatch):
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: persistmon-broken\n"
                                    "Version: 0.1\n")
     (info / "entry_points.txt").write_text(BROKEN)
+    (tmp_path / "persistmon_broken.py").write_text(GAUSSIAN)
     monkeypatch.syspath_prepend(str(tmp_path))
     yield
     for name in ("missing", "not-a-family", "wrong-kind"):
         if name in FAMILIES.known():
             del FAMILIES[name]
+    sys.modules.pop("persistmon_broken", None)
 
 
 @pytest.mark.parametrize("name, message", [
@@ -234,6 +249,17 @@ def test_a_broken_entry_point_says_which_and_why(broken, name, message):
         assert name not in FAMILIES
     with pytest.raises(plugins.PluginError, match=message):
         make_family(name)
+
+
+def test_a_sensing_model_needs_a_compiled_formula(broken):
+    from persistmon.sensing import make_model
+
+    reason = "is not a sensing model: its kind 7 is none the kernels compile"
+    with pytest.raises(plugins.PluginError, match=reason):
+        MODELS["gaussian"]
+    with pytest.warns(RuntimeWarning, match=reason), \
+            pytest.raises(ValueError, match="unknown sensing model 'gaussian'"):
+        make_model("gaussian")
 
 
 def test_a_broken_entry_point_is_skipped_in_listings(broken):
