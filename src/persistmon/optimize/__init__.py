@@ -35,7 +35,7 @@ from ..errors import DegenerateTrajectoryError
 from ..problem import Problem
 from ..results import Result
 from ..scenario import Scenario
-from . import alternatives, continuation, descent, lbfgs  # noqa: F401  (register the methods)
+from . import alternatives, continuation, descent, lbfgs, schedule  # noqa: F401  (register)
 from .base import (
     COMMON_OPTIONS,
     DESCRIPTIONS,
@@ -53,7 +53,12 @@ from .stochastic import stochastic_comparison
 #: methods that :func:`optimize` accepts besides the local ones
 GLOBAL_METHODS = {
     "default": "multi-start from target tours and random starts, L-BFGS-B with a "
-               "sensing-radius continuation (no step size, no hand-picked start)",
+               "sensing-radius continuation, raced on a coarse time grid (a fifth of the "
+               "budget for every start, the full budget for the better half), the best two "
+               "polished on the scenario's grid (no step size, no hand-picked start)",
+    "default-fine": "the default's race on the scenario's own time grid, no polish",
+    "default-v1": "the default before successive halving: every start descended to the end "
+                  "(kept for comparison, bench/time_to_plan.py)",
     "stochastic-comparison": "thesis chapter 4: local descents from two seeded sample sets, "
                              "incumbent replaced with probability P[J(candidate) < J(incumbent)]",
 }
@@ -62,12 +67,16 @@ GLOBAL_METHODS = {
 #: comparison's noisy comparisons (see :mod:`persistmon.optimize.stochastic`)
 GLOBAL_OPTIONS = {
     "default": {},
+    "default-fine": {},
+    "default-v1": {},
     "stochastic-comparison": {"repeats": 0, "noise": 0.0},
 }
 
 #: (local method, starts, iterations, tour starts) when the user gives none
 _DEFAULTS = {
     "default": ("continuation", 8, 150, True),
+    "default-fine": ("continuation", 8, 150, True),
+    "default-v1": ("continuation", 8, 150, True),
     "stochastic-comparison": ("lbfgsb", 8, 60, False),
 }
 
@@ -274,15 +283,17 @@ def _stop_pool(pool: ProcessPoolExecutor) -> None:
 
 
 def _map_local(scenario, method, starts, iterations, seeds, options, workers, executor,
-               callback) -> list[LocalResult]:
+               callback, indices=None) -> list[LocalResult]:
     """Run every start; in order, whatever executes them, so the result never depends on
     the number of workers.
 
     On any exception in the parent (Ctrl-C, SIGTERM turned into an exception, a start that
     raised) the pending starts are cancelled and, for the pool made here, its worker
-    processes are ended before the exception goes on: nothing keeps running."""
+    processes are ended before the exception goes on: nothing keeps running. ``indices``
+    numbers the starts in progress reports (default 0, 1, ...)."""
+    indices = list(range(len(starts))) if indices is None else list(indices)
     jobs = [(scenario, method, z0, iterations, s, _start_options(method, label, options), i, label)
-            for i, ((label, z0), s) in enumerate(zip(starts, seeds, strict=True))]
+            for i, (label, z0), s in zip(indices, starts, seeds, strict=True)]
     if executor is None and workers <= 1:
         return [_run_local(*job, callback=callback) for job in jobs]
     own = executor is None
@@ -303,8 +314,8 @@ def _map_local(scenario, method, starts, iterations, seeds, options, workers, ex
             results.append(res)
             if callback is not None and res.history:
                 h = res.history[-1]
-                callback(Progress(i, h["iteration"], res.cost, h["gradient_norm"], h["step"],
-                                  "done"))
+                callback(Progress(indices[i], h["iteration"], res.cost, h["gradient_norm"],
+                                  h["step"], "done"))
     except BaseException:
         # a second Ctrl-C or a SIGTERM now waits until the workers are ended
         with _signals_held():
@@ -378,11 +389,16 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
     stochastic = method == "stochastic-comparison"
     # stochastic comparison: sample set psi_y gives the incumbent, psi_z the candidates
     # (thesis chapter 4)
-    start_list, not_made = _make_starts(problem, n_starts + 1 if stochastic else n_starts, seed,
-                                        tours=tours and not stochastic)
+    with lbfgs.one_blas_thread():  # the tour fits' own L-BFGS-B runs (see lbfgs)
+        start_list, not_made = _make_starts(problem, n_starts + 1 if stochastic else n_starts,
+                                            seed, tours=tours and not stochastic)
     seeds = _start_seeds(seed + 1, len(start_list))
-    runs = _map_local(scenario, local, start_list, n_iter, seeds, options, workers, executor,
-                      callback)
+    if method in ("default", "default-fine") and len(start_list) > 1:  # one start: no race
+        runs = schedule.race(scenario, start_list, seeds, options, n_iter, _map_local, workers,
+                             executor, callback, coarse=method == "default")
+    else:
+        runs = _map_local(scenario, local, start_list, n_iter, seeds, options, workers,
+                          executor, callback)
     usable = [r for r in runs if not _is_degenerate(r)]
     if not usable:
         reasons = "; ".join(f"{r.label}: {r.message.removeprefix('skipped, degenerate start: ')}"
@@ -411,7 +427,8 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
         starts=[{"index": i, "label": r.label, "cost": r.cost, "feasible": r.feasible,
                  "iterations": count_iterations(r.history), "evaluations": r.evaluations,
                  "message": r.message, "ended_normally": r.ended_normally,
-                 **({"skipped": True} if _is_degenerate(r) else {})}
+                 **({"skipped": True} if _is_degenerate(r) else {}),
+                 **{k: r.extra[k] for k in ("coarse_evaluations", "round") if k in r.extra}}
                 for i, r in enumerate(runs)]
         + [{"index": None, "label": label, "cost": None, "feasible": False, "iterations": 0,
             "evaluations": 0, "message": f"skipped, could not be made: {message}",
