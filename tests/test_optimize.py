@@ -299,10 +299,12 @@ def test_an_exception_ends_the_pending_starts_and_their_workers(small, tmp_path,
         raise KeyboardInterrupt
 
     fail = where == "a worker raises"
+    # children of earlier tests (a Dask cluster's processes still closing) are not this pool's
+    before = {p.pid for p in multiprocessing.active_children()}
     with pytest.raises(RuntimeError if fail else KeyboardInterrupt):
         optimize(small, "test-sleeper", starts=5, workers=2, seed=0,
                  callback=None if fail else interrupt,
                  options={"fail": fail, "sleep": 30.0, "markers": str(tmp_path)})
-    assert multiprocessing.active_children() == []
+    assert [p for p in multiprocessing.active_children() if p.pid not in before] == []
     # no sleeping start lived to its end (the old pool waited for every one of them)
     assert list(tmp_path.iterdir()) == []
