@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -261,11 +262,13 @@ def test_cli_degenerate_input_is_one_line_exit_2(tmp_path, capsys):
 def _sleeper(ctx, z0):
     """A local "search": start 0 ends at once (or raises, ``fail``); the others sleep, then
     leave a marker file, which they never reach if their worker is ended."""
+    import os
     import time
     from pathlib import Path
 
     from persistmon.optimize import LocalResult
 
+    (Path(ctx.options["pids"]) / str(os.getpid())).touch()
     if ctx.start == 0:
         if ctx.options.get("fail"):
             raise RuntimeError("start 0 failed")
@@ -277,6 +280,15 @@ def _sleeper(ctx, z0):
                                  "step": 0.0}])
 
 
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie (Linux /proc)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state != "Z"
+
+
 # the workers are forked so they inherit the test's registration; with JAX loaded by another
 # test, Python warns that forking a multithreaded process may deadlock. The workers only
 # sleep (they never touch JAX), so the warning does not apply to them.
@@ -284,14 +296,14 @@ def _sleeper(ctx, z0):
 @pytest.mark.parametrize("where", ["a worker raises", "Ctrl-C in the parent"])
 def test_an_exception_ends_the_pending_starts_and_their_workers(small, tmp_path, monkeypatch,
                                                                 where):
-    import multiprocessing
     import sys
 
     from persistmon.optimize.base import DESCRIPTIONS, OPTIONS
 
     monkeypatch.setitem(OPTIMIZERS, "test-sleeper", _sleeper)
     monkeypatch.setitem(DESCRIPTIONS, "test-sleeper", "test only")
-    monkeypatch.setitem(OPTIONS, "test-sleeper", {"fail": False, "sleep": 0.0, "markers": None})
+    monkeypatch.setitem(OPTIONS, "test-sleeper", {"fail": False, "sleep": 0.0, "markers": None,
+                                                  "pids": None})
     # forked workers inherit the registration (with JAX loaded they would be started fresh)
     monkeypatch.delitem(sys.modules, "jax", raising=False)
 
@@ -299,12 +311,18 @@ def test_an_exception_ends_the_pending_starts_and_their_workers(small, tmp_path,
         raise KeyboardInterrupt
 
     fail = where == "a worker raises"
-    # children of earlier tests (a Dask cluster's processes still closing) are not this pool's
-    before = {p.pid for p in multiprocessing.active_children()}
+    markers, pids = tmp_path / "markers", tmp_path / "pids"
+    markers.mkdir()
+    pids.mkdir()
     with pytest.raises(RuntimeError if fail else KeyboardInterrupt):
         optimize(small, "test-sleeper", starts=5, workers=2, seed=0,
                  callback=None if fail else interrupt,
-                 options={"fail": fail, "sleep": 30.0, "markers": str(tmp_path)})
-    assert [p for p in multiprocessing.active_children() if p.pid not in before] == []
+                 options={"fail": fail, "sleep": 30.0, "markers": str(markers),
+                          "pids": str(pids)})
+    # every worker that ran a start is gone from the system (asked of the OS: a Process object
+    # whose pid another thread of the executor reaped can still say it is alive)
+    workers = [int(p.name) for p in pids.iterdir()]
+    assert workers
+    assert [w for w in workers if _running(w)] == []
     # no sleeping start lived to its end (the old pool waited for every one of them)
-    assert list(tmp_path.iterdir()) == []
+    assert list(markers.iterdir()) == []
