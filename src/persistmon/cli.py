@@ -306,15 +306,7 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     except ImportError:  # pragma: no cover - baseline needs ortools
         pass
     feas = result.feasibility
-    details = [f"inside mission: {feas['inside_mission']}"]
-    if feas.get("min_obstacle_clearance") is not None:
-        details.append(f"min obstacle clearance {feas['min_obstacle_clearance']:.4g}")
-    if feas.get("min_agent_separation") is not None and feas.get("min_separation"):
-        details.append(f"min separation {feas['min_agent_separation']:.4g} "
-                       f"(needs {feas['min_separation']:g})")
-    if feas.get("max_acceleration_ratio") is not None:
-        details.append(f"max acceleration {feas['max_acceleration_ratio']:.3g} x the limit")
-    print(f"feasible    {'yes' if result.feasible else 'NO'}  ({'; '.join(details)})")
+    print(f"feasible    {_feasibility_line(feas)}")
     print(f"time        {result.seconds:.1f} s, {result.evaluations} evaluations")
     print(f"wrote       {', '.join(str(p) for p in written)}")
     if not result.feasible:
