@@ -81,3 +81,12 @@ def test_a_grid_about_as_coarse_as_the_coarse_one_is_kept(small):
     near = dataclasses.replace(small, mission=dataclasses.replace(m, time_step=0.03))
     assert schedule.coarse_scenario(near) is near  # 0.05 is not twice 0.03
     assert schedule.coarse_scenario(small).mission.time_step == pytest.approx(0.05)
+
+
+@pytest.mark.parametrize("method", ["default", "default-fine"])
+def test_no_iterations_means_no_iterations(small, method):
+    """``iterations=0`` is honoured by the race as by every other method: the starts are
+    evaluated, none is descended."""
+    res = optimize(small, method, iterations=0, seed=0)
+    assert all(s["iterations"] == 0 for s in res.starts)
+    assert res.cost == res.initial_cost

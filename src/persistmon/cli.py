@@ -150,7 +150,6 @@ def _feasibility_line(feas: dict) -> str:
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from .api import cost_and_gradient, initial_parameters, positions
     from .costs import feasibility
-    from .errors import DegenerateTrajectoryError
     from .problem import Problem
     from .results import ResultFileError, dumps, result_parameters
 
@@ -373,14 +372,6 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from .online import simulate
     from .plotting import animate, plot_flown, plot_uncertainty
 
-    if args.explore != "auto":
-        try:
-            args.explore = float(args.explore)
-        except ValueError:
-            raise UsageError(f"--explore must be a number >= 0 or auto (got {args.explore!r})"
-                             ) from None
-        if not args.explore >= 0:
-            raise UsageError(f"--explore must be a number >= 0 or auto (got {args.explore:g})")
     if not any(t.known for t in scn.targets) and args.explore == 0:
         raise UsageError(f"{scn.source or scn.name}: targets: the planner knows no target "
                          "(set known = true on at least one, or --explore)")

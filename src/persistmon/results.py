@@ -36,6 +36,13 @@ SCENARIO_SUFFIX = ".scenario.toml"
 MAX_RESULT_BYTES = 1 << 30
 
 
+def count_iterations(history: list[dict[str, Any]]) -> int:
+    """The iterations a history records: its entries less the points runs started from
+    (entries marked ``start``; at least the first)."""
+    starts = sum(1 for h in history if h.get("start"))
+    return max(len(history) - max(starts, 1), 0)
+
+
 @dataclass
 class Result:
     """Optimized (or baseline) trajectories, their cost and how they were found.
@@ -102,8 +109,7 @@ class Result:
         """The iterations of the chosen start (as scipy's ``nit``): the entries of
         :attr:`history` less the points its runs started from (marked ``start``: the start,
         and each continuation stage or penalty round that resumed; at least the first)."""
-        starts = sum(1 for h in self.history if h.get("start"))
-        return max(len(self.history) - max(starts, 1), 0)
+        return count_iterations(self.history)
 
     @property
     def nfev(self) -> int:

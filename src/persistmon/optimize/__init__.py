@@ -46,6 +46,7 @@ from .base import (
     Progress,
     check_options,
     count_iterations,
+    is_degenerate,
     register,
 )
 from .stochastic import stochastic_comparison
@@ -149,10 +150,6 @@ def _degenerate(z0: np.ndarray, label: str, exc: DegenerateTrajectoryError) -> L
                        evaluations=0, message=f"skipped, degenerate start: {exc}",
                        feasible=False, label=label, extra={"degenerate": True},
                        ended_normally=False)
-
-
-def _is_degenerate(run: LocalResult) -> bool:
-    return bool(run.extra.get("degenerate"))
 
 
 #: how many times the penalty weights grow tenfold when a run ends infeasible
@@ -393,13 +390,14 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
         start_list, not_made = _make_starts(problem, n_starts + 1 if stochastic else n_starts,
                                             seed, tours=tours and not stochastic)
     seeds = _start_seeds(seed + 1, len(start_list))
-    if method in ("default", "default-fine") and len(start_list) > 1:  # one start: no race
+    if method in ("default", "default-fine") and len(start_list) > 1 and n_iter > 0:
+        # one start, or no iterations: no race
         runs = schedule.race(scenario, start_list, seeds, options, n_iter, _map_local, workers,
                              executor, callback, coarse=method == "default")
     else:
         runs = _map_local(scenario, local, start_list, n_iter, seeds, options, workers,
                           executor, callback)
-    usable = [r for r in runs if not _is_degenerate(r)]
+    usable = [r for r in runs if not is_degenerate(r)]
     if not usable:
         reasons = "; ".join(f"{r.label}: {r.message.removeprefix('skipped, degenerate start: ')}"
                             for r in runs)
@@ -427,7 +425,7 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
         starts=[{"index": i, "label": r.label, "cost": r.cost, "feasible": r.feasible,
                  "iterations": count_iterations(r.history), "evaluations": r.evaluations,
                  "message": r.message, "ended_normally": r.ended_normally,
-                 **({"skipped": True} if _is_degenerate(r) else {}),
+                 **({"skipped": True} if is_degenerate(r) else {}),
                  **{k: r.extra[k] for k in ("coarse_evaluations", "round") if k in r.extra}}
                 for i, r in enumerate(runs)]
         + [{"index": None, "label": label, "cost": None, "feasible": False, "iterations": 0,

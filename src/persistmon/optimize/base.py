@@ -26,6 +26,7 @@ from ..costs import (
 )
 from ..plugins import GROUPS, Registry
 from ..problem import Problem
+from ..results import count_iterations  # noqa: F401  (re-exported for the optimizers)
 from ..trajectories.base import Array
 
 #: the acceleration penalty is zero below ``(1 - ACCELERATION_MARGIN) max_acceleration``:
@@ -182,11 +183,9 @@ class Trace:
         self.iteration += 1
 
 
-def count_iterations(history: list[dict[str, Any]]) -> int:
-    """The iterations a history records: its entries less the points runs started from
-    (entries marked ``start``; at least the first)."""
-    starts = sum(1 for h in history if h.get("start"))
-    return max(len(history) - max(starts, 1), 0)
+def is_degenerate(run: LocalResult) -> bool:
+    """Whether ``run`` stands in for a start skipped for a degenerate curve."""
+    return bool(run.extra.get("degenerate"))
 
 
 class Context:

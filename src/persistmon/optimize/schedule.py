@@ -43,7 +43,7 @@ import numpy as np
 from ..costs import feasibility
 from ..problem import Problem
 from ..scenario import Scenario
-from .base import LocalResult
+from .base import LocalResult, is_degenerate
 
 #: the coarse step, in units of the time an agent takes to fly its sensing radius
 #: (``min_n r_n / v_n``): 0.05 s on the thesis missions (r = 1, v = 1)
@@ -119,7 +119,7 @@ def race(scenario: Scenario, starts: list[tuple[str, np.ndarray]], seeds: list[i
     for r in runs:
         r.extra["round"] = 1
         r.extra["coarse_evaluations"] = r.evaluations if on_coarse else 0
-    alive = [i for i in everyone if not r_degenerate(runs[i])]
+    alive = [i for i in everyone if not is_degenerate(runs[i])]
     for k, share in enumerate(LATER_SHARES, start=2):
         its = max(0, int(round(share * iterations)))
         alive = _rank(runs, alive)[:max(1, (len(alive) + 1) // 2)]  # the better half
@@ -127,7 +127,7 @@ def race(scenario: Scenario, starts: list[tuple[str, np.ndarray]], seeds: list[i
             break
         more = run(grid, "lbfgsb", alive, {i: runs[i].z for i in alive}, its)
         for i, r in zip(alive, more, strict=True):
-            if r_degenerate(r):  # a continued run that became degenerate keeps the last
+            if is_degenerate(r):  # a continued run that became degenerate keeps the last
                 continue
             r.extra["round"] = k
             r.extra["coarse_evaluations"] = (runs[i].extra["coarse_evaluations"]
@@ -138,7 +138,7 @@ def race(scenario: Scenario, starts: list[tuple[str, np.ndarray]], seeds: list[i
         alive = alive[:POLISHED]
         fine = run(scenario, "lbfgsb", alive, {i: runs[i].z for i in alive}, polish)
         for i, r in zip(alive, fine, strict=True):
-            if r_degenerate(r):
+            if is_degenerate(r):
                 continue
             r.extra["round"] = runs[i].extra["round"]
             r.extra["polished"] = True
@@ -147,7 +147,7 @@ def race(scenario: Scenario, starts: list[tuple[str, np.ndarray]], seeds: list[i
     problem = Problem(scenario) if on_coarse else None
     last = max((r.extra.get("round", 1) for r in runs), default=1)
     for r in runs:
-        if r.extra.get("polished") or r_degenerate(r):
+        if r.extra.get("polished") or is_degenerate(r):
             continue
         if problem is not None:  # stopped on the coarse grid: J, feasibility on the fine one
             r.cost = problem.cost(r.z)
@@ -156,7 +156,3 @@ def race(scenario: Scenario, starts: list[tuple[str, np.ndarray]], seeds: list[i
             where = " (coarse grid)" if problem is not None else ""
             r.message = f"stopped after round {r.extra['round']}{where}; {r.message}"
     return runs
-
-
-def r_degenerate(run: LocalResult) -> bool:
-    return bool(run.extra.get("degenerate"))
