@@ -55,8 +55,11 @@ def test_second_process_compiles_nothing(tmp_path):
             "from persistmon.scenario import default_scenario_path\n"
             "scn = pm.load_scenario(default_scenario_path())\n"
             "pm.cost_and_gradient(scn, pm.initial_parameters(scn, seed=0))\n")
-    env = {**os.environ, "PERSISTMON_COMPILE_NOTICE": "1"}
-    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, env=env)
+    # an empty cache folder of its own: the first process must compile (and say so)
+    env = {**os.environ, "PERSISTMON_COMPILE_NOTICE": "1", "NUMBA_CACHE_DIR": str(tmp_path)}
+    first = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                           text=True, env=env)
+    assert "compiling" in first.stderr
     again = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
                            text=True, env=env)
     assert "compiling" not in again.stderr

@@ -8,6 +8,7 @@ import pytest
 import persistmon as pm
 from persistmon.scenario import parse_scenario
 from persistmon.starts import (
+    PATROL_SAMPLES,
     _corrected_harmonics,
     _descend,
     _design,
@@ -56,7 +57,11 @@ def test_shifted_harmonics_are_the_curve_shifted():
                                    atol=1e-9)
 
 
-def test_patrol_cost_gradient_matches_finite_differences():
+@pytest.mark.parametrize("model", ["linear", "quadratic"])
+def test_patrol_cost_gradient_matches_finite_differences(model):
+    from persistmon.sensing import make_model
+
+    sensing = make_model(model)
     rng = np.random.default_rng(1)
     G = 3
     targets = rng.uniform(2.0, 8.0, size=(8, 2))
@@ -66,7 +71,7 @@ def test_patrol_cost_gradient_matches_finite_differences():
     coef[1, 0], coef[1 + G, 1] = 3.0, 3.0  # a circle of radius 3 through the targets' area
     coef[2:G + 1] = rng.normal(scale=0.5, size=(G - 1, 2))
     x = coef.ravel()
-    args = (G, targets, growth, 3.0, 2.0, 200.0, 1.0, 2)
+    args = (G, targets, growth, 3.0, 2.0, 200.0, 1.0, 2, PATROL_SAMPLES, sensing)
     value, grad = _patrol_cost(x, *args)
     assert np.isfinite(value) and np.abs(grad).max() > 0
     eps = 1e-6

@@ -177,8 +177,11 @@ def test_objective_paths_agree_bit_for_bit(tiny):
 
 
 def test_optimizer_objectives_reuse_the_workspace(tiny):
-    obj = Context(Problem(tiny)).objective()
+    P = Problem(tiny)
+    obj = Context(P).objective()
     assert obj.work is not None
+    a, b = obj.evaluate(P.initial(0)), obj.evaluate(P.initial(1))
+    assert np.shares_memory(a.positions, b.positions)  # refilled, not allocated again
 
 
 # -- one L-BFGS-B driver --------------------------------------------------------------------

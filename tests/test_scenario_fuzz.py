@@ -311,7 +311,8 @@ def _write(tmp_path: Path, i: int, source: str, path, value) -> Path:
     _get(data, path[:-1])[path[-1]] = value
     out = tmp_path / f"case{i}.toml"
     out.write_text(_toml(data), encoding="utf-8")
-    assert tomllib.loads(out.read_text(encoding="utf-8")) is not None
+    # written as mutated (repr: NaN, one of the mutations, is not equal to itself)
+    assert repr(tomllib.loads(out.read_text(encoding="utf-8"))) == repr(data)
     return out
 
 

@@ -38,8 +38,6 @@ def notice(seconds: float = FIRST_RUN_SECONDS) -> str:
     return f"persistmon: compiling the numerical kernels (first run only, {left})..."
 
 
-NOTICE = notice()
-
 _ENV = "PERSISTMON_COMPILE_NOTICE"
 _PACKAGE = Path(__file__).resolve().parent
 #: the folders whose modules hold cached kernels
