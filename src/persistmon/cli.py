@@ -258,11 +258,8 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     _, n_starts, _, _ = _DEFAULTS.get(args.method, (args.method, 1, 100, False))
     starts = args.starts if args.starts is not None else n_starts
     workers = min(args.workers, starts)
-    from .compilation import set_notice
     from .progress import StartsProgress
 
-    if args.quiet:
-        set_notice(False)
     runs = starts + 1 if args.method == "stochastic-comparison" else starts  # + the incumbent
     status = None if args.quiet else StartsProgress(runs)
     finished = False
@@ -343,11 +340,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     methods = [m.strip() for m in args.methods.split(",") if m.strip()] if args.methods else None
 
     from .compare import default_methods
-    from .compilation import set_notice
     from .progress import StepsProgress
 
-    if args.quiet:
-        set_notice(False)
     progress = None if args.quiet else StepsProgress(len(methods or default_methods()),
                                                      "compare")
     finished = False
@@ -375,12 +369,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if not any(t.known for t in scn.targets) and args.explore == 0:
         raise UsageError(f"{scn.source or scn.name}: targets: the planner knows no target "
                          "(set known = true on at least one, or --explore)")
-    from .compilation import set_notice
     from .optimize import _DEFAULTS
     from .progress import Messages
 
-    if args.quiet:
-        set_notice(False)
     show = None if args.quiet else Messages()
     if show is not None:
         first = args.starts or _DEFAULTS["default"][1]
@@ -630,6 +621,10 @@ def _main(argv: Sequence[str] | None) -> int:
     args = None
     try:
         args = parser.parse_args(argv)
+        if getattr(args, "quiet", False):  # --quiet: not even the compile notice
+            from .compilation import set_notice
+
+            set_notice(False)
         if getattr(args, "func", None) is None:
             parser.print_help()
             return EXIT_USAGE

@@ -22,16 +22,22 @@ from .lissajous import LissajousFamily
 from .spline import SplineFamily
 
 
-def _adopt(name: str, cls: Any) -> None:
-    """Register a family class found by its entry point ``name``."""
+def _check_family(cls: Any) -> None:
+    """A ``TypeError`` unless ``cls`` is a :class:`TrajectoryFamily` subclass with every
+    required method."""
     if not (isinstance(cls, type) and issubclass(cls, TrajectoryFamily)):
         raise TypeError(f"expected a subclass of persistmon.trajectories.TrajectoryFamily, "
                         f"got {cls!r}")
-    if cls.kind != name:
-        raise ValueError(f"its kind is {cls.kind!r}, not the entry point's name {name!r}")
     missing = sorted(getattr(cls, "__abstractmethods__", ()))
     if missing:
         raise TypeError(f"{cls.__name__} does not implement {', '.join(missing)}")
+
+
+def _adopt(name: str, cls: Any) -> None:
+    """Register a family class found by its entry point ``name``."""
+    _check_family(cls)
+    if cls.kind != name:
+        raise ValueError(f"its kind is {cls.kind!r}, not the entry point's name {name!r}")
     FAMILIES[name] = cls
 
 
@@ -56,11 +62,7 @@ def register_family(name: str, cls: type[TrajectoryFamily]) -> type[TrajectoryFa
     ``persistmon.families`` instead, and every process finds it (``docs/extending.md``)."""
     if not isinstance(name, str) or not name:
         raise ValueError(f"a family name must be a non-empty string (got {name!r})")
-    if not (isinstance(cls, type) and issubclass(cls, TrajectoryFamily)):
-        raise TypeError(f"{cls!r} is not a TrajectoryFamily subclass")
-    missing = sorted(getattr(cls, "__abstractmethods__", ()))
-    if missing:
-        raise TypeError(f"{cls.__name__} does not implement {', '.join(missing)}")
+    _check_family(cls)
     if FAMILIES.get(name, cls) is not cls:
         raise ValueError(f"trajectory family {name!r} is already registered "
                          f"({FAMILIES[name].__name__})")
