@@ -26,6 +26,7 @@ from typing import Any, NoReturn
 import numpy as np
 
 from .errors import ScenarioError
+from .frame import IDENTITY, Frame
 from .sensing import MODELS
 from .trajectories import FAMILIES
 from .trajectories.fourier import fourier_layout
@@ -41,6 +42,11 @@ class Mission:
     time_step: float = 0.01
     #: the smallest distance every pair of agents keeps at every step (0: none)
     min_separation: float = 0.0
+    #: the area's outline ``((x, y), ...)`` in the planning frame (a simple polygon inside
+    #: ``[0, width] x [0, height]``), or None for the whole rectangle
+    boundary: tuple[tuple[float, float], ...] | None = None
+    #: holes in the area (no-go zones cut out of it), each an outline like ``boundary``
+    holes: tuple[tuple[tuple[float, float], ...], ...] = ()
 
     @property
     def steps(self) -> int:
@@ -165,13 +171,17 @@ def _make_agent(sensing_radius, speed, trajectory, options, initial,
 
 @dataclass(frozen=True)
 class Obstacle:
-    """A disc the agents must not enter."""
+    """A disc (``x``, ``y``, ``radius``) or a polygon (``polygon``) the agents must not enter."""
 
     x: float
     y: float
     radius: float
     #: False: the planner does not know of the obstacle until an agent senses its edge
     known: bool = True
+    #: the outline ``((x, y), ...)`` of a polygonal obstacle in the planning frame, or None for
+    #: a disc (for a polygon, ``x, y`` is its centroid and ``radius`` the largest distance
+    #: from there to a vertex: a disc that holds it)
+    polygon: tuple[tuple[float, float], ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -189,6 +199,9 @@ class Scenario:
     description: str = ""
     #: the file it was read from, if any (used in messages and results)
     source: str | None = None
+    #: how the scenario's coordinates map to the planning frame (persistmon.frame): the
+    #: identity, a shift, or a projection of longitude and latitude
+    frame: Frame = IDENTITY
 
     @property
     def target_positions(self) -> np.ndarray:
