@@ -200,7 +200,7 @@ not-a-family = persistmon_testplugin.pull:Pull
 wrong-kind = persistmon_testplugin.circle:CircleFamily
 
 [persistmon.sensing]
-gaussian = persistmon_broken:Gaussian
+blurry = persistmon_broken:Blurry
 
 [persistmon.methods]
 undecorated = persistmon_testplugin.pull:Pull
@@ -211,8 +211,8 @@ GAUSSIAN = """\
 from persistmon.sensing import Linear
 
 
-class Gaussian(Linear):
-    name = "gaussian"
+class Blurry(Linear):
+    name = "blurry"
     kind = 7
 """
 
@@ -256,10 +256,10 @@ def test_a_sensing_model_needs_a_compiled_formula(broken):
 
     reason = "is not a sensing model: its kind 7 is none the kernels compile"
     with pytest.raises(plugins.PluginError, match=reason):
-        MODELS["gaussian"]
+        MODELS["blurry"]
     with pytest.warns(RuntimeWarning, match=reason), \
-            pytest.raises(ValueError, match="unknown sensing model 'gaussian'"):
-        make_model("gaussian")
+            pytest.raises(ValueError, match="unknown sensing model 'blurry'"):
+        make_model("blurry")
 
 
 def test_a_broken_entry_point_is_skipped_in_listings(broken):
@@ -399,7 +399,7 @@ def test_sensing_model_in_the_scenario(circles, tmp_path):
     with pytest.raises(ScenarioError) as info:
         pm.load_scenario(bad)
     assert str(info.value) == (f"{bad}: agents[1].sensing_model must be one of: linear, "
-                               "quadratic, short-linear (got 'cone')")
+                               "quadratic, gaussian, camera, short-linear (got 'cone')")
 
 
 # -- through optimize, compare and the CLI, in this process ---------------------------------

@@ -26,7 +26,9 @@ from persistmon.sensing import (
 )
 from persistmon.uncertainty import cost_and_position_gradient, cost_from_positions
 
-ALL = [cls() for cls in MODELS.values()]
+#: every model without heading (the camera's forms: tests/test_sensing_models.py)
+ALL = [make_model(name, **({"sigma": 0.6} if name == "gaussian" else {}))
+       for name in MODELS if not MODELS[name].uses_heading]
 IDS = [m.name for m in ALL]
 
 

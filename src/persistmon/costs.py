@@ -7,6 +7,7 @@ an exact gradient in the trajectory parameters (pymoo's ``_evaluate(x, out)`` in
 
 from __future__ import annotations
 
+import inspect
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -19,7 +20,7 @@ from numba import njit
 from .motion import Motion
 from .plugins import GROUPS, Registry, target_of
 from .trajectories.base import Array
-from .uncertainty import cost_and_position_gradient, cost_from_positions
+from .uncertainty import cost_and_gradients, cost_from_positions
 from .workspace import Workspace, take, work_kw
 
 
@@ -44,12 +45,18 @@ class Coverage(CostTerm):
     radius_scale: float = 1.0
     name: str = "uncertainty"
 
-    def evaluate(self, problem, positions, gradient, work: Workspace | None = None):
-        """J and (if ``gradient``) ``dJ/ds``, ``work``'s array if a workspace is given."""
+    def evaluate(self, problem, positions, gradient, work: Workspace | None = None,
+                 headings=None):
+        """J and (if ``gradient``) ``dJ/ds``, ``work``'s array if a workspace is given. A
+        model with heading (a camera) sees ``headings`` ``(N, K+1, 2)`` (the curves' unit
+        tangents) if given, and then, with ``gradient``, the third value is ``dJ/dh`` (the
+        caller pulls it back); else it sees the paths' direction of travel, and ``dJ/ds``
+        includes its share."""
         args, kw = problem.sensing(self.radius_scale)
         if not gradient:
-            return cost_from_positions(positions, *args, **kw), None
-        return cost_and_position_gradient(positions, *args, **kw, work=work)
+            return cost_from_positions(positions, *args, **kw, headings=headings), None
+        J, G, GH = cost_and_gradients(positions, *args, **kw, work=work, headings=headings)
+        return (J, G) if GH is None else (J, G, GH)
 
 
 @dataclass(frozen=True)
@@ -334,11 +341,16 @@ def evaluate_terms(problem, terms: Sequence[tuple[float, CostTerm]], z: Array, g
     parts: dict[str, float] = {}
     live = [(w, term) for w, term in terms if w != 0.0]
     G = None
+    GH = None  # the terms' derivative in the headings (a camera's coverage), if any
+    heads = problem.headings(motions) if hasattr(problem, "headings") else None
     if gradient and not (len(live) == 1 and live[0][0] == 1.0):
         G = take(work, "objective_G", pos.shape)
         G.fill(0.0)
     for w, term in live:
-        v, g = term.evaluate(problem, pos, gradient, **work_kw(term, "evaluate", work))
+        kw = work_kw(term, "evaluate", work)
+        if heads is not None and "headings" in inspect.signature(term.evaluate).parameters:
+            kw["headings"] = heads
+        v, g, *gh = term.evaluate(problem, pos, gradient, **kw)
         parts[term.name] = v
         total += w * v
         if gradient:
@@ -346,10 +358,12 @@ def evaluate_terms(problem, terms: Sequence[tuple[float, CostTerm]], z: Array, g
                 G = g
             else:
                 G += w * g
+            if gh:
+                GH = w * gh[0] if GH is None else GH + w * gh[0]
     if gradient and G is None:  # no live term
         G = take(work, "objective_G", pos.shape)
         G.fill(0.0)
-    grad = problem.pullback(motions, G, work) if gradient else None
+    grad = problem.pullback(motions, G, work, GH) if gradient else None
     return ObjectiveValue(total, grad, parts, pos, motions)
 
 

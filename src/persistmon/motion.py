@@ -336,7 +336,8 @@ def _invert(cum, coef, rem, h, offset, panel, local, rate, rho):
 
 @njit(cache=True, nogil=True, error_model="numpy")  # L' = 0 gives inf / nan, as numpy did before
 def _pullback_steps(G, velocity, rate, panel, local, lap, periodic, h, weights, lam_coef,
-                    node_velocity, node_speed, rho, aux, active, mom, rho_a, Ga, aux_a, cot):
+                    node_velocity, node_speed, rho, aux, active, mom, rho_a, Ga, aux_a, cot,
+                    extra):
     """The steps' part of the pullback of ``G`` (``(K+1, 2)``), in one pass over the steps
     (``lap`` is read only if ``periodic``) and one over the panels; ``active`` to ``cot`` are
     the scratch arrays (as many rows as steps, or panels for ``mom`` and ``cot``; ``aux_a``
@@ -353,8 +354,13 @@ def _pullback_steps(G, velocity, rate, panel, local, lap, periodic, h, weights, 
 
     The moments of the panel the steps are in are summed in registers and added to the table
     when the panel changes (the steps come in order of time, so a panel's steps are
-    consecutive but for laps)."""
+    consecutive but for laps).
+
+    ``extra`` (one per step, or empty) is added to ``beta_k``: a heading's share
+    ``v_k . c''(rho_k) / L'(rho_k)`` (docs/model.md#heading-gradient); a step with a
+    nonzero ``extra`` is active too."""
     n = G.shape[0]
+    more = extra.shape[0] > 0
     n_panels, n_nodes = node_speed.shape
     deg = lam_coef.shape[0]  # 9: the moments below are written out
     width = aux.shape[1]
@@ -368,10 +374,15 @@ def _pullback_steps(G, velocity, rate, panel, local, lap, periodic, h, weights, 
         gx = G[k, 0]
         gy = G[k, 1]
         if gx == 0.0 and gy == 0.0:
-            continue
+            if not more:
+                continue
+            if extra[k] == 0.0:
+                continue
         active[count] = k
         count += 1
         b = (gx * velocity[k, 0] + gy * velocity[k, 1]) / rate[k]
+        if more:
+            b += extra[k]
         j = panel[k]
         if j != cur:  # flush the moments of the panel left
             mom[cur, 0] += m0
@@ -468,6 +479,7 @@ def _pullback_steps(G, velocity, rate, panel, local, lap, periodic, h, weights, 
 
 
 _NO_AUX = np.zeros((0, 0))
+_NO_EXTRA = np.zeros(0)
 
 
 @dataclass
@@ -490,16 +502,53 @@ class Motion:
     aux: Array | None = None  # the family's data at the steps for its vjp (or None)
     node_aux: Array | None = None  # the same at the nodes, a row per node (P * 8 rows)
 
-    def sensitivity_pullback(self, G: Array, work: Workspace | None = None) -> Array:
-        """``sum_k G_k . ds_k/dz`` for ``G`` of shape ``(K+1, 2)``: the gradient of a cost
-        whose derivative in the positions is ``G`` (intermediates from ``work`` if given).
+    @property
+    def heading(self) -> Array:
+        """``(K+1, 2)``: the unit tangent ``h_k = c'(rho_k) / ||c'(rho_k)||``, the direction the
+        agent flies at ``t_k`` (0 where the curve stands still): what a camera looks along."""
+        v = self.velocity
+        sp = np.hypot(v[:, 0], v[:, 1])[:, None]
+        return np.divide(v, sp, out=np.zeros_like(v), where=sp > 0.0)
+
+    def _heading_terms(self, GH: Array) -> tuple[Array, Array, Array]:
+        """A heading cotangent ``GH`` ``(K+1, 2)`` as the cotangent of ``c'(rho_k)``,
+        ``v_k = (I - h_k h_k^T) GH_k / ||c'_k||``, and its share of ``beta_k`` (the weight of
+        ``dL(rho_k)/dz``), ``v_k . c''(rho_k) / L'(rho_k)``, through ``drho_k/dz =
+        -dL(rho_k)/dz / L'(rho_k)`` (docs/model.md#heading-gradient). Returns ``v``, the
+        share and the steps where ``v != 0``."""
+        vel = self.velocity
+        sp = np.hypot(vel[:, 0], vel[:, 1])[:, None]
+        h = np.divide(vel, sp, out=np.zeros_like(vel), where=sp > 0.0)
+        g = np.asarray(GH, dtype=float)
+        v = np.divide(g - np.sum(g * h, axis=1, keepdims=True) * h, sp,
+                      out=np.zeros_like(vel), where=sp > 0.0)
+        act = np.flatnonzero(np.any(v != 0.0, axis=1))
+        extra = np.zeros(vel.shape[0])
+        if act.size:
+            acc = self.family.curve(self.z, self.rho[act], 2)
+            extra[act] = np.sum(v[act] * acc, axis=1) / self.arc_rate[act]
+        return v, extra, act
+
+    def sensitivity_pullback(self, G: Array, work: Workspace | None = None,
+                             GH: Array | None = None) -> Array:
+        """``sum_k G_k . ds_k/dz (+ GH_k . dh_k/dz)`` for ``G`` of shape ``(K+1, 2)`` (and a
+        heading cotangent ``GH``, the same shape, or None): the gradient of a cost whose
+        derivative in the positions is ``G`` and in the headings :attr:`heading` is ``GH``
+        (intermediates from ``work`` if given).
 
         ``ds_k/dz = dc/dz(rho_k) - c'(rho_k) / L'(rho_k) dL(rho_k)/dz``, and ``dL/dz`` is a
-        weighted sum of ``d||c'||/dz = T_hat . dc'/dz`` at the panel nodes."""
+        weighted sum of ``d||c'||/dz = T_hat . dc'/dz`` at the panel nodes;
+        ``dh_k/dz = (I - h h^T) / ||c'|| (dc'/dz(rho_k) + c''(rho_k) drho_k/dz)`` with
+        ``drho_k/dz = -dL(rho_k)/dz / L'(rho_k)`` (docs/model.md#heading-gradient)."""
         fam, z = self.family, self.z
         n = self.rho.shape[0]
         n_panels = self.node_speed.shape[0]
         aux = _NO_AUX if self.aux is None else self.aux
+        extra = _NO_EXTRA
+        if GH is not None:
+            v, extra, act = self._heading_terms(GH)
+            if not act.size:
+                extra = _NO_EXTRA
         rho, Ga, aux, cot = _pullback_steps(
             np.ascontiguousarray(G, dtype=float), self.velocity, self.arc_rate, self.panel,
             self.local, self.lap, fam.period is not None, self.h, WEIGHTS, _LAM,
@@ -507,10 +556,12 @@ class Motion:
             take(work, "active", n, np.int64), take(work, "moments", (n_panels, _LAM.shape[0])),
             take(work, "rho_a", n), take(work, "G_a", (n, 2)),
             take(work, "aux_a", (n if aux.shape[0] else 0, aux.shape[1])),
-            take(work, "cotangent", (n_panels, N_NODES, 2)))
+            take(work, "cotangent", (n_panels, N_NODES, 2)), extra)
         if rho.size == 0:
             return np.zeros(fam.size)
         grad = fam.vjp(z, rho, Ga, 0, aux=None if self.aux is None else aux)
+        if extra.size:  # the heading's dc'/dz at the steps
+            grad += fam.vjp(z, self.rho[act], v[act], 1)
         last = cot.shape[0]
         if last:
             aux = None if self.node_aux is None else self.node_aux[: last * N_NODES]

@@ -20,8 +20,18 @@ from .scenario import Scenario
 from .sensing import SensingModel, make_model
 from .trajectories import TrajectoryFamily, make_family
 from .trajectories.base import Array
-from .uncertainty import cost_and_position_gradient, cost_from_positions, uncertainty_history
+from .uncertainty import cost_and_gradients, cost_from_positions, uncertainty_history
 from .workspace import Workspace, take
+
+
+def agent_model(agent) -> SensingModel:
+    """An agent's detection model: its ``sensing`` (a
+    :class:`~persistmon.sensing.SensingModel`, the scenario's ``[[agents]].sensing`` or the
+    team's default) where it has one, else the model its ``sensing_model`` names."""
+    model = getattr(agent, "sensing", None)
+    if isinstance(model, SensingModel):
+        return model
+    return make_model(getattr(agent, "sensing_model", "linear"))
 
 
 def _part(work: Workspace | None, n: int) -> Workspace | None:
@@ -77,8 +87,13 @@ class Problem:
         self.reduction = float(scenario.reduction_rate)
         self.radius = np.array([a.sensing_radius for a in scenario.agents], dtype=float)
         #: every agent's detection model (:mod:`persistmon.sensing`), with its radius
-        self.sensors: tuple[SensingModel, ...] = tuple(make_model(a.sensing_model)
-                                                       for a in scenario.agents)
+        sensors = []
+        for i, agent in enumerate(scenario.agents):
+            try:
+                sensors.append(agent_model(agent))
+            except ValueError as exc:  # a model named without its required parameters
+                raise ScenarioError(f"{src}: agents[{i}].sensing_model: {exc}") from None
+        self.sensors: tuple[SensingModel, ...] = tuple(sensors)
         self.speed = np.array([a.speed for a in scenario.agents], dtype=float)
         self.obstacles = scenario.obstacle_array  # (O, 3) discs
         #: obstacles that block sensing (line of sight), or None
@@ -93,6 +108,19 @@ class Problem:
         return (self.sensed_targets, self.growth, self.reduction, self.initial_q,
                 self.radius * radius_scale, self.time_step), {"obstacles": self.sight,
                                                               "sensing": self.sensors}
+
+    @property
+    def uses_heading(self) -> bool:
+        """Whether some agent's model depends on its heading (a camera)."""
+        return any(m.uses_heading for m in self.sensors)
+
+    def headings(self, motions: tuple[Motion, ...]) -> Array | None:
+        """The agents' unit headings ``(N, K+1, 2)`` (each curve's unit tangent,
+        :attr:`~persistmon.motion.Motion.heading`) if some model needs them, else None: the
+        ``headings`` of :mod:`persistmon.uncertainty`'s functions."""
+        if not self.uses_heading:
+            return None
+        return np.stack([m.heading for m in motions])
 
     @property
     def sensed_targets(self) -> Array:
@@ -209,16 +237,20 @@ class Problem:
         pos = take(work, "positions", (len(motions), self.steps + 1, 2))
         np.stack([m.position for m in motions], out=pos)
         args, kw = self.sensing()
+        heads = self.headings(motions)
         if not gradient:
-            return Evaluation(cost_from_positions(pos, *args, **kw), None, motions)
-        J, G = cost_and_position_gradient(pos, *args, **kw, work=work)
-        return Evaluation(J, self.pullback(motions, G, work), motions)
+            return Evaluation(cost_from_positions(pos, *args, **kw, headings=heads), None,
+                              motions)
+        J, G, GH = cost_and_gradients(pos, *args, **kw, work=work, headings=heads)
+        return Evaluation(J, self.pullback(motions, G, work, GH), motions)
 
     def pullback(self, motions: tuple[Motion, ...], G: Array,
-                 work: Workspace | None = None) -> Array:
-        """The gradient in ``z`` of a cost whose gradient in the positions is ``G`` (the agents
-        side by side, as :meth:`fly`; intermediates from ``work`` if given)."""
-        jobs = [(m, G[n], _part(work, n)) for n, m in enumerate(motions)]
+                 work: Workspace | None = None, GH: Array | None = None) -> Array:
+        """The gradient in ``z`` of a cost whose gradient in the positions is ``G`` (and in the
+        headings :meth:`headings` ``GH``, if not None; the agents side by side, as
+        :meth:`fly`; intermediates from ``work`` if given)."""
+        jobs = [(m, G[n], _part(work, n), None if GH is None else GH[n])
+                for n, m in enumerate(motions)]
         return np.concatenate(run_each(Motion.sensitivity_pullback, jobs))
 
     def cost(self, z: Array) -> float:
@@ -235,4 +267,6 @@ class Problem:
     def uncertainty(self, z: Array) -> Array:
         """Q of every target at every step, shape ``(K+1, M)``."""
         args, kw = self.sensing()
-        return uncertainty_history(self.positions(z), *args, **kw)
+        motions = self.fly(z)
+        return uncertainty_history(np.stack([m.position for m in motions]), *args, **kw,
+                                   headings=self.headings(motions))

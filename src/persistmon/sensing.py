@@ -68,8 +68,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from .plugins import GROUPS, Registry
 
-#: constants per agent in the kernels' ``constants`` array (the widest model's)
-N_CONSTANTS = 2
+#: constants per agent in the kernels' ``constants`` array (the widest model's: a camera's
+#: four of its range model, ``cos alpha``, ``1 / (1 - cos alpha)`` and the range model's kind)
+N_CONSTANTS = 7
+#: the slots of a camera's own constants (its range model's fill the slots before)
+_CAMERA_COS, _CAMERA_INV, _CAMERA_RANGE = 4, 5, 6
 
 
 # -- the formulas: each written once, for numba, numpy and jax.numpy ----------------------------
@@ -86,12 +89,39 @@ def quadratic_formula(D, r, rinv):
     return u * u, -2.0 * u * rinv
 
 
+def gaussian_formula(D, r, r2, a, c):
+    """``1 - p`` and ``dp/dD`` of
+    ``p(D) = peak (exp(-D^2 / (2 sigma^2)) - e_r) / (1 - e_r)``, ``e_r = exp(-r^2 / (2 sigma^2))``,
+    inside ``D < r`` (docs/model.md#gaussian-detection), with the constants
+    ``(r, r^2, a = 1 / (2 sigma^2), c = peak / (1 - e_r))``. Written as
+    ``p = c exp(-a D^2) (1 - exp(-a (r^2 - D^2)))`` (with ``expm1``): no difference of nearly
+    equal numbers where ``sigma >> r``, no overflow where ``sigma << r``."""
+    g = np.exp(-a * (D * D))
+    return 1.0 - c * g * -np.expm1(-a * (r2 - D * D)), -2.0 * a * c * g * D
+
+
+def camera_formula(miss_range, slope_range, cos_beta, cos_alpha, inv):
+    """``1 - p``, ``dp/dD`` and ``dp/dcos(beta)`` of the forward camera
+    ``p = p_range(D) (cos(beta) - cos(alpha)) / (1 - cos(alpha))`` inside its sector
+    (``cos(beta) > cos(alpha)``, ``D < r``; docs/model.md#camera-detection), from its range
+    model's ``(1 - p_range, dp_range/dD)`` at ``D`` and the constants
+    ``(cos(alpha), 1 / (1 - cos(alpha)))``. Smooth in ``cos(beta)`` (no ``arccos``): a target
+    straight ahead (``cos(beta) = 1``) is no special case."""
+    ang = (cos_beta - cos_alpha) * inv
+    p_range = 1.0 - miss_range
+    return 1.0 - p_range * ang, slope_range * ang, p_range * inv
+
+
 _linear = njit(cache=True, nogil=True, inline="always")(linear_formula)
 _quadratic = njit(cache=True, nogil=True, inline="always")(quadratic_formula)
+_gaussian = njit(cache=True, nogil=True, inline="always")(gaussian_formula)
+_camera = njit(cache=True, nogil=True, inline="always")(camera_formula)
 
 #: the kernels' model ids
 LINEAR_KIND = 0
 QUADRATIC_KIND = 1
+GAUSSIAN_KIND = 2
+CAMERA_KIND = 3
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -100,19 +130,64 @@ def sensor(kind, const, n):
     outside a kernel's loop over targets, it stays in registers (read from the arrays inside
     the loop, it is reloaded after every store, and a row view would cost a reference
     count); compiled, inlined."""
-    return kind[n], (const[n, 0], const[n, 1])
+    return kind[n], (const[n, 0], const[n, 1], const[n, 2], const[n, 3], const[n, 4],
+                     const[n, 5], const[n, 6])
 
 
 @njit(cache=True, nogil=True, inline="always")
-def miss_slope(model, D):
-    """``(1 - p, dp/dD)`` of one agent's ``model`` (:func:`sensor`) at distance ``D`` inside
-    its support; compiled, inlined into the kernels."""
-    kind, c = model
+def _range_miss_slope(kind, c, D):
+    """``(1 - p, dp/dD)`` of the distance-only model ``kind`` with constants ``c``."""
     if kind == LINEAR_KIND:
         return _linear(D, c[0], c[1])
     if kind == QUADRATIC_KIND:
         return _quadratic(D, c[0], c[1])
-    return 1.0, 0.0  # no such model: it never detects (pack() makes none)
+    if kind == GAUSSIAN_KIND:
+        return _gaussian(D, c[0], c[1], c[2], c[3])
+    return 1.0, 0.0  # no such model (or one that needs a heading): it never detects
+
+
+@njit(cache=True, nogil=True, inline="always")
+def miss_slope(model, D):
+    """``(1 - p, dp/dD)`` of one agent's distance-only ``model`` (:func:`sensor`) at distance
+    ``D`` inside its support; compiled, inlined into the kernels. A model that needs the
+    heading (``CAMERA_KIND``) goes through :func:`miss_gradient` (the kernels given the
+    headings); here it never detects."""
+    kind, c = model
+    return _range_miss_slope(kind, c, D)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def miss_gradient(model, dx, dy, d, hx, hy):
+    """One agent's ``model`` at the offset ``(dx, dy) = s - w`` (agent minus target, inside
+    the support, ``d = |s - w|``) with unit heading ``(hx, hy)``:
+    ``(seen, 1 - p, dp/ds, dp/dh)``, ``dp/ds`` and ``dp/dh`` as ``(x, y)`` pairs. ``seen``
+    is False (and p = 0) outside a camera's sector; ``h`` is a free vector here (the pullback
+    projects ``dp/dh`` onto the unit circle's tangent). For a camera
+    (docs/model.md#camera-gradient), with ``u = (w - s) / d`` and ``cos(beta) = h . u``:
+    ``dp/ds = dp/dD (s - w) / d - dp/dcos(beta) (h - cos(beta) u) / d`` and
+    ``dp/dh = dp/dcos(beta) u``. At ``d = 0`` the gradient is 0 (as the distance-only
+    records) and a camera counts the target as straight ahead."""
+    kind, c = model
+    if kind == CAMERA_KIND:
+        f_r, s_r = _range_miss_slope(int(c[_CAMERA_RANGE]), c, d)
+        if d > 0.0:
+            inv_d = 1.0 / d
+            ux = -dx * inv_d
+            uy = -dy * inv_d
+            cb = hx * ux + hy * uy
+        else:
+            inv_d = 0.0
+            ux = 0.0
+            uy = 0.0
+            cb = 1.0
+        if not cb > c[_CAMERA_COS]:
+            return False, 1.0, 0.0, 0.0, 0.0, 0.0
+        f, dD, dcb = _camera(f_r, s_r, cb, c[_CAMERA_COS], c[_CAMERA_INV])
+        return (True, f, (dD * dx - dcb * (hx - cb * ux)) * inv_d,
+                (dD * dy - dcb * (hy - cb * uy)) * inv_d, dcb * ux, dcb * uy)
+    f, slope = _range_miss_slope(kind, c, d)
+    w = slope / d if d > 0.0 else 0.0
+    return True, f, w * dx, w * dy, 0.0, 0.0
 
 
 def _rebound(fn: Callable, **names: Any) -> Callable:
@@ -121,14 +196,35 @@ def _rebound(fn: Callable, **names: Any) -> Callable:
                               fn.__defaults__, fn.__closure__)
 
 
+def _xp(x):
+    """numpy, or jax.numpy where ``x`` is a jax value (a model's constants of a traced radius)."""
+    if type(x).__module__.split(".")[0] in ("jax", "jaxlib"):
+        import jax.numpy as jnp
+
+        return jnp
+    return np
+
+
+def _number(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a number (got {value!r})")
+    value = float(value)
+    if not np.isfinite(value):
+        raise ValueError(f"{name} must be finite (got {value:g})")
+    return value
+
+
 @dataclass(frozen=True)
 class SensingModel:
     """One agent's detection model: a name, its parameters, the formula and its support.
 
     Subclasses set :attr:`name`, :attr:`kind`, :attr:`formula` (and :attr:`bounded` if
-    the support is unbounded), and give :meth:`constants`."""
+    the support is unbounded, :attr:`uses_heading` if p depends on the agent's heading),
+    give :meth:`constants` and, if they take parameters, :attr:`parameters` and
+    :meth:`checked`. ``params`` is the model's hashable key (the kernels' caches and the JAX
+    engine's compilations are keyed on it)."""
 
-    params: tuple[tuple[str, float], ...] = field(default=())
+    params: tuple[tuple[str, Any], ...] = field(default=())
 
     name: ClassVar[str]
     kind: ClassVar[int]
@@ -136,6 +232,53 @@ class SensingModel:
 
     #: whether ``p = 0`` from ``D = r`` on (False: unbounded support)
     bounded: ClassVar[bool] = True
+    #: whether p depends on the agent's heading (its unit tangent) as well as on ``D``
+    uses_heading: ClassVar[bool] = False
+    #: the parameters :func:`make_model` takes, with their defaults (None: required)
+    parameters: ClassVar[dict[str, Any]] = {}
+
+    # -- construction -----------------------------------------------------------------------
+    @classmethod
+    def checked(cls, params: dict[str, Any]) -> tuple[tuple[str, Any], ...]:
+        """``params`` (the defaults filled in) as the model's key, in :attr:`parameters`'
+        order, each checked: ValueError whose message begins with the parameter's name."""
+        out = []
+        for key, default in cls.parameters.items():
+            if key not in params and default is None:
+                raise ValueError(f"{key} must be given for the {cls.name} model")
+            out.append((key, _number(key, params.get(key, default))))
+        return tuple(out)
+
+    @classmethod
+    def known_parameters(cls, params: dict[str, Any]) -> tuple[str, ...]:
+        """The parameter names the model takes (given ``params``: a camera's depend on its
+        range model)."""
+        del params
+        return tuple(cls.parameters)
+
+    @classmethod
+    def from_params(cls, **params: Any) -> SensingModel:
+        """The model with ``params``, checked (:func:`make_model`)."""
+        known = cls.known_parameters(params)
+        for key in params:
+            if key not in known:
+                if not known:
+                    raise ValueError(f"the {cls.name} sensing model takes no parameters (got "
+                                     f"{', '.join(sorted(params))})")
+                raise ValueError(f"unknown parameter {key!r} of the {cls.name} model (known: "
+                                 f"{', '.join(known)})")
+        return cls(cls.checked(dict(params))) if known else cls()
+
+    @property
+    def settings(self) -> dict[str, Any]:
+        """The parameters by name."""
+        return dict(self.params)
+
+    def describe(self) -> str:
+        """``name(param=value, ...)``, for messages and legends."""
+        inner = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                          for k, v in self.params)
+        return f"{self.name}({inner})" if inner else self.name
 
     # -- what the kernels need --------------------------------------------------------------
     def support(self, radius):
@@ -150,36 +293,49 @@ class SensingModel:
 
     # -- numpy forms ------------------------------------------------------------------------
     def _inside(self, distance: ArrayLike, radius: ArrayLike):
+        if self.uses_heading:
+            raise TypeError(f"the {self.name} model depends on the heading: use "
+                            "probability(offset, heading, radius)")
         D, r = np.broadcast_arrays(np.asarray(distance, dtype=float),
                                    np.asarray(radius, dtype=float))
         reach = self.support(r)
         inside = np.ones(D.shape, dtype=bool) if reach is None else D < reach
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             miss, slope = type(self).formula(D, *self.constants(r))
         return inside, np.broadcast_to(miss, D.shape), np.broadcast_to(slope, D.shape)
 
     def miss(self, distance: ArrayLike, radius: ArrayLike) -> NDArray[np.float64]:
-        """``1 - p(D)`` (1 beyond the support)."""
+        """``1 - p(D)`` (1 beyond the support) of a model without heading."""
         inside, miss, _ = self._inside(distance, radius)
         return np.where(inside, miss, 1.0)
 
     def detection(self, distance: ArrayLike, radius: ArrayLike) -> NDArray[np.float64]:
-        """``p(D)`` (0 beyond the support)."""
+        """``p(D)`` (0 beyond the support) of a model without heading."""
         inside, miss, _ = self._inside(distance, radius)
         return np.where(inside, 1.0 - miss, 0.0)
 
     def slope(self, distance: ArrayLike, radius: ArrayLike) -> NDArray[np.float64]:
-        """``dp/dD`` (0 beyond the support)."""
+        """``dp/dD`` (0 beyond the support) of a model without heading."""
         inside, _, slope = self._inside(distance, radius)
         return np.where(inside, slope, 0.0)
 
+    def probability(self, offset: ArrayLike, heading: ArrayLike | None,
+                    radius: ArrayLike) -> NDArray[np.float64]:
+        """``p`` of a target at ``offset = target - agent`` ``(..., 2)`` from an agent with
+        unit ``heading`` ``(..., 2)`` (ignored by a model without heading; may be None for
+        one) and sensing radius ``radius`` (broadcast): what every consumer asks."""
+        off = np.asarray(offset, dtype=float)
+        return self.detection(np.hypot(off[..., 0], off[..., 1]), radius)
+
     # -- jax.numpy form ---------------------------------------------------------------------
-    def jax_miss(self, distance, radius):
+    def jax_miss(self, distance, radius, cos_beta=None):
         """``1 - p(D)`` in jax.numpy (1 beyond the support): the formula rebound to
         ``np = jax.numpy``, differentiable in ``distance`` (keep ``distance`` away from 0
-        where its own derivative is taken, as a safe square root does)."""
+        where its own derivative is taken, as a safe square root does); ``cos_beta``, the
+        cosine of the angle between heading and target, only for a model with heading."""
         import jax.numpy as jnp
 
+        del cos_beta
         miss, _ = _rebound(type(self).formula, np=jnp)(distance, *self.constants(radius))
         reach = self.support(radius)
         return miss if reach is None else jnp.where(distance < reach, miss, 1.0)
@@ -213,13 +369,155 @@ class Quadratic(SensingModel):
         return (radius, 1.0 / radius)
 
 
+@dataclass(frozen=True)
+class Gaussian(SensingModel):
+    """``p(D) = peak (exp(-D^2 / (2 sigma^2)) - e_r) / (1 - e_r)`` for ``D < r``,
+    ``e_r = exp(-r^2 / (2 sigma^2))``: a bell of width ``sigma`` cut to 0 at the sensing radius
+    (docs/model.md#gaussian-detection). Parameters ``sigma > 0`` and ``peak`` in (0, 1]
+    (default 1)."""
+
+    name: ClassVar[str] = "gaussian"
+    kind: ClassVar[int] = GAUSSIAN_KIND
+    formula: ClassVar[Callable] = staticmethod(gaussian_formula)
+    parameters: ClassVar[dict[str, Any]] = {"sigma": None, "peak": 1.0}
+
+    @classmethod
+    def checked(cls, params):
+        out = super().checked(params)
+        sigma, peak = dict(out)["sigma"], dict(out)["peak"]
+        if not sigma > 0.0:
+            raise ValueError(f"sigma must be > 0 (got {sigma:g})")
+        if not 0.0 < peak <= 1.0:
+            raise ValueError(f"peak must be in (0, 1] (got {peak:g})")
+        return out
+
+    @property
+    def sigma(self) -> float:
+        return float(self.settings["sigma"])
+
+    @property
+    def peak(self) -> float:
+        return float(self.settings["peak"])
+
+    def constants(self, radius):
+        xp = _xp(radius)
+        a = 0.5 / (self.sigma * self.sigma)
+        r2 = radius * radius
+        return (radius, r2, a, self.peak / -xp.expm1(-a * r2))
+
+
+#: the models a camera's range part may be (by name)
+RANGE_MODELS = ("linear", "quadratic", "gaussian")
+
+
+@dataclass(frozen=True)
+class Camera(SensingModel):
+    """A forward-looking camera: ``p = p_range(D) max(0, (cos(beta) - cos(alpha)) /
+    (1 - cos(alpha)))``, ``beta`` the angle between the agent's heading (the unit tangent of
+    its curve, where it flies) and the direction to the target, ``alpha`` the
+    ``half_angle`` (degrees, in (0, 180]); ``p_range`` one of :data:`RANGE_MODELS` (the
+    ``range_model``, default linear) with its parameters (docs/model.md#camera-detection).
+    0 beyond the sensing radius, as its range model."""
+
+    name: ClassVar[str] = "camera"
+    kind: ClassVar[int] = CAMERA_KIND
+    formula: ClassVar[Callable] = staticmethod(camera_formula)
+    uses_heading: ClassVar[bool] = True
+    parameters: ClassVar[dict[str, Any]] = {"half_angle": None, "range_model": "linear"}
+
+    @classmethod
+    def _range_name(cls, params) -> str:
+        name = params.get("range_model", "linear")
+        if not isinstance(name, str) or name not in RANGE_MODELS:
+            raise ValueError(f"range_model must be one of {', '.join(RANGE_MODELS)} "
+                             f"(got {name!r})")
+        return name
+
+    @classmethod
+    def known_parameters(cls, params):
+        return (*cls.parameters, *MODELS[cls._range_name(params)].parameters)
+
+    @classmethod
+    def checked(cls, params):
+        if "half_angle" not in params:
+            raise ValueError("half_angle must be given for the camera model")
+        alpha = _number("half_angle", params["half_angle"])
+        if not 0.0 < alpha <= 180.0:
+            raise ValueError(f"half_angle must be in (0, 180] (got {alpha:g})")
+        name = cls._range_name(params)
+        rng = MODELS[name]
+        inner = rng.checked({k: v for k, v in params.items() if k in rng.parameters})
+        return (("half_angle", alpha), ("range_model", name), *inner)
+
+    def __post_init__(self):
+        settings = self.settings
+        name = settings.get("range_model", "linear")
+        rng = MODELS[name]
+        object.__setattr__(self, "_range", rng(tuple((k, v) for k, v in self.params
+                                                      if k in rng.parameters))
+                           if rng.parameters else rng())
+
+    @property
+    def half_angle(self) -> float:
+        """The half opening angle ``alpha`` in degrees."""
+        return float(self.settings["half_angle"])
+
+    @property
+    def range_model(self) -> SensingModel:
+        """The distance part ``p_range`` (a :class:`SensingModel` without heading)."""
+        return self._range  # type: ignore[attr-defined]
+
+    def _angle(self) -> tuple[float, float]:
+        """``(cos(alpha), 1 / (1 - cos(alpha)))``, the latter as ``1 / (2 sin^2(alpha / 2))``."""
+        alpha = np.deg2rad(self.half_angle)
+        return float(np.cos(alpha)), float(0.5 / np.sin(0.5 * alpha) ** 2)
+
+    def support(self, radius):
+        return self.range_model.support(radius)
+
+    def constants(self, radius):
+        rc = tuple(self.range_model.constants(radius))
+        pad = (0.0 * radius,) * (_CAMERA_COS - len(rc))
+        return (*rc, *pad, *self._angle(), float(self.range_model.kind))
+
+    def _parts(self, D, cos_beta, radius, np_=np):
+        """``(1 - p, dp/dD, dp/dcos(beta))`` of the formulas in ``np_`` (numpy or jax.numpy)."""
+        c = self.constants(radius)
+        rf = type(self.range_model).formula
+        cf = camera_formula
+        if np_ is not np:
+            rf, cf = _rebound(rf, np=np_), _rebound(cf, np=np_)
+        miss_r, slope_r = rf(D, *c[:len(self.range_model.constants(1.0))])
+        return cf(miss_r, slope_r, cos_beta, c[_CAMERA_COS], c[_CAMERA_INV])
+
+    def probability(self, offset, heading, radius):
+        off = np.asarray(offset, dtype=float)
+        h = np.asarray(heading, dtype=float)
+        D = np.hypot(off[..., 0], off[..., 1])
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            cb = np.where(D > 0.0, np.sum(h * off, axis=-1) / np.where(D > 0.0, D, 1.0), 1.0)
+            D, cb, r = np.broadcast_arrays(D, cb, np.asarray(radius, dtype=float))
+            miss, _, _ = self._parts(D, cb, r)
+        inside = (D < self.support(r)) & (cb > self._angle()[0])
+        return np.where(inside, 1.0 - np.broadcast_to(miss, D.shape), 0.0)
+
+    def jax_miss(self, distance, radius, cos_beta=None):
+        import jax.numpy as jnp
+
+        if cos_beta is None:
+            raise TypeError("the camera model needs cos_beta")
+        miss, _, _ = self._parts(distance, cos_beta, radius, jnp)
+        inside = (distance < self.support(radius)) & (cos_beta > self._angle()[0])
+        return jnp.where(inside, miss, 1.0)
+
+
 #: the default model of every agent
 LINEAR = Linear()
 QUADRATIC = Quadratic()
 
-#: the kinds :func:`miss_slope` compiles a branch for: a model outside the package reuses
-#: one of these formulas with constants and a support of its own
-COMPILED_KINDS = (LINEAR_KIND, QUADRATIC_KIND)
+#: the kinds :func:`miss_slope` and :func:`miss_gradient` compile a branch for: a model
+#: outside the package reuses one of these formulas with constants and a support of its own
+COMPILED_KINDS = (LINEAR_KIND, QUADRATIC_KIND, GAUSSIAN_KIND, CAMERA_KIND)
 
 
 def _adopt(name: str, cls: Any) -> None:
@@ -244,16 +542,17 @@ MODELS: Registry[type[SensingModel]] = Registry(GROUPS["sensing"], "sensing mode
                                                 adopt=_adopt)
 MODELS["linear"] = Linear
 MODELS["quadratic"] = Quadratic
+MODELS["gaussian"] = Gaussian
+MODELS["camera"] = Camera
 
 
-def make_model(name: str = "linear", **params: float) -> SensingModel:
-    """The model ``name`` with ``params``; ValueError naming what is wrong."""
+def make_model(name: str = "linear", **params: Any) -> SensingModel:
+    """The model ``name`` with ``params`` (e.g. ``make_model("camera", half_angle=35,
+    range_model="gaussian", sigma=0.8)``); ValueError whose message names the parameter
+    that is wrong (``"sigma must be > 0 (got -1)"``)."""
     if name not in MODELS:
         raise ValueError(f"unknown sensing model {name!r} (known: {', '.join(MODELS)})")
-    if params:
-        raise ValueError(f"the {name} sensing model takes no parameters (got "
-                         f"{', '.join(sorted(params))})")
-    return MODELS[name]()
+    return MODELS[name].from_params(**params)
 
 
 Team = SensingModel | Sequence[SensingModel] | None
@@ -310,16 +609,72 @@ def detection(distance: ArrayLike, radius: ArrayLike,
 
 
 def joint_detection(positions: ArrayLike, targets: ArrayLike, radii: ArrayLike,
-                    models: Team = None) -> NDArray[np.float64]:
+                    models: Team = None, headings: ArrayLike | None = None
+                    ) -> NDArray[np.float64]:
     """``P_m = 1 - prod_n (1 - p_n(w_m, s_n))`` for agent ``positions`` of shape ``(..., N, 2)``
-    and ``targets`` ``(M, 2)``; returns shape ``(..., M)``."""
+    and ``targets`` ``(M, 2)`` (``headings`` as the positions, unit vectors, for models with
+    heading); returns shape ``(..., M)``."""
     pos = np.asarray(positions, float)
     tgt = np.asarray(targets, float)
     rad = np.asarray(radii, float).reshape(-1)
-    dist = np.linalg.norm(pos[..., :, None, :] - tgt, axis=-1)  # (..., N, M)
-    miss = np.stack([m.miss(dist[..., n, :], rad[n])
-                     for n, m in enumerate(team(models, rad.size))], axis=-2)
+    ms = team(models, rad.size)
+    if headings is None and any(m.uses_heading for m in ms):
+        raise ValueError("models with heading need the agents' headings")
+    off = tgt - pos[..., :, None, :]  # (..., N, M, 2)
+    head = None if headings is None else np.asarray(headings, float)[..., :, None, :]
+    miss = np.stack([1.0 - m.probability(off[..., n, :, :],
+                                         None if head is None else head[..., n, :, :], rad[n])
+                     for n, m in enumerate(ms)], axis=-2)
     return 1.0 - np.prod(miss, axis=-2)
+
+
+def uses_heading(models: Team, n_agents: int) -> bool:
+    """Whether any agent's model depends on its heading."""
+    return any(m.uses_heading for m in team(models, n_agents))
+
+
+# -- the heading of a path without a curve: its direction of travel ------------------------------
+def _travel_steps(positions: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``s_{k+1} - s_{k-1}`` (one-sided at the ends) along axis -2 of ``positions``."""
+    d = np.zeros_like(positions)
+    if positions.shape[-2] < 2:
+        return d
+    d[..., 1:-1, :] = positions[..., 2:, :] - positions[..., :-2, :]
+    d[..., 0, :] = positions[..., 1, :] - positions[..., 0, :]
+    d[..., -1, :] = positions[..., -1, :] - positions[..., -2, :]
+    return d
+
+
+def travel_headings(positions: ArrayLike) -> NDArray[np.float64]:
+    """The unit direction of travel of sampled paths ``(..., K+1, 2)`` (central differences,
+    one-sided at the ends; 0 where the path stands still): the heading of a path that has no
+    curve (a tour, a grid plan, a baseline, a flown record). At constant speed along a curve
+    it is the curve's unit tangent to ``O(dt^2)`` (exactly so on a circle)."""
+    d = _travel_steps(np.asarray(positions, dtype=float))
+    norm = np.hypot(d[..., 0], d[..., 1])[..., None]
+    return np.divide(d, norm, out=np.zeros_like(d), where=norm > 0.0)
+
+
+def travel_headings_vjp(positions: ArrayLike, cotangent: ArrayLike) -> NDArray[np.float64]:
+    """``sum_k cotangent_k . d h_k / d positions`` of :func:`travel_headings`: the positions'
+    share of a heading cotangent (``h = d / |d|``, ``dh = (I - h h^T) dd / |d|``)."""
+    pos = np.asarray(positions, dtype=float)
+    d = _travel_steps(pos)
+    norm = np.hypot(d[..., 0], d[..., 1])[..., None]
+    h = np.divide(d, norm, out=np.zeros_like(d), where=norm > 0.0)
+    g = np.asarray(cotangent, dtype=float)
+    v = np.divide(g - np.sum(g * h, axis=-1, keepdims=True) * h, norm,
+                  out=np.zeros_like(d), where=norm > 0.0)  # the cotangent of d
+    out = np.zeros_like(pos)
+    if pos.shape[-2] < 2:
+        return out
+    out[..., 2:, :] += v[..., 1:-1, :]
+    out[..., :-2, :] -= v[..., 1:-1, :]
+    out[..., 1, :] += v[..., 0, :]
+    out[..., 0, :] -= v[..., 0, :]
+    out[..., -1, :] += v[..., -1, :]
+    out[..., -2, :] -= v[..., -1, :]
+    return out
 
 
 # -- numba's on-disk cache ----------------------------------------------------------------------
@@ -344,5 +699,7 @@ def cache_with_models(*dispatchers: Any) -> None:
     salt_cache(dispatchers, _DIGEST)
 
 
-__all__ = ["COMPILED_KINDS", "LINEAR", "MODELS", "QUADRATIC", "Linear", "Quadratic", "SensingModel",
-           "detection", "joint_detection", "make_model", "miss_slope", "pack", "sensor", "team"]
+__all__ = ["COMPILED_KINDS", "LINEAR", "MODELS", "QUADRATIC", "RANGE_MODELS", "Camera", "Gaussian",
+           "Linear", "Quadratic", "SensingModel", "detection", "joint_detection", "make_model",
+           "miss_gradient", "miss_slope", "pack", "sensor", "team", "travel_headings",
+           "travel_headings_vjp", "uses_heading"]

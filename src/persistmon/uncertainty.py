@@ -41,7 +41,16 @@ import numpy as np
 from numba import njit
 
 from . import parallel, workspace
-from .sensing import cache_with_models, miss_slope, pack, sensor
+from .sensing import (
+    cache_with_models,
+    miss_gradient,
+    miss_slope,
+    pack,
+    sensor,
+    travel_headings,
+    travel_headings_vjp,
+    uses_heading,
+)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -137,7 +146,7 @@ def _make_grid(tgt, stride, reach):
 
 @njit(cache=True, nogil=True)
 def _grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, pairs, clips, pm, pn,
-               pg, runs, start, history, dense):
+               pg, runs, start, history, dense, heading, ph):
     """J (and, if ``pairs``, the in-range pairs as :func:`_forward`, if ``clips`` its clips; if
     ``history``, Q at every step as :func:`_simulate`) for static targets through the grid,
     stepping Q only where the detection is not zero. The pairs do not depend on Q: with
@@ -160,7 +169,11 @@ def _grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, pair
     The pairs and the clips are the plain loop's (a clip could differ only where Q lands
     within rounding of 0); J, Q and the records agree with it to rounding, not bit for bit
     (sums grouped otherwise; the other agents' miss product is the whole product over the
-    agent's factor, or, where that factor is 0 or nearly, their factors' product)."""
+    agent's factor, or, where that factor is 0 or nearly, their factors' product).
+
+    ``heading`` ``(N, K+1, 2)`` (the agents' unit headings) is None unless a model needs it
+    (a camera): then the models go through :func:`~persistmon.sensing.miss_gradient` and the
+    records also hold ``dP/dh`` in ``ph``; without it this code is compiled away."""
     n_agents, n_points, _ = pos.shape
     K = n_points - 1
     M = targets.shape[1]
@@ -197,6 +210,15 @@ def _grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, pair
     pair_dx = np.empty(n_agents * M)
     pair_dy = np.empty(n_agents * M)
     pair_w = np.empty(n_agents * M)
+    if heading is None:
+        n_head = 0
+    else:
+        n_head = n_agents * M
+    # with headings: dp_n/ds_n and dp_n/dh_n over 1 - p_n (x, y)
+    pair_gx = np.empty(n_head)
+    pair_gy = np.empty(n_head)
+    pair_hx = np.empty(n_head)
+    pair_hy = np.empty(n_head)
     miss = np.empty(M)
     stamp = np.full(M, -1, dtype=np.int64)  # == k: in range at step k
     hits = np.empty(M, dtype=np.int64)
@@ -249,6 +271,9 @@ def _grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, pair
                                 c += 1
                 n_near[n] = c
             model = sensor(kind, const, n)  # in registers through the loop
+            if heading is not None:
+                h0 = heading[n, k, 0]
+                h1 = heading[n, k, 1]
             for i in range(n_near[n]):
                 tx = near_x[n, i]
                 ty = near_y[n, i]
@@ -261,7 +286,12 @@ def _grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, pair
                 if seen:
                     m = near[n, i]
                     d = np.sqrt(d2)
-                    f, slope = miss_slope(model, d)
+                    if heading is None:
+                        f, slope = miss_slope(model, d)
+                    else:
+                        on, f, gx, gy, qx, qy = miss_gradient(model, dx, dy, d, h0, h1)
+                        if not on:  # outside a camera's sector: p = 0
+                            continue
                     if stamp[m] != k:
                         stamp[m] = k
                         miss[m] = f
@@ -275,12 +305,26 @@ def _grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, pair
                         # over 1 - p_n, so w = p_n' / ((1 - p_n) D_n) now, and c = miss w
                         # below; where (1 - p_n) D_n is (nearly) 0, the factors' product in
                         # a rare second loop (as a branch there, it cost 10%)
-                        fd = f * d
-                        if fd > 1e-200:
-                            pair_w[n_pairs] = slope / fd
-                        else:
-                            pair_w[n_pairs] = 0.0
-                            rare = True
+                        if heading is None:
+                            fd = f * d
+                            if fd > 1e-200:
+                                pair_w[n_pairs] = slope / fd
+                            else:
+                                pair_w[n_pairs] = 0.0
+                                rare = True
+                        else:  # the same with the gradients as vectors
+                            if f > 1e-200:
+                                fi = 1.0 / f
+                                pair_gx[n_pairs] = gx * fi
+                                pair_gy[n_pairs] = gy * fi
+                                pair_hx[n_pairs] = qx * fi
+                                pair_hy[n_pairs] = qy * fi
+                            else:
+                                pair_gx[n_pairs] = 0.0
+                                pair_gy[n_pairs] = 0.0
+                                pair_hx[n_pairs] = 0.0
+                                pair_hy[n_pairs] = 0.0
+                                rare = True
                         pair_m[n_pairs] = m
                         pair_n[n_pairs] = n
                         pair_dx[n_pairs] = dx
@@ -292,12 +336,44 @@ def _grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, pair
             first = count
             for e in range(n_pairs):
                 if count < cap:
-                    c = miss[pair_m[e]] * pair_w[e]
                     pm[count] = pair_m[e]
                     pn[count] = pair_n[e]
-                    pg[count, 0] = c * pair_dx[e]
-                    pg[count, 1] = c * pair_dy[e]
+                    if heading is None:
+                        c = miss[pair_m[e]] * pair_w[e]
+                        pg[count, 0] = c * pair_dx[e]
+                        pg[count, 1] = c * pair_dy[e]
+                    else:
+                        c = miss[pair_m[e]]
+                        pg[count, 0] = c * pair_gx[e]
+                        pg[count, 1] = c * pair_gy[e]
+                        ph[count, 0] = c * pair_hx[e]
+                        ph[count, 1] = c * pair_hy[e]
                 count += 1
+            if rare:
+                if heading is not None:  # (compiled away without headings)
+                    rare = False
+                    for e in range(min(n_pairs, cap - first)):
+                        ne = pair_n[e]
+                        dx = pair_dx[e]
+                        dy = pair_dy[e]
+                        d = np.sqrt(dx * dx + dy * dy)
+                        _, f, gx, gy, qx, qy = miss_gradient(sensor(kind, const, ne), dx, dy, d,
+                                                             heading[ne, k, 0], heading[ne, k, 1])
+                        if f > 1e-200:
+                            continue
+                        others = 1.0
+                        for j in range(n_pairs):
+                            if pair_m[j] == pair_m[e] and j != e:
+                                nj = pair_n[j]
+                                ex = pair_dx[j]
+                                ey = pair_dy[j]
+                                ej = np.sqrt(ex * ex + ey * ey)
+                                others *= miss_gradient(sensor(kind, const, nj), ex, ey, ej,
+                                                        heading[nj, k, 0], heading[nj, k, 1])[1]
+                        pg[first + e, 0] = others * gx
+                        pg[first + e, 1] = others * gy
+                        ph[first + e, 0] = others * qx
+                        ph[first + e, 1] = others * qy
             if rare:
                 rare = False
                 for e in range(min(n_pairs, cap - first)):
@@ -428,7 +504,7 @@ def _close_runs(runs, head, clip_at):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _detect_row(pos, k, targets, stride, sensors, out, obs):
+def _detect_row(pos, k, targets, stride, sensors, out, obs, heading):
     """Joint detection ``P_m`` of every target at step ``k`` into ``out``. Inlined: called,
     it reads the agents' models from memory at every step (10% of the plain J loop)."""
     n_agents = pos.shape[0]
@@ -446,12 +522,16 @@ def _detect_row(pos, k, targets, stride, sensors, out, obs):
             if obs is not None:
                 seen = seen and _visible(pos[n, k, 0], pos[n, k, 1], tx, ty, obs)
             if seen:
-                miss *= miss_slope(sensor(kind, const, n), np.sqrt(d2))[0]
+                if heading is None:
+                    miss *= miss_slope(sensor(kind, const, n), np.sqrt(d2))[0]
+                else:
+                    miss *= miss_gradient(sensor(kind, const, n), dx, dy, np.sqrt(d2),
+                                          heading[n, k, 0], heading[n, k, 1])[1]
         out[m] = 1.0 - miss
 
 
 @njit(cache=True, nogil=True)
-def _simulate(pos, targets, stride, growth, reduction, q0, sensors, dt, history, obs):
+def _simulate(pos, targets, stride, growth, reduction, q0, sensors, dt, history, obs, heading):
     """J, and Q at every step if ``history`` (else an empty array)."""
     n_points = pos.shape[1]
     K = n_points - 1
@@ -462,10 +542,10 @@ def _simulate(pos, targets, stride, growth, reduction, q0, sensors, dt, history,
         Q[0] = q
     p_now = np.empty(M)
     p_next = np.empty(M)
-    _detect_row(pos, 0, targets, stride, sensors, p_now, obs)
+    _detect_row(pos, 0, targets, stride, sensors, p_now, obs, heading)
     total = 0.5 * q.sum()
     for k in range(K):
-        _detect_row(pos, k + 1, targets, stride, sensors, p_next, obs)
+        _detect_row(pos, k + 1, targets, stride, sensors, p_next, obs, heading)
         for m in range(M):
             nq = q[m] + dt * (growth[m] - 0.5 * reduction * (p_now[m] + p_next[m]))
             q[m] = nq if nq > 0.0 else 0.0
@@ -478,7 +558,7 @@ def _simulate(pos, targets, stride, growth, reduction, q0, sensors, dt, history,
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _record(pos, k, m, tx, ty, sensors, pm, pn, pg, count, obs):
+def _record(pos, k, m, tx, ty, sensors, pm, pn, pg, count, obs, heading, ph):
     """Record ``dP_m/ds_n`` at step ``k`` for every agent ``n`` in range of target ``m``.
 
     ``P = 1 - prod_i (1 - p_i(D_i))`` over the agents in range, so
@@ -486,11 +566,47 @@ def _record(pos, k, m, tx, ty, sensors, pm, pn, pg, count, obs):
     formed as such: no division by ``1 - p_n``, which may be 0). Kept out of the main
     loop so that loop stays as tight as the plain cost loop. Past the buffers' capacity it
     only counts, and the caller retries with room for all. Inlined: a call per pair costs
-    more than the work.
+    more than the work. With ``heading`` (models that need it), ``dP/ds_n`` and ``dP/dh_n``
+    from :func:`~persistmon.sensing.miss_gradient`, the latter into ``ph``.
     """
     n_agents = pos.shape[0]
     cap = pm.shape[0]
     kind, const, reach2 = sensors
+    if heading is not None:
+        for n in range(n_agents):
+            dx = pos[n, k, 0] - tx
+            dy = pos[n, k, 1] - ty
+            d2 = dx * dx + dy * dy
+            if not d2 < reach2[n]:
+                continue
+            if obs is not None:
+                if not _visible(pos[n, k, 0], pos[n, k, 1], tx, ty, obs):
+                    continue
+            on, _, gx, gy, qx, qy = miss_gradient(sensor(kind, const, n), dx, dy, np.sqrt(d2),
+                                                  heading[n, k, 0], heading[n, k, 1])
+            if not on:
+                continue
+            if count < cap:
+                others = 1.0
+                for i in range(n_agents):
+                    if i != n:
+                        ex = pos[i, k, 0] - tx
+                        ey = pos[i, k, 1] - ty
+                        e2 = ex * ex + ey * ey
+                        seen = e2 < reach2[i]
+                        if obs is not None:
+                            seen = seen and _visible(pos[i, k, 0], pos[i, k, 1], tx, ty, obs)
+                        if seen:
+                            others *= miss_gradient(sensor(kind, const, i), ex, ey, np.sqrt(e2),
+                                                    heading[i, k, 0], heading[i, k, 1])[1]
+                pm[count] = m
+                pn[count] = n
+                pg[count, 0] = others * gx
+                pg[count, 1] = others * gy
+                ph[count, 0] = others * qx
+                ph[count, 1] = others * qy
+            count += 1
+        return count
     for n in range(n_agents):
         dx = pos[n, k, 0] - tx
         dy = pos[n, k, 1] - ty
@@ -524,7 +640,7 @@ def _record(pos, k, m, tx, ty, sensors, pm, pn, pg, count, obs):
 
 @njit(cache=True, nogil=True)
 def _forward(pos, targets, stride, growth, reduction, q0, sensors, dt, pm, pn, pg, runs, start,
-             obs):
+             obs, heading, ph):
     """J, the in-range pairs (offsets ``start`` by step) and the clip runs (``runs[:n_run]``
     and ``head``, as :func:`_close_runs` tells)."""
     n_agents, n_points, _ = pos.shape
@@ -555,10 +671,18 @@ def _forward(pos, targets, stride, growth, reduction, q0, sensors, dt, pm, pn, p
                 if obs is not None:
                     seen = seen and _visible(pos[n, k, 0], pos[n, k, 1], tx, ty, obs)
                 if seen:
-                    miss *= miss_slope(sensor(kind, const, n), np.sqrt(d2))[0]
-                    hit = True
+                    if heading is None:
+                        miss *= miss_slope(sensor(kind, const, n), np.sqrt(d2))[0]
+                        hit = True
+                    else:
+                        on, f, _, _, _, _ = miss_gradient(sensor(kind, const, n), dx, dy,
+                                                          np.sqrt(d2), heading[n, k, 0],
+                                                          heading[n, k, 1])
+                        if on:
+                            miss *= f
+                            hit = True
             if hit:
-                count = _record(pos, k, m, tx, ty, sensors, pm, pn, pg, count, obs)
+                count = _record(pos, k, m, tx, ty, sensors, pm, pn, pg, count, obs, heading, ph)
             p = 1.0 - miss
             if k > 0:
                 nq = q[m] + dt * (growth[m] - 0.5 * reduction * (prev[m] + p))
@@ -585,8 +709,8 @@ def _forward(pos, targets, stride, growth, reduction, q0, sensors, dt, pm, pn, p
 
 
 @njit(cache=True, nogil=True)
-def _reverse(n_agents, n_points, reduction, dt, runs, head, start, pm, pn, pg, weights, grad,
-             lo, hi):
+def _reverse(n_agents, n_points, reduction, dt, runs, head, start, pm, pn, pg, ph, weights, grad,
+             grad_h, lo, hi):
     """d(sum_m weights_m J_m)/ds at the steps ``lo .. hi - 1`` into ``grad`` ``(N, K+1, 2)``
     from the forward pass' records: lam_k = dJ/dQ_k = dt w_k weights_m + mu_{k+1},
     mu_k = lam_k [not clipped at k] (mu_0 = mu_{K+1} = 0), dJ/dP_{m,k} = -B dt/2 (mu_k +
@@ -596,10 +720,13 @@ def _reverse(n_agents, n_points, reduction, dt, runs, head, start, pm, pn, pg, w
     target m at or after k (K + 1 if none), so the pass only visits the records and the clip
     runs (:func:`_close_runs`; each target's walked back from its latest as the steps go
     back), not every (step, target). The steps' results do not depend on ``lo, hi``: two
-    calls can share the steps out."""
+    calls can share the steps out. With heading records ``ph`` (else None), ``dJ/dh`` into
+    ``grad_h`` the same way."""
     K = n_points - 1
     M = weights.shape[0]
     grad[:, lo:hi] = 0.0
+    if ph is not None:
+        grad_h[:, lo:hi] = 0.0
     cur = head.copy()  # per target: its latest run that starts at or before the step
     after = np.full(M, K + 1, dtype=np.int64)  # and the first step of the run after that one
     top = hi - 1
@@ -632,6 +759,9 @@ def _reverse(n_agents, n_points, reduction, dt, runs, head, start, pm, pn, pg, w
                 n = pn[e]
                 grad[n, k, 0] += g * pg[e, 0]
                 grad[n, k, 1] += g * pg[e, 1]
+                if ph is not None:
+                    grad_h[n, k, 0] += g * ph[e, 0]
+                    grad_h[n, k, 1] += g * ph[e, 1]
     return grad
 
 
@@ -659,6 +789,22 @@ def _prepare(positions, targets, growth, q0, radius, obstacles, models):
             np.ascontiguousarray(np.reshape(obs, (-1, 3)), dtype=np.float64))
 
 
+def _headings(pos, models, headings):
+    """The kernels' ``heading``: None where no agent's model needs one (the kernels are then
+    compiled without heading code), else the agents' unit headings ``(N, K+1, 2)``:
+    ``headings`` if given, else the paths' direction of travel
+    (:func:`~persistmon.sensing.travel_headings`). Returns it and whether it is the latter."""
+    if not uses_heading(models, pos.shape[0]):
+        return None, False
+    if headings is None:
+        return np.ascontiguousarray(travel_headings(pos)), True
+    head = np.ascontiguousarray(headings, dtype=np.float64)
+    if head.shape != pos.shape:
+        raise ValueError(f"headings must have the positions' shape {pos.shape} (got "
+                         f"{head.shape})")
+    return head, False
+
+
 def _lazy_ok(growth, reduction, q0, dt):
     """Whether :func:`_grid_pass` applies: undetected targets grow (``dt A_m > 0``) from
     ``Q_0 >= 0``, so they never clip, and B is finite (true of every valid scenario)."""
@@ -683,39 +829,44 @@ def _grid_for(tgt, growth, reduction, q0, sen, dt):
 _NO_RUNS = np.empty((0, 3), dtype=np.int64)
 
 
-def _run_simulate(pos, tgt, growth, reduction, q0, sen, dt, history, obs):
+def _run_simulate(pos, tgt, growth, reduction, q0, sen, dt, history, obs, head=None):
     grid = _grid_for(tgt, growth, reduction, q0, sen, dt)
     if grid is None:
-        return _simulate(pos, *tgt, growth, reduction, q0, sen[0], dt, history, _sight(obs))
+        return _simulate(pos, *tgt, growth, reduction, q0, sen[0], dt, history, _sight(obs),
+                         head)
     none = np.empty(0, dtype=np.int32)
     no_steps = np.empty(0, dtype=np.int64)
     J, _, _, _, _, Q = _grid_pass(pos, tgt[0], growth, reduction, q0, sen[0], dt, grid,
                                   _sight(obs), False, False, none, none, np.empty((0, 2)),
-                                  _NO_RUNS, no_steps, history, _dense(q0))
+                                  _NO_RUNS, no_steps, history, _dense(q0), head,
+                                  None if head is None else np.empty((0, 2)))
     return J, Q
 
 
 def cost_from_positions(positions, targets, growth_rate, reduction_rate, initial, radius,
-                        time_step, obstacles=None, sensing=None):
+                        time_step, obstacles=None, sensing=None, headings=None):
     """J for agent ``positions`` ``(N, K+1, 2)`` at ``t_k = k dt`` and ``targets`` ``(M, 2)``
     or, moving, ``(K+1, M, 2)``; ``obstacles`` ``(O, 3)`` block the line of sight (None:
     sensing sees through everything); ``sensing`` the agents' detection models (a
     :class:`~persistmon.sensing.SensingModel`, one per agent, or None: the thesis' linear
-    model), each with its agent's ``radius``."""
+    model), each with its agent's ``radius``; ``headings`` ``(N, K+1, 2)`` the agents' unit
+    headings for models that need one (a camera; None: the paths' direction of travel)."""
     pos, tgt, growth, q0, sen, obs = _prepare(positions, targets, growth_rate, initial, radius,
                                               obstacles, sensing)
+    head, _ = _headings(pos, sensing, headings)
     J, _ = _run_simulate(pos, tgt, growth, float(reduction_rate), q0, sen, float(time_step),
-                         False, obs)
+                         False, obs, head)
     return float(J)
 
 
 def uncertainty_history(positions, targets, growth_rate, reduction_rate, initial, radius,
-                        time_step, obstacles=None, sensing=None):
+                        time_step, obstacles=None, sensing=None, headings=None):
     """Q of every target at every step, shape ``(K+1, M)``."""
     pos, tgt, growth, q0, sen, obs = _prepare(positions, targets, growth_rate, initial, radius,
                                               obstacles, sensing)
+    head, _ = _headings(pos, sensing, headings)
     _, Q = _run_simulate(pos, tgt, growth, float(reduction_rate), q0, sen, float(time_step),
-                         True, obs)
+                         True, obs, head)
     return Q
 
 
@@ -723,12 +874,13 @@ def uncertainty_history(positions, targets, growth_rate, reduction_rate, initial
 _capacity_hint: dict[tuple[int, int, int], tuple[int, int]] = {}
 
 
-def _forward_records(pos, tgt, growth, reduction, q0, sen, dt, obs):
+def _forward_records(pos, tgt, growth, reduction, q0, sen, dt, obs, head=None):
     """J and the records of the forward pass, in this thread's workspace (valid until its
     next call): the records are large and only live through one gradient.
 
     On two threads or more, static targets' pairs are found on one (:func:`_grid_pass`
-    with ``pairs`` alone) while Q steps and clips on the other; the records are the same."""
+    with ``pairs`` alone) while Q steps and clips on the other; the records are the same.
+    With ``head`` (models with heading), the records also hold ``dP/dh`` (``ph``)."""
     n_agents, n_points, _ = pos.shape
     key = (n_agents, n_points, tgt[0].shape[1])
     hint = _capacity_hint.get(key, (0, 0))
@@ -744,34 +896,38 @@ def _forward_records(pos, tgt, growth, reduction, q0, sen, dt, obs):
         pm = work.take("pm", cap, np.int32)
         pn = work.take("pn", cap, np.int32)
         pg = work.take("pg", (cap, 2))
+        ph = None if head is None else work.take("ph", (cap, 2))
         runs = work.take("runs", (run_cap, 3), np.int64)
         if grid is None:
-            J, count, n_run, head, start = _forward(pos, *tgt, growth, reduction, q0, sensors,
-                                                    dt, pm, pn, pg, runs, start, sight)
+            J, count, n_run, head_runs, start = _forward(pos, *tgt, growth, reduction, q0,
+                                                         sensors, dt, pm, pn, pg, runs, start,
+                                                         sight, head, ph)
         elif split:
             args = (pos, tgt[0], growth, reduction, q0, sensors, dt, grid, sight)
             flags = ((False, True), (True, False))  # (pairs, clips): Q and clips, then pairs
-            (J, _, n_run, head, _, _), (_, count, _, _, _, _) = parallel.run_each(
-                _grid_pass, [(*args, p, c, pm, pn, pg, runs, start, False, _dense(q0))
-                             for p, c in flags])
+            (J, _, n_run, head_runs, _, _), (_, count, _, _, _, _) = parallel.run_each(
+                _grid_pass, [(*args, p, c, pm, pn, pg, runs, start, False, _dense(q0), head,
+                              ph) for p, c in flags])
         else:
-            J, count, n_run, head, start, _ = _grid_pass(
+            J, count, n_run, head_runs, start, _ = _grid_pass(
                 pos, tgt[0], growth, reduction, q0, sensors, dt, grid, sight, True, True, pm, pn,
-                pg, runs, start, False, _dense(q0))
+                pg, runs, start, False, _dense(q0), head, ph)
         if count <= cap and n_run <= run_cap:
             break
         cap = max(cap, int(count * 1.25))
         run_cap = max(run_cap, int(n_run * 1.25))
     hint = _capacity_hint.get(key, (0, 0))
     _capacity_hint[key] = (max(hint[0], int(count * 1.25)), max(hint[1], int(n_run * 1.25)))
-    return J, (runs, head, start, pm, pn, pg)
+    return J, (runs, head_runs, start, pm, pn, pg, ph)
 
 
-def _gradient(pos, reduction, dt, rec, weights, grad):
+def _gradient(pos, reduction, dt, rec, weights, grad, grad_h=None):
     """:func:`_reverse` over all steps, the steps shared out over two threads if there are
-    (the same numbers)."""
+    (the same numbers); ``dJ/dh`` into ``grad_h`` where the records have heading terms."""
     n_agents, n_points, _ = pos.shape
-    args = (n_agents, n_points, reduction, dt, *rec, weights, grad)
+    runs, head_runs, start, pm, pn, pg, ph = rec
+    args = (n_agents, n_points, reduction, dt, runs, head_runs, start, pm, pn, pg, ph, weights,
+            grad, grad_h if ph is not None else None)
     if parallel.threads() > 1 and n_points >= 1024:
         mid = n_points // 2
         parallel.run_each(_reverse, [(*args, mid, n_points), (*args, 0, mid)])
@@ -780,35 +936,73 @@ def _gradient(pos, reduction, dt, rec, weights, grad):
     return grad
 
 
+def cost_and_gradients(positions, targets, growth_rate, reduction_rate, initial, radius,
+                       time_step, obstacles=None, work=None, sensing=None, headings=None):
+    """J, ``dJ/ds`` ``(N, K+1, 2)`` and ``dJ/dh``, the derivative in the agents' headings
+    ``(N, K+1, 2)`` (None where no model needs a heading), at the given ``headings`` held
+    fixed (``work``'s arrays if a :class:`~persistmon.workspace.Workspace` is given). The
+    caller pulls ``dJ/dh`` back through what the headings depend on (a curve's tangent:
+    :meth:`persistmon.motion.Motion.sensitivity_pullback`). Without ``headings`` the headings
+    are the paths' direction of travel, and ``dJ/ds`` includes their share (``dJ/dh`` is then
+    None): the derivative of J as a function of the positions alone."""
+    pos, tgt, growth, q0, sen, obs = _prepare(positions, targets, growth_rate, initial, radius,
+                                              obstacles, sensing)
+    head, travel = _headings(pos, sensing, headings)
+    J, rec = _forward_records(pos, tgt, growth, float(reduction_rate), q0, sen, float(time_step),
+                              obs, head)
+    GH = None if head is None else workspace.take(work, "GH", pos.shape)
+    G = _gradient(pos, float(reduction_rate), float(time_step), rec, np.ones(tgt[0].shape[1]),
+                  workspace.take(work, "G", pos.shape), GH)
+    if travel:
+        G += travel_headings_vjp(pos, GH)
+        GH = None
+    return float(J), G, GH
+
+
 def cost_and_position_gradient(positions, targets, growth_rate, reduction_rate, initial, radius,
                                time_step, obstacles=None, work=None, sensing=None):
     """J and ``dJ/ds`` of shape ``(N, K+1, 2)`` (``work``'s if a
-    :class:`~persistmon.workspace.Workspace` is given)."""
-    pos, tgt, growth, q0, sen, obs = _prepare(positions, targets, growth_rate, initial, radius,
-                                              obstacles, sensing)
-    J, rec = _forward_records(pos, tgt, growth, float(reduction_rate), q0, sen, float(time_step),
-                              obs)
-    G = _gradient(pos, float(reduction_rate), float(time_step), rec, np.ones(tgt[0].shape[1]),
-                  workspace.take(work, "G", pos.shape))
-    return float(J), G
+    :class:`~persistmon.workspace.Workspace` is given): J as a function of the positions
+    alone (a model with heading sees the paths' direction of travel, whose share the
+    gradient includes; :func:`cost_and_gradients` for given headings)."""
+    J, G, _ = cost_and_gradients(positions, targets, growth_rate, reduction_rate, initial,
+                                 radius, time_step, obstacles, work, sensing)
+    return J, G
 
 
-def per_target_position_gradients(positions, targets, growth_rate, reduction_rate, initial,
-                                  radius, time_step, obstacles=None, sensing=None):
-    """``dJ_m/ds`` for every target m (``J_m = int Q_m dt``): a list of ``(N, K+1, 2)``
-    arrays, one forward pass and one reverse pass per target (thesis eq. 3.57, sec. 5.2)."""
+def per_target_gradients(positions, targets, growth_rate, reduction_rate, initial, radius,
+                         time_step, obstacles=None, sensing=None, headings=None):
+    """``(dJ_m/ds, dJ_m/dh)`` for every target m (``J_m = int Q_m dt``), as
+    :func:`cost_and_gradients` gives them (``dJ_m/dh`` None without heading models, or
+    without ``headings``: then folded into ``dJ_m/ds``); one forward pass and one reverse
+    pass per target (thesis eq. 3.57, sec. 5.2)."""
     pos, tgt, growth, q0, sen, obs = _prepare(positions, targets, growth_rate, initial, radius,
                                               obstacles, sensing)
+    head, travel = _headings(pos, sensing, headings)
     _, rec = _forward_records(pos, tgt, growth, float(reduction_rate), q0, sen, float(time_step),
-                              obs)
+                              obs, head)
     M = tgt[0].shape[1]
     out = []
     for m in range(M):
         onehot = np.zeros(M)
         onehot[m] = 1.0
-        out.append(_gradient(pos, float(reduction_rate), float(time_step), rec, onehot,
-                             np.empty(pos.shape)))
+        GH = None if head is None else np.empty(pos.shape)
+        G = _gradient(pos, float(reduction_rate), float(time_step), rec, onehot,
+                      np.empty(pos.shape), GH)
+        if travel:
+            G += travel_headings_vjp(pos, GH)
+            GH = None
+        out.append((G, GH))
     return out
+
+
+def per_target_position_gradients(positions, targets, growth_rate, reduction_rate, initial,
+                                  radius, time_step, obstacles=None, sensing=None):
+    """``dJ_m/ds`` for every target m (``J_m = int Q_m dt``): a list of ``(N, K+1, 2)``
+    arrays, one forward pass and one reverse pass per target (thesis eq. 3.57, sec. 5.2);
+    positions alone, as :func:`cost_and_position_gradient`."""
+    return [G for G, _ in per_target_gradients(positions, targets, growth_rate, reduction_rate,
+                                                initial, radius, time_step, obstacles, sensing)]
 
 
 # the kernels inline sensing.miss_slope: their cache goes stale with sensing.py too
