@@ -57,11 +57,18 @@ def test_shifted_harmonics_are_the_curve_shifted():
                                    atol=1e-9)
 
 
-@pytest.mark.parametrize("model", ["linear", "quadratic"])
+PATROL_MODELS = {"linear": {}, "quadratic": {}, "gaussian": {"sigma": 0.8, "peak": 0.9},
+                 "camera": {"half_angle": 70.0},
+                 "camera-gaussian": {"half_angle": 50.0, "range_model": "gaussian", "sigma": 1.2}}
+
+
+@pytest.mark.parametrize("model", sorted(PATROL_MODELS))
 def test_patrol_cost_gradient_matches_finite_differences(model):
+    """The steady-state patrol cost's gradient, a camera's heading (the curve's tangent)
+    included."""
     from persistmon.sensing import make_model
 
-    sensing = make_model(model)
+    sensing = make_model(model.split("-")[0], **PATROL_MODELS[model])
     rng = np.random.default_rng(1)
     G = 3
     targets = rng.uniform(2.0, 8.0, size=(8, 2))

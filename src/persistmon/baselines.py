@@ -114,12 +114,16 @@ def tsp_patrol_cost(problem: Problem, partitioned: bool = False, seed: int = 0,
 
 def lawnmower_loop(problem: Problem, clearance: float | None = None) -> Array:
     """The closed boustrophedon polyline: horizontal lanes over the targets' bounding box
-    (widened by half a lane), one (smallest) sensing radius apart, then back to the start;
+    (widened by half a lane), one (smallest) sensing radius apart (a camera's reach across
+    its flight, :meth:`~persistmon.sensing.SensingModel.swath`), then back to the start;
     with obstacles, waypoints inside an inflated disc are pushed to its edge and every leg
     goes around the obstacles."""
     targets = np.asarray(problem.targets, dtype=float)
     W, H = problem.width, problem.height
-    spacing = float(np.min(problem.radius))
+    sensors = getattr(problem, "sensors", None) or [None] * len(problem.radius)
+    # lanes one swath of the narrowest footprint apart (the sensing radius of a disc model)
+    spacing = float(min(float(r) if m is None else float(m.swath(float(r)))
+                        for m, r in zip(sensors, problem.radius, strict=True)))
     lo = np.clip(targets.min(axis=0) - 0.5 * spacing, 0.0, [W, H])
     hi = np.clip(targets.max(axis=0) + 0.5 * spacing, 0.0, [W, H])
     lanes = max(1, int(np.ceil((hi[1] - lo[1]) / spacing - 1e-9)) + 1)

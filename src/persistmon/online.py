@@ -39,7 +39,7 @@ from .costs import Coverage, feasibility
 from .problem import Problem
 from .results import Result
 from .scenario import Scenario, Target
-from .sensing import Team, pack, team
+from .sensing import Team, pack, team, travel_headings
 from .trajectories.pinned import shifted
 
 #: a growth rate counts as learned (a surprise worth a re-plan) when it differs from the
@@ -166,12 +166,14 @@ def belief_scenario(truth: Scenario, belief: Belief, step: int,
 
 
 def detections(positions: np.ndarray, points: np.ndarray, radius: np.ndarray,
-               sight: np.ndarray | None = None, sensing: Team = None) -> np.ndarray:
+               sight: np.ndarray | None = None, sensing: Team = None,
+               headings: np.ndarray | None = None) -> np.ndarray:
     """Whether any agent detects each point at each step: ``(S, P)`` bool for positions
     ``(N, S, 2)`` and points ``(P, 2)`` (or ``(S, P, 2)``, moving); ``sight`` obstacles
     ``(O, 3)`` block the view. Detected: a positive detection probability of the agent's
     ``sensing`` model (:mod:`persistmon.sensing`; None: the thesis' linear one) within its
-    support, as the uncertainty kernels count it."""
+    support, as the uncertainty kernels count it; a camera looks along ``headings``
+    ``(N, S, 2)`` (None: the positions' direction of travel)."""
     pts = points[None] if points.ndim == 2 else points  # (1 or S, P, 2)
     d = positions[:, :, None, :] - pts[None]  # (N, S, P, 2)
     d2 = np.einsum("nspa,nspa->nsp", d, d)
@@ -179,8 +181,11 @@ def detections(positions: np.ndarray, points: np.ndarray, radius: np.ndarray,
     reach2 = pack(sensing, radius)[0][2]
     models = team(sensing, len(radius))
     seen = d2 < reach2[:, None, None]
+    if headings is None and any(m.uses_heading for m in models):
+        headings = travel_headings(positions)
     for n, model in enumerate(models):
-        seen[n] &= model.detection(np.sqrt(d2[n]), radius[n]) > 0.0
+        head = None if headings is None else headings[n][:, None, :]
+        seen[n] &= model.probability(-d[n], head, radius[n]) > 0.0
     if sight is not None and len(sight):
         for o in sight:
             # the segment agent -> point passes through the disc: blocked
@@ -195,12 +200,30 @@ def detections(positions: np.ndarray, points: np.ndarray, radius: np.ndarray,
 
 
 def edge_detections(positions: np.ndarray, obstacles: np.ndarray,
-                    radius: np.ndarray, sensing: Team = None) -> np.ndarray:
+                    radius: np.ndarray, sensing: Team = None,
+                    headings: np.ndarray | None = None) -> np.ndarray:
     """Whether an obstacle's edge is within an agent's sensing range (the support of its
-    ``sensing`` model): ``(S, O)`` bool."""
-    d = np.linalg.norm(positions[:, :, None, :] - obstacles[None, None, :, :2], axis=-1)
+    ``sensing`` model; for a camera, also in its sector about ``headings``, None: the
+    direction of travel: the disc is seen within ``alpha`` plus the angle it subtends, or
+    around the agent): ``(S, O)`` bool."""
+    rel = obstacles[None, None, :, :2] - positions[:, :, None, :]  # (N, S, O, 2)
+    d = np.linalg.norm(rel, axis=-1)
     reach = pack(sensing, radius)[1]
-    return ((d - obstacles[None, None, :, 2]) < reach[:, None, None]).any(axis=0)
+    R = obstacles[None, None, :, 2]
+    seen = (d - R) < reach[:, None, None]
+    models = team(sensing, len(np.asarray(radius).reshape(-1)))
+    if any(m.uses_heading for m in models):
+        if headings is None:
+            headings = travel_headings(positions)
+        for n, model in enumerate(models):
+            if not model.uses_heading:
+                continue
+            cos_b = np.sum(headings[n][:, None, :] * rel[n], axis=-1) / np.where(
+                d[n] > 0, d[n], 1.0)
+            beta = np.arccos(np.clip(cos_b, -1.0, 1.0))
+            gamma = np.arcsin(np.clip(R[0] / np.where(d[n] > 0, d[n], 1.0), 0.0, 1.0))
+            seen[n] &= (d[n] <= R[0]) | (beta < np.deg2rad(model.half_angle) + gamma)
+    return seen.any(axis=0)
 
 
 @dataclass
@@ -395,6 +418,15 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
         explore=explore)
 
 
+def _travel(path: np.ndarray, sensors) -> np.ndarray:
+    """The direction of travel of the paths ``(N, S, 2)`` where some model needs a heading,
+    else zeros (not read)."""
+    n = path.shape[0]
+    if sensors is None or not any(m.uses_heading for m in team(sensors, n)):
+        return np.zeros_like(path)
+    return travel_headings(path)
+
+
 def _first_news(truth, belief, seg, k, targets, obstacles, radius, sight,
                 sensors=None) -> tuple[int | None, int | None]:
     """The first step after ``k`` at which flying ``seg`` (steps k..) teaches the planner
@@ -408,14 +440,14 @@ def _first_news(truth, belief, seg, k, targets, obstacles, radius, sight,
     if surprise.any():
         # line of sight is blocked by every obstacle, known or not: the world decides
         hit = detections(seg[:, 1:], targets[k + 1:k + seg.shape[1], surprise], radius, sight,
-                         sensors)
+                         sensors, _travel(seg, sensors)[:, 1:])
         rows = np.flatnonzero(hit.any(axis=1))
         if rows.size:
             first = k + 1 + int(rows[0])
     hidden = ~belief.known_obstacles
     if hidden.any():
-        rows = np.flatnonzero(edge_detections(seg[:, 1:], obstacles[hidden], radius,
-                                              sensors).any(axis=1))
+        rows = np.flatnonzero(edge_detections(seg[:, 1:], obstacles[hidden], radius, sensors,
+                                              _travel(seg, sensors)[:, 1:]).any(axis=1))
         if rows.size:
             obstacle_at = k + 1 + int(rows[0])
             first = obstacle_at if first is None else min(first, obstacle_at)
@@ -433,7 +465,8 @@ def _update_belief(truth, belief, world, flown, k, stop, targets, obstacles, rad
     seg = flown[:, k + 1:stop + 1]
     if seg.shape[1] == 0:
         return news
-    hit = detections(seg, targets[k + 1:stop + 1], radius, sight, sensors)  # (S, M)
+    heads = _travel(flown[:, :stop + 1], sensors)[:, k + 1:stop + 1]  # the flown headings
+    hit = detections(seg, targets[k + 1:stop + 1], radius, sight, sensors, heads)  # (S, M)
     seen = hit.any(axis=0)
     if seen.any():
         args, kw = world.sensing()
@@ -459,10 +492,11 @@ def _update_belief(truth, belief, world, flown, k, stop, targets, obstacles, rad
             belief.last_seen[i] = after
             belief.observed[i] = Q[after, i]
     if len(belief.cells):
-        belief.explored |= detections(seg, belief.cells, radius, sensing=sensors).any(axis=0)
+        belief.explored |= detections(seg, belief.cells, radius, sensing=sensors,
+                                      headings=heads).any(axis=0)
     hidden = np.flatnonzero(~belief.known_obstacles)
     if hidden.size:
-        edge = edge_detections(seg, obstacles[hidden], radius, sensors)
+        edge = edge_detections(seg, obstacles[hidden], radius, sensors, heads)
         for j, o in enumerate(hidden):
             rows = np.flatnonzero(edge[:, j])
             if rows.size:

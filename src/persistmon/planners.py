@@ -35,7 +35,7 @@ import numpy as np
 from numba import njit
 
 from .costs import feasibility
-from .sensing import cache_with_models, miss_slope, pack, sensor
+from .sensing import cache_with_models, miss_gradient, pack, sensor
 from .uncertainty import _visible, cost_from_positions
 
 if TYPE_CHECKING:
@@ -122,10 +122,36 @@ def _sample_path(path_xy, frac):
     return out
 
 
+@njit(cache=True, inline="always")
+def _heading(pos, k, hx, hy):
+    """The heading at sample ``k`` of a sampled path: the direction of the move into it, or
+    ``(hx, hy)`` (the heading before) where it does not move: the path's direction of travel."""
+    if k > 0:
+        ex = pos[k, 0] - pos[k - 1, 0]
+        ey = pos[k, 1] - pos[k - 1, 1]
+        el = np.sqrt(ex * ex + ey * ey)
+        if el > 0.0:
+            return ex / el, ey / el
+    return hx, hy
+
+
 @njit(cache=True)
-def _miss(pos, targets, sensors, n, obs):
+def _headings(pos, h0):
+    """:func:`_heading` at every sample of ``pos`` ``(L+1, 2)`` from the heading ``h0``."""
+    out = np.empty(pos.shape)
+    hx, hy = h0[0], h0[1]
+    for k in range(pos.shape[0]):
+        hx, hy = _heading(pos, k, hx, hy)
+        out[k, 0] = hx
+        out[k, 1] = hy
+    return out
+
+
+@njit(cache=True)
+def _miss(pos, targets, sensors, n, obs, head):
     """``prod`` factor ``1 - p(w_m, s)`` of agent ``n`` (of the team's ``sensors``,
-    :func:`persistmon.sensing.pack`) at every sample ``pos``, ``(L+1, M)``."""
+    :func:`persistmon.sensing.pack`) at every sample ``pos``, ``(L+1, M)``, heading ``head``
+    ``(L+1, 2)`` (for a model that needs one)."""
     L1 = pos.shape[0]
     M = targets.shape[0]
     out = np.ones((L1, M))
@@ -138,15 +164,16 @@ def _miss(pos, targets, sensors, n, obs):
             d2 = dx * dx + dy * dy
             if d2 < reach2[n] and _visible(pos[k, 0], pos[k, 1], targets[m, 0], targets[m, 1],
                                            obs):
-                out[k, m] = miss_slope(model, np.sqrt(d2))[0]
+                out[k, m] = miss_gradient(model, dx, dy, np.sqrt(d2), head[k, 0], head[k, 1])[1]
     return out
 
 
 @njit(cache=True)
 def _score(seqs, nbr, nodes, start, frac, others_miss, others_pos, q0, targets, growth, B,
-           sensors, n, dl, obs, terminal, length, separation):
+           sensors, n, dl, obs, terminal, length, separation, h0):
     """The look-ahead score of every move sequence (``inf`` where a move is not allowed;
-    ``1e200 (1 + violations)`` where it comes closer than ``separation`` to another agent)."""
+    ``1e200 (1 + violations)`` where it comes closer than ``separation`` to another agent);
+    the agent's heading is its direction of travel (``h0`` where it has not moved yet)."""
     S, H = seqs.shape
     M = targets.shape[0]
     sub = frac.shape[0]
@@ -185,14 +212,16 @@ def _score(seqs, nbr, nodes, start, frac, others_miss, others_pos, q0, targets, 
         for m in range(M):
             q[m] = q0[m]
         total = 0.5 * q.sum()
+        hx, hy = h0[0], h0[1]
         for k in range(L + 1):
+            hx, hy = _heading(pos, k, hx, hy)
             for m in range(M):
                 dx = pos[k, 0] - targets[m, 0]
                 dy = pos[k, 1] - targets[m, 1]
                 d2 = dx * dx + dy * dy
                 own = 1.0
                 if d2 < r2 and _visible(pos[k, 0], pos[k, 1], targets[m, 0], targets[m, 1], obs):
-                    own = miss_slope(model, np.sqrt(d2))[0]
+                    own = miss_gradient(model, dx, dy, np.sqrt(d2), hx, hy)[1]
                 p = 1.0 - own * others_miss[k, m]
                 if k > 0:
                     nq = q[m] + dl * (growth[m] - 0.5 * B * (p_prev[m] + p))
@@ -221,8 +250,9 @@ def _score(seqs, nbr, nodes, start, frac, others_miss, others_pos, q0, targets, 
 
 
 @njit(cache=True)
-def _advance(q, pos_all, targets, growth, B, sensors, dl, obs):
-    """Q after the samples ``pos_all`` ``(N, L+1, 2)`` (Lindley, trapezoid in P)."""
+def _advance(q, pos_all, targets, growth, B, sensors, dl, obs, head):
+    """Q after the samples ``pos_all`` ``(N, L+1, 2)`` with headings ``head`` (the same shape;
+    Lindley, trapezoid in P)."""
     N, L1, _ = pos_all.shape
     M = targets.shape[0]
     kind, const, reach2 = sensors
@@ -237,7 +267,8 @@ def _advance(q, pos_all, targets, growth, B, sensors, dl, obs):
                 d2 = dx * dx + dy * dy
                 if d2 < reach2[n] and _visible(pos_all[n, k, 0], pos_all[n, k, 1],
                                                targets[m, 0], targets[m, 1], obs):
-                    miss *= miss_slope(sensor(kind, const, n), np.sqrt(d2))[0]
+                    miss *= miss_gradient(sensor(kind, const, n), dx, dy, np.sqrt(d2),
+                                          head[n, k, 0], head[n, k, 1])[1]
             p = 1.0 - miss
             if k > 0:
                 nq = q[m] + dl * (growth[m] - 0.5 * B * (p_prev[m] + p))
@@ -328,6 +359,8 @@ def grid_plan(problem: Problem, spacing: float | None = None, horizon_steps: int
                     int(order[0]))
         chosen.append(pick)
     cur = np.array(chosen, dtype=np.int64)
+    # every agent's heading (its direction of travel; before its first move, east)
+    heading = np.tile([1.0, 0.0], (N, 1))
 
     D = nbr.shape[1]
     seqs = np.ascontiguousarray(
@@ -343,24 +376,29 @@ def grid_plan(problem: Problem, spacing: float | None = None, horizon_steps: int
                 p.scenario.target_positions_at([step_index * plan_dt])[0])
         plans[:, 0] = cur
         samples = np.stack([_sample_path(nodes[plans[n]], frac) for n in range(N)])
-        misses = np.stack([_miss(samples[n], targets, sensors, n, obs) for n in range(N)])
+        heads = np.stack([_headings(samples[n], heading[n]) for n in range(N)])
+        misses = np.stack([_miss(samples[n], targets, sensors, n, obs, heads[n])
+                           for n in range(N)])
         for n in range(N):
             others = [i for i in range(N) if i != n]
             om = (np.prod(misses[others], axis=0) if others else np.ones((L + 1, len(targets))))
             opos = samples[others] if others else np.zeros((0, L + 1, 2))
             scores = _score(seqs, nbr, nodes, int(cur[n]), frac, np.ascontiguousarray(om),
                             np.ascontiguousarray(opos), q, targets, growth, B, sensors, n, dl,
-                            obs, terminal, length, sep)
+                            obs, terminal, length, sep, heading[n])
             best = int(np.argmin(scores))
             path = [int(cur[n])]
             for d in seqs[best]:
                 path.append(int(nbr[path[-1], d]))
             plans[n] = path
             samples[n] = _sample_path(nodes[plans[n]], frac)
-            misses[n] = _miss(samples[n], targets, sensors, n, obs)
+            heads[n] = _headings(samples[n], heading[n])
+            misses[n] = _miss(samples[n], targets, sensors, n, obs, heads[n])
         # every agent makes its first move; Q follows at the look-ahead resolution
         step = np.ascontiguousarray(samples[:, : sub + 1])
-        q = _advance(q, step, targets, growth, B, sensors, dl, obs)
+        q = _advance(q, step, targets, growth, B, sensors, dl, obs,
+                     np.ascontiguousarray(heads[:, : sub + 1]))
+        heading = heads[:, sub].copy()
         cur = plans[:, 1].copy()
         visited.append(cur.copy())
         plans = np.concatenate([plans[:, 1:], plans[:, -1:]], axis=1)  # shift, then stay
@@ -384,7 +422,7 @@ def grid_plan(problem: Problem, spacing: float | None = None, horizon_steps: int
 
 
 # the kernels inline sensing.miss_slope: their cache goes stale with sensing.py too
-cache_with_models(_miss, _score, _advance)
+cache_with_models(_miss, _score, _advance, _headings)
 
 
 __all__ = ["MOVES", "grid_graph", "grid_plan"]

@@ -20,7 +20,12 @@ from .scenario import Scenario
 from .sensing import SensingModel, make_model
 from .trajectories import TrajectoryFamily, make_family
 from .trajectories.base import Array
-from .uncertainty import cost_and_gradients, cost_from_positions, uncertainty_history
+from .uncertainty import (
+    cost_and_gradients,
+    cost_from_positions,
+    per_target_gradients,
+    uncertainty_history,
+)
 from .workspace import Workspace, take
 
 
@@ -252,6 +257,14 @@ class Problem:
         jobs = [(m, G[n], _part(work, n), None if GH is None else GH[n])
                 for n, m in enumerate(motions)]
         return np.concatenate(run_each(Motion.sensitivity_pullback, jobs))
+
+    def per_target_gradients(self, motions: tuple[Motion, ...]) -> Array:
+        """``grad J_m`` for every target m (internal coordinates), shape ``(M, P)``, of the
+        flown ``motions`` (thesis eq. 3.57, sec. 5.2), headings included."""
+        args, kw = self.sensing()
+        pos = np.stack([m.position for m in motions])
+        parts = per_target_gradients(pos, *args, **kw, headings=self.headings(motions))
+        return np.stack([self.pullback(motions, G, None, GH) for G, GH in parts])
 
     def cost(self, z: Array) -> float:
         """J at ``z`` (its intermediates in the calling thread's workspace)."""

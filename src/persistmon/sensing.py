@@ -286,6 +286,13 @@ class SensingModel:
         agent's), or None where the support is unbounded."""
         return radius if self.bounded else None
 
+    def swath(self, radius):
+        """The half width of the strip the model senses flying straight (lanes of a sweep
+        ``swath`` apart leave no point farther than half of it from a lane's footprint): the
+        support (the radius if unbounded)."""
+        reach = self.support(radius)
+        return radius if reach is None else reach
+
     def constants(self, radius) -> tuple:
         """The formula's ``c`` for an agent of sensing radius ``radius``, in arithmetic only,
         so that ``radius`` may also be a numpy array (each agent's) or a jax value."""
@@ -326,6 +333,17 @@ class SensingModel:
         one) and sensing radius ``radius`` (broadcast): what every consumer asks."""
         off = np.asarray(offset, dtype=float)
         return self.detection(np.hypot(off[..., 0], off[..., 1]), radius)
+
+    def probability_gradient(self, offset: ArrayLike, heading: ArrayLike | None,
+                             radius: ArrayLike):
+        """``(p, dp/d offset, dp/d heading)`` of :meth:`probability` (the last two
+        ``(..., 2)``, 0 beyond the support and at ``offset = 0``; ``dp/d heading`` with the
+        heading a free vector, 0 for a model without heading)."""
+        off = np.asarray(offset, dtype=float)
+        D = np.hypot(off[..., 0], off[..., 1])
+        p = self.detection(D, radius)
+        u = np.divide(off, D[..., None], out=np.zeros_like(off), where=D[..., None] > 0.0)
+        return p, self.slope(D, radius)[..., None] * u, np.zeros_like(off)
 
     # -- jax.numpy form ---------------------------------------------------------------------
     def jax_miss(self, distance, radius, cos_beta=None):
@@ -475,6 +493,10 @@ class Camera(SensingModel):
     def support(self, radius):
         return self.range_model.support(radius)
 
+    def swath(self, radius):
+        """``r sin(alpha)`` (``r`` from 90 degrees on): the sector's reach across the flight."""
+        return self.support(radius) * np.sin(np.deg2rad(min(self.half_angle, 90.0)))
+
     def constants(self, radius):
         rc = tuple(self.range_model.constants(radius))
         pad = (0.0 * radius,) * (_CAMERA_COS - len(rc))
@@ -500,6 +522,24 @@ class Camera(SensingModel):
             miss, _, _ = self._parts(D, cb, r)
         inside = (D < self.support(r)) & (cb > self._angle()[0])
         return np.where(inside, 1.0 - np.broadcast_to(miss, D.shape), 0.0)
+
+    def probability_gradient(self, offset, heading, radius):
+        off = np.asarray(offset, dtype=float)
+        h = np.asarray(heading, dtype=float)
+        D = np.hypot(off[..., 0], off[..., 1])
+        pos = D > 0.0
+        u = np.divide(off, D[..., None], out=np.zeros_like(off), where=pos[..., None])
+        cb = np.where(pos, np.sum(h * u, axis=-1), 1.0)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            D, cb, r = np.broadcast_arrays(D, cb, np.asarray(radius, dtype=float))
+            miss, dD, dcb = (np.broadcast_to(a, D.shape) for a in self._parts(D, cb, r))
+            inv_d = np.where(D > 0.0, 1.0 / np.where(D > 0.0, D, 1.0), 0.0)
+        inside = (D < self.support(r)) & (cb > self._angle()[0])
+        p = np.where(inside, 1.0 - miss, 0.0)
+        dD = np.where(inside, dD, 0.0)[..., None]
+        dcb = np.where(inside, dcb, 0.0)[..., None]
+        g_off = dD * u + dcb * (h - cb[..., None] * u) * inv_d[..., None]
+        return p, g_off, dcb * u
 
     def jax_miss(self, distance, radius, cos_beta=None):
         import jax.numpy as jnp
@@ -634,23 +674,32 @@ def uses_heading(models: Team, n_agents: int) -> bool:
 
 
 # -- the heading of a path without a curve: its direction of travel ------------------------------
-def _travel_steps(positions: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``s_{k+1} - s_{k-1}`` (one-sided at the ends) along axis -2 of ``positions``."""
+def _travel_steps(positions: NDArray[np.float64]):
+    """``d_k = s_{k+1} - s_{k-1}`` (one-sided at the ends) along axis -2 of ``positions``,
+    and for every step the step whose ``d`` gives its heading: itself where ``d_k != 0``,
+    else the last moving step before it (the first after it, at the start)."""
     d = np.zeros_like(positions)
-    if positions.shape[-2] < 2:
-        return d
-    d[..., 1:-1, :] = positions[..., 2:, :] - positions[..., :-2, :]
-    d[..., 0, :] = positions[..., 1, :] - positions[..., 0, :]
-    d[..., -1, :] = positions[..., -1, :] - positions[..., -2, :]
-    return d
+    K1 = positions.shape[-2]
+    if K1 >= 2:
+        d[..., 1:-1, :] = positions[..., 2:, :] - positions[..., :-2, :]
+        d[..., 0, :] = positions[..., 1, :] - positions[..., 0, :]
+        d[..., -1, :] = positions[..., -1, :] - positions[..., -2, :]
+    moving = np.any(d != 0.0, axis=-1)  # (..., K+1)
+    idx = np.where(moving, np.arange(K1), -1)
+    src = np.maximum.accumulate(idx, axis=-1)  # the last moving step at or before k
+    first = np.where(moving.any(axis=-1), np.argmax(moving, axis=-1), 0)[..., None]
+    src = np.where(src < 0, first, src)
+    return d, src
 
 
 def travel_headings(positions: ArrayLike) -> NDArray[np.float64]:
-    """The unit direction of travel of sampled paths ``(..., K+1, 2)`` (central differences,
-    one-sided at the ends; 0 where the path stands still): the heading of a path that has no
-    curve (a tour, a grid plan, a baseline, a flown record). At constant speed along a curve
-    it is the curve's unit tangent to ``O(dt^2)`` (exactly so on a circle)."""
-    d = _travel_steps(np.asarray(positions, dtype=float))
+    """The unit direction of travel of sampled paths ``(..., K+1, 2)``: central differences
+    (one-sided at the ends), normalized; where the path stands still, the heading it last
+    moved in (0 for a path that never moves). The heading of a path that has no curve (a
+    tour, a grid plan, a baseline, a flown record); at constant speed along a curve it is
+    the curve's unit tangent to ``O(dt^2)`` (exactly so on a circle)."""
+    d, src = _travel_steps(np.asarray(positions, dtype=float))
+    d = np.take_along_axis(d, src[..., None], axis=-2)
     norm = np.hypot(d[..., 0], d[..., 1])[..., None]
     return np.divide(d, norm, out=np.zeros_like(d), where=norm > 0.0)
 
@@ -659,10 +708,14 @@ def travel_headings_vjp(positions: ArrayLike, cotangent: ArrayLike) -> NDArray[n
     """``sum_k cotangent_k . d h_k / d positions`` of :func:`travel_headings`: the positions'
     share of a heading cotangent (``h = d / |d|``, ``dh = (I - h h^T) dd / |d|``)."""
     pos = np.asarray(positions, dtype=float)
-    d = _travel_steps(pos)
+    d, src = _travel_steps(pos)
+    g = np.zeros_like(pos)  # the cotangents gathered onto the steps that give the headings
+    flat = np.asarray(cotangent, dtype=float).reshape(-1, *pos.shape[-2:])
+    gf = g.reshape(flat.shape)
+    for i, s_row in enumerate(src.reshape(-1, pos.shape[-2])):
+        np.add.at(gf[i], s_row, flat[i])
     norm = np.hypot(d[..., 0], d[..., 1])[..., None]
     h = np.divide(d, norm, out=np.zeros_like(d), where=norm > 0.0)
-    g = np.asarray(cotangent, dtype=float)
     v = np.divide(g - np.sum(g * h, axis=-1, keepdims=True) * h, norm,
                   out=np.zeros_like(d), where=norm > 0.0)  # the cotangent of d
     out = np.zeros_like(pos)

@@ -332,7 +332,8 @@ def _patrol_cost(coef: Array, order: int, targets: Array, growth: Array, reducti
 
     With ``L`` the curve's length, the revisit period is ``P = L / (share v)``; a pass gives
     target m the dose ``D_m = integral of p(||c - w_m||)`` over the flight time (``p`` the
-    agent's ``sensing`` model with ``radius``; by default the thesis' linear one). A target
+    agent's ``sensing`` model with ``radius``, by default the thesis' linear one; a camera
+    looks along the curve's tangent ``c' / ||c'||``, the direction the tour is flown). A target
     whose growth ``A_m P`` beats its reduction ``B D_m`` per period accumulates uncertainty
     at the rate ``A_m - B D_m / P``; every target's uncertainty also saws up to about
     ``A_m P`` between visits. Over the horizon ``T``:
@@ -345,9 +346,10 @@ def _patrol_cost(coef: Array, order: int, targets: Array, growth: Array, reducti
     sp = np.maximum(np.hypot(c1[:, 0], c1[:, 1]), 1e-12)
     L = sp.mean()
     P = L / (share * speed)
-    rel = c[None] - targets[:, None, :]  # (M, K, 2)
-    dist = np.maximum(np.hypot(rel[..., 0], rel[..., 1]), 1e-12)
-    h = sensing.detection(dist, radius)
+    head = c1 / sp[:, None]  # the direction of flight
+    # p and its derivatives in the offset w_m - c and in the heading, (M, K) and (M, K, 2)
+    h, g_off, g_head = sensing.probability_gradient(targets[:, None, :] - c[None], head[None],
+                                                    radius)
     dose = (h * sp[None]).mean(axis=1) / speed
     over = growth - reduction * dose / P
     active = over > 0
@@ -356,10 +358,13 @@ def _patrol_cost(coef: Array, order: int, targets: Array, growth: Array, reducti
     d_P = np.sum(T * growth / 2) + np.sum(np.where(active, T * T / 2 * reduction * dose / P**2,
                                                     0.0))
     d_dose = np.where(active, -T * T / 2 * reduction / P, 0.0)  # (M,)
-    wgt = d_dose[:, None] * sensing.slope(dist, radius) * sp[None] / (K * speed)
-    g_c = np.einsum("mk,mkj->kj", wgt, rel / dist[..., None])
+    wgt = d_dose[:, None] * sp[None] / (K * speed)
+    g_c = -np.einsum("mk,mkj->kj", wgt, g_off)
     g_sp = (d_dose[:, None] * h).sum(axis=0) / (K * speed) + d_P / (share * speed * K)
-    g_c1 = g_sp[:, None] * c1 / sp[:, None]
+    g_c1 = g_sp[:, None] * head
+    if sensing.uses_heading:  # dh/dc' = (I - h h^T) / ||c'||
+        g_h = np.einsum("mk,mkj->kj", wgt, g_head)
+        g_c1 += (g_h - np.sum(g_h * head, axis=1, keepdims=True) * head) / sp[:, None]
     return value, (D0.T @ g_c + D1.T @ g_c1).ravel()
 
 

@@ -12,16 +12,12 @@ import numpy as np
 
 from ..costs import Objective, ObstacleAvoidance
 from ..errors import DegenerateTrajectoryError
-from ..uncertainty import per_target_position_gradients
 from .base import Context, LocalResult, finish, register
 
 
 def _per_target_gradients(ctx: Context, ev) -> np.ndarray:
     """``grad J_m`` for every target (internal coordinates), shape ``(M, P)``."""
-    p = ctx.problem
-    args, kw = p.sensing()
-    Gs = per_target_position_gradients(ev.positions, *args, **kw)
-    return np.stack([p.pullback(ev.motions, G) for G in Gs])
+    return ctx.problem.per_target_gradients(ev.motions)
 
 
 def _penalty_gradient(ctx: Context, obj: Objective, ev) -> np.ndarray:
