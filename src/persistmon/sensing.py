@@ -516,8 +516,10 @@ class Camera(SensingModel):
         off = np.asarray(offset, dtype=float)
         h = np.asarray(heading, dtype=float)
         D = np.hypot(off[..., 0], off[..., 1])
+        pos = D > 0.0
+        u = np.divide(off, D[..., None], out=np.zeros_like(off), where=pos[..., None])
+        cb = np.where(pos, np.sum(h * u, axis=-1), 1.0)  # as probability_gradient
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            cb = np.where(D > 0.0, np.sum(h * off, axis=-1) / np.where(D > 0.0, D, 1.0), 1.0)
             D, cb, r = np.broadcast_arrays(D, cb, np.asarray(radius, dtype=float))
             miss, _, _ = self._parts(D, cb, r)
         inside = (D < self.support(r)) & (cb > self._angle()[0])

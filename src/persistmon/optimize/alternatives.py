@@ -184,7 +184,12 @@ def _build_jax(config: tuple):
         rho = (j + (u + 1.0) / 2.0) * h
         px = x0 + jnp.sum(xs * jnp.sin(rho[:, None] * wx) + xc * jnp.cos(rho[:, None] * wx), -1)
         py = y0 + jnp.sum(ys * jnp.sin(rho[:, None] * wy) + yc * jnp.cos(rho[:, None] * wy), -1)
-        return jnp.stack([px, py], -1), cum[-1]
+        # the heading: the unit tangent c'(rho) / ||c'(rho)|| (a camera looks along it)
+        qx = jnp.sum(wx * (xs * jnp.cos(rho[:, None] * wx) - xc * jnp.sin(rho[:, None] * wx)), -1)
+        qy = jnp.sum(wy * (ys * jnp.cos(rho[:, None] * wy) - yc * jnp.sin(rho[:, None] * wy)), -1)
+        qn = safe_sqrt(qx * qx + qy * qy)
+        qn = jnp.where(qn > 0.0, qn, 1.0)
+        return jnp.stack([px, py], -1), cum[-1], jnp.stack([qx / qn, qy / qn], -1)
 
     def visible(pos, tgt, obs):
         """(N, K+1, M) line of sight: the segment agent-target misses every disc."""
@@ -201,31 +206,40 @@ def _build_jax(config: tuple):
 
     def objective(z, data):
         dt = data["dt"]
-        pos_list, lengths = [], []
+        pos_list, lengths, head_list = [], [], []
         order = []
         for G, h, n_panels, members in agents:  # agents of one structure: vmapped
             Zg = jnp.stack([z[start:start + fourier_layout(G).size] for _, start in members])
             idx = np.array([n for n, _ in members])
-            p, L = jax.vmap(lambda zn, v, G=G, h=h, n_panels=n_panels:
-                            fly(zn, G, h, n_panels, v, dt))(Zg, data["speed"][idx])
+            p, L, hd = jax.vmap(lambda zn, v, G=G, h=h, n_panels=n_panels:
+                                fly(zn, G, h, n_panels, v, dt))(Zg, data["speed"][idx])
             pos_list.append(p)
             lengths.append(L)
+            head_list.append(hd)
             order.extend(int(n) for n in idx)
         inverse = np.argsort(np.array(order))
         pos = jnp.concatenate(pos_list)[inverse]  # (N, K+1, 2), agent order
         lengths = jnp.concatenate(lengths)[inverse]
+        heads = jnp.concatenate(head_list)[inverse]  # (N, K+1, 2)
         total = 0.0
         J = 0.0
         for i, kind in enumerate(kinds):
             w = data["weights"][i]
             if kind == "coverage":
                 tgt, r = data["targets"], data["radius"] * data["radius_scale"][i]
-                d2 = jnp.sum((pos[:, :, None, :] - tgt[None]) ** 2, -1)  # tgt (1|K+1, M, 2)
+                rel = tgt[None] - pos[:, :, None, :]  # (N, K+1, M, 2), tgt (1|K+1, M, 2)
+                d2 = jnp.sum(rel * rel, -1)
                 dist = safe_sqrt(d2)
                 seen = lax.stop_gradient(visible(pos, tgt, data["sight"])) if sight else None
                 miss = 1.0
                 for n, model in enumerate(sensors):  # each agent's model, in jax.numpy
-                    f = model.jax_miss(dist[n], r[n])  # 1 beyond its support
+                    if model.uses_heading:  # cos(beta) = h . (w - s) / D (1 at D = 0)
+                        on = dist[n] > 0.0
+                        cb = jnp.where(on, jnp.sum(heads[n][:, None, :] * rel[n], -1)
+                                       / jnp.where(on, dist[n], 1.0), 1.0)
+                        f = model.jax_miss(dist[n], r[n], cb)
+                    else:
+                        f = model.jax_miss(dist[n], r[n])  # 1 beyond its support
                     miss = miss * (f if seen is None else jnp.where(seen[n], f, 1.0))
                 P = 1.0 - miss  # (K+1, M)
                 A, B, q0 = data["growth"], data["reduction"], data["q0"]
