@@ -14,7 +14,10 @@ For thesis-multi-agent and for a 100-target, 4-agent, T = 400 case, times
 * ``jax.value_and_grad`` of the same discretized J in jax.numpy on the CPU (float64, jitted):
   what a user would otherwise pick;
 
-then how the time of J and its gradient grows with K, M and N around a base case.
+then how the time of J and its gradient grows with K, M and N around a base case, and
+(issue 14) the J+grad time of thesis-multi-agent with every agent given each detection model,
+relative to ``linear`` in the same run (rounds interleaved, so a load that comes and goes
+falls on every model alike).
 
 Targets (the issue): J and gradient in at most 2x the plain loop; at least 10x faster than
 JAX; growth linear in K*M*N.
@@ -22,6 +25,7 @@ JAX; growth linear in K*M*N.
     python bench/cost_gradient.py            # full run (a few minutes)
     python bench/cost_gradient.py --quick    # smoke test: T/4, no JAX
     python bench/cost_gradient.py --profile  # also cProfile P.cost_and_gradient
+    python bench/cost_gradient.py --models   # only the detection models' table
 """
 
 from __future__ import annotations
@@ -545,6 +549,50 @@ def scaling(quick: bool) -> None:
               f"| {ms(tg)} | {tg / kmn / unit:.2f} |")
 
 
+#: the detection models of the models' table (sigma and the camera's range in units of the
+#: thesis' sensing radius 1)
+BENCH_MODELS = (
+    ("linear", {}),
+    ("quadratic", {}),
+    ("gaussian", {"sigma": 0.5}),
+    ("camera", {"half_angle": 35.0}),
+    ("camera", {"half_angle": 35.0, "range_model": "quadratic"}),
+    ("camera", {"half_angle": 35.0, "range_model": "gaussian", "sigma": 0.5}),
+)
+
+
+def models_table(quick: bool, rounds: int = 5) -> None:
+    """J+grad (and J) of thesis-multi-agent with every agent given each model, best over
+    ``rounds`` interleaved rounds, relative to ``linear``."""
+    from persistmon.sensing import make_model
+
+    scn = thesis_multi_agent(quick)
+    models = [make_model(name, **params) for name, params in BENCH_MODELS]
+    problems = []
+    for m in models:
+        P = persistmon.Problem(scn)
+        P.sensors = (m,) * len(P.families)
+        z = P.initial(0)
+        P.cost_and_gradient(z)  # compile (or load) this model's kernels
+        problems.append((P, z))
+    best = {i: [np.inf, np.inf] for i in range(len(models))}
+    for _ in range(rounds):
+        for i, (P, z) in enumerate(problems):
+            best[i][0] = min(best[i][0], best_time(lambda P=P, z=z: P.cost(z), 0.3))
+            best[i][1] = min(best[i][1],
+                             best_time(lambda P=P, z=z: P.cost_and_gradient(z), 0.3))
+    print(f"\n## Detection models on thesis-multi-agent ({describe(problems[0][0])}; every "
+          f"agent the model; best of {rounds} interleaved rounds; load average "
+          f"{os.getloadavg()[0]:.2f})\n")
+    print("| model | J [ms] | J+grad [ms] | J+grad / linear's | J |")
+    print("|---|---:|---:|---:|---:|")
+    base = best[0][1]
+    for i, m in enumerate(models):
+        P, z = problems[i]
+        print(f"| {m.describe()} | {ms(best[i][0])} | {ms(best[i][1])} | "
+              f"{best[i][1] / base:.2f} | {P.cost(z):.6g} |")
+
+
 def profile(cases) -> None:
     print("\n## cProfile of P.cost_and_gradient (5 calls, top by tottime)")
     for name, scn in cases:
@@ -570,7 +618,13 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="smoke test: T/4, skip JAX")
     ap.add_argument("--no-jax", action="store_true", help="skip the JAX column")
     ap.add_argument("--profile", action="store_true", help="cProfile P.cost_and_gradient")
+    ap.add_argument("--models", action="store_true",
+                    help="only the detection models' table (J+grad relative to linear)")
     args = ap.parse_args(argv)
+    if args.models:
+        print(machine_line(None))
+        models_table(args.quick)
+        return 0
     jax = None
     if not (args.quick or args.no_jax):
         jax = import_jax()
@@ -591,6 +645,7 @@ def main(argv=None) -> int:
     rows = [bench_case(name, scn, jax_run) for name, scn in cases]
     print_table(rows, jax_run is not None)
     scaling(args.quick)
+    models_table(args.quick)
     if args.profile:
         profile(cases)
     print(f"\ntotal bench time {time.perf_counter() - t_start:.0f} s; "

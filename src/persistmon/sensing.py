@@ -35,15 +35,26 @@ branch the CPU predicts. The returned ``1 - p`` is the factor of the miss produc
 :data:`LINEAR` exactly ``D / r``, as the thesis writes it); the gradient uses ``dp/dD`` and
 the product of the other agents' factors, never an identity of one model.
 
-A new model (issue 14's ``gaussian`` with ``sigma`` and ``peak``) is a formula, a
-constants method, a new :attr:`~SensingModel.kind`, one branch in :func:`miss_slope`
-(:data:`N_CONSTANTS` and :func:`sensor` widened if it needs more constants), an entry in
-:data:`MODELS` and its parameters in :func:`make_model`; :data:`QUADRATIC` is one. A model
-that also depends on the agent's heading (a forward camera,
-``p = p_range(D) a(cos beta)``) needs the kernels to see each agent's unit tangent and to
-record ``dP/dh`` beside ``dP/ds`` (for motion's pullback through the tangent); its range
-part is a model as above. A model defined outside the package cannot add a branch to the
-cached :func:`miss_slope`: it would need kernels compiled for it (uncached). It can reuse a
+The built-ins (docs/model.md#detection-models): :data:`LINEAR`, :data:`QUADRATIC`,
+:class:`Gaussian` (``sigma``, ``peak``) and :class:`Camera` (``half_angle`` in degrees,
+``range_model`` one of the others with its parameters), made by name with
+:func:`make_model`, which checks the parameters (a ValueError whose message begins with the
+parameter's name). A camera depends on the agent's heading ``h`` (the unit tangent of its
+curve) through ``cos(beta) = h . (w - s) / D``: its formula takes the range model's
+``(1 - p, dp/dD)`` and ``cos(beta)``, and the kernels, given every agent's heading (else the
+heading code is compiled away), go through :func:`miss_gradient`, which gives ``dp/ds`` and
+``dp/dh`` (docs/model.md#camera-gradient); motion pulls ``dJ/dh`` back through the curve
+(docs/model.md#heading-gradient). Consumers without a curve (a tour, a grid plan, a flown
+record) use the path's direction of travel, :func:`travel_headings`. The numpy API every
+consumer calls is :meth:`SensingModel.probability` ``(offset, heading, radius)`` (and
+:meth:`~SensingModel.probability_gradient`), with :attr:`SensingModel.uses_heading`.
+
+A new built-in model is a formula, a constants method, a new :attr:`~SensingModel.kind`, a
+branch in :func:`_range_miss_slope` (or :func:`miss_gradient`), :data:`N_CONSTANTS` and
+:func:`sensor` widened if it needs more constants, an entry in :data:`MODELS` and its
+:attr:`~SensingModel.parameters` (checked in :meth:`~SensingModel.checked`). A model
+defined outside the package cannot add a branch to the cached kernels: it would need
+kernels compiled for it (uncached). It can reuse a
 compiled formula (one of :data:`COMPILED_KINDS`) with constants and a support of its own,
 and joins :data:`MODELS` as an entry point of the group ``persistmon.sensing``
 (``docs/extending.md``); a scenario agent picks a model by name, ``sensing_model = "NAME"``.

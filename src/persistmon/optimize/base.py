@@ -260,7 +260,10 @@ class Context:
         cost or has widened sensing)."""
         if self.cost_name == "uncertainty" and radius_scale == 1.0:
             return ev.parts["uncertainty"]
-        return Coverage().evaluate(self.problem, ev.positions, False)[0]
+        # a camera sees the curves' tangents, as in the objective (not the direction of travel)
+        heads = (self.problem.headings(ev.motions)
+                 if ev.motions and hasattr(self.problem, "headings") else None)
+        return Coverage().evaluate(self.problem, ev.positions, False, headings=heads)[0]
 
     def boundary_weight(self, z: Array | None = None) -> float:
         """Penalty weight scaled to the problem: a path 1% of the mission size outside over
