@@ -542,3 +542,48 @@ def test_online_detection_uses_the_heading():
     assert edge_detections(pos, obs, np.array([1.0]), [cam]).tolist() == [[False, True]] * 3
     assert edge_detections(pos, obs, np.array([1.0]), [LINEAR]).all()
     assert CAMERA_KIND == cam.kind
+
+
+# -- every optimizer ---------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class _SensingAgent(Agent):
+    """An agent with its own model object (``Agent.sensing``, which the scenario schema
+    fills from ``[[agents]].sensing``): what :func:`persistmon.problem.agent_model` reads."""
+
+    sensing: object = None
+
+
+@pytest.fixture(scope="module")
+def camera_team():
+    import persistmon as pm
+
+    scn = pm.load_scenario("examples/thesis-multi-agent.toml")
+    agents = tuple(_SensingAgent(**{f.name: getattr(a, f.name) for f in dataclasses.fields(a)},
+                                 sensing=m)
+                   for a, m in zip(scn.agents, (MODELS["camera-gaussian"], MODELS["gaussian"]),
+                                   strict=True))
+    return dataclasses.replace(scn, agents=agents, mission=dataclasses.replace(
+        scn.mission, horizon=12.0, time_step=0.02))
+
+
+def test_problem_reads_the_agents_models(camera_team):
+    P = Problem(camera_team)
+    assert P.sensors == (MODELS["camera-gaussian"], MODELS["gaussian"]) and P.uses_heading
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["default", "lbfgsb", "continuation", "armijo",
+                                    "gd-normalized", "gd-per-target", "lbfgsb-fd",
+                                    "lbfgsb-jax", "cmaes", "stochastic-comparison"])
+def test_every_method_descends_a_camera_team(camera_team, method):
+    """The optimizers descend J of a team with a camera, and the J they report is the
+    problem's (the camera looking along the curves' tangents)."""
+    from persistmon.optimize import method_names, optimize
+
+    assert method in method_names()
+    res = optimize(camera_team, method, iterations=20 if method == "cmaes" else 4, starts=1,
+                   seed=1)
+    assert res.cost < res.initial_cost
+    P = Problem(camera_team)
+    assert res.cost == pytest.approx(P.cost(P.to_internal(res.parameters)), rel=1e-12)
