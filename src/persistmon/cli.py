@@ -251,11 +251,11 @@ def _positive_float(text: str) -> float:
 
 
 def _cmd_optimize(args: argparse.Namespace) -> int:
-    from .optimize import _DEFAULTS, optimize
+    from .optimize import optimize, preset
 
     scn = _scenario(args.scenario)
     out = _run_folder(args, scn)
-    _, n_starts, _, _ = _DEFAULTS.get(args.method, (args.method, 1, 100, False))
+    n_starts = preset(args.method).starts
     starts = args.starts if args.starts is not None else n_starts
     workers = min(args.workers, starts)
     from .progress import StartsProgress
@@ -369,12 +369,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if not any(t.known for t in scn.targets) and args.explore == 0:
         raise UsageError(f"{scn.source or scn.name}: targets: the planner knows no target "
                          "(set known = true on at least one, or --explore)")
-    from .optimize import _DEFAULTS
+    from .optimize import PRESETS
     from .progress import Messages
 
     show = None if args.quiet else Messages()
     if show is not None:
-        first = args.starts or _DEFAULTS["default"][1]
+        first = args.starts or PRESETS["default"].starts
         show(f"simulate: planning on the initial belief ({first} starts); re-plans are "
              "reported as they happen")
     sim = simulate(scn, replan_every=args.replan_every, seed=args.seed, workers=args.workers,

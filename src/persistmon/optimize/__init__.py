@@ -25,7 +25,7 @@ import warnings
 from collections.abc import Callable, Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from contextlib import contextmanager
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -73,13 +73,31 @@ GLOBAL_OPTIONS = {
     "stochastic-comparison": {"repeats": 0, "noise": 0.0},
 }
 
-#: (local method, starts, iterations, tour starts) when the user gives none
-_DEFAULTS = {
-    "default": ("continuation", 8, 150, True),
-    "default-fine": ("continuation", 8, 150, True),
-    "default-v1": ("continuation", 8, 150, True),
-    "stochastic-comparison": ("lbfgsb", 8, 60, False),
+class Preset(NamedTuple):
+    """What a method runs when the user gives no ``starts`` or ``iterations``."""
+
+    #: the local method each start descends with
+    local: str
+    #: starting points
+    starts: int
+    #: iterations per local search
+    iterations: int
+    #: whether tours through the targets are among the starts
+    tours: bool
+
+
+#: the global methods' presets; a local method runs one random start for 100 iterations
+PRESETS = {
+    "default": Preset("continuation", 8, 150, True),
+    "default-fine": Preset("continuation", 8, 150, True),
+    "default-v1": Preset("continuation", 8, 150, True),
+    "stochastic-comparison": Preset("lbfgsb", 8, 60, False),
 }
+
+
+def preset(method: str) -> Preset:
+    """:data:`PRESETS`' entry of ``method``, or a local method's (one start, 100 iterations)."""
+    return PRESETS.get(method, Preset(method, 1, 100, False))
 
 
 def method_names() -> list[str]:
@@ -96,7 +114,7 @@ def method_options(method: str) -> dict[str, Any]:
     """The options ``method`` accepts and their defaults (``None``: chosen at run time),
     :data:`~persistmon.optimize.base.COMMON_OPTIONS` included, the cost's options not."""
     if method in GLOBAL_METHODS:
-        own = {**OPTIONS[_DEFAULTS[method][0]], **GLOBAL_OPTIONS[method]}
+        own = {**OPTIONS[PRESETS[method].local], **GLOBAL_OPTIONS[method]}
     else:
         own = dict(OPTIONS[method])
     return {**COMMON_OPTIONS, **own}
@@ -327,6 +345,27 @@ def _map_local(scenario, method, starts, iterations, seeds, options, workers, ex
     return results
 
 
+def _resolve(method: str, cost: str) -> tuple[str, str]:
+    """``(method, cost)`` checked against the registries, with the deprecated cost alias
+    ``point-to-point`` turned into its method (a ``FutureWarning``)."""
+    if method not in GLOBAL_METHODS and method not in OPTIMIZERS:  # a plug-in is found by name
+        raise ValueError(f"unknown method {method!r}; choose one of: {', '.join(method_names())}")
+    spec = COSTS.get(cost)
+    if spec is None:
+        raise ValueError(f"unknown cost {cost!r}; choose one of: {', '.join(cost_names())}")
+    if spec.alias_of_method is not None:
+        alias = spec.alias_of_method
+        if method not in ("default", alias):
+            raise ValueError(f"cost {cost!r} is not a cost but the update rule of method "
+                             f"{alias!r}: use method={alias!r} (--method {alias}) with cost "
+                             "'uncertainty'")
+        warnings.warn(f"cost {cost!r} is a deprecated alias of method {alias!r} (an update "
+                      f"rule, not a cost): use method={alias!r} (--method {alias}); it "
+                      "descends J", FutureWarning, stacklevel=3)
+        method, cost = alias, "uncertainty"
+    return method, cost
+
+
 def optimize(scenario: Scenario, method: str = "default", *, iterations: int | None = None,
              starts: int | None = None, seed: int = 0, workers: int = 1,
              executor: Executor | None = None, callback: Callable[[Progress], None] | None = None,
@@ -354,28 +393,14 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
             ``method="point-to-point"`` (section 5.2's update rule, which descends J): it
             warns (``FutureWarning``) and runs that method on J.
     """
-    if method not in GLOBAL_METHODS and method not in OPTIMIZERS:  # a plug-in is found by name
-        raise ValueError(f"unknown method {method!r}; choose one of: {', '.join(method_names())}")
-    spec = COSTS.get(cost)
-    if spec is None:
-        raise ValueError(f"unknown cost {cost!r}; choose one of: {', '.join(cost_names())}")
-    if spec.alias_of_method is not None:
-        alias = spec.alias_of_method
-        if method not in ("default", alias):
-            raise ValueError(f"cost {cost!r} is not a cost but the update rule of method "
-                             f"{alias!r}: use method={alias!r} (--method {alias}) with cost "
-                             "'uncertainty'")
-        warnings.warn(f"cost {cost!r} is a deprecated alias of method {alias!r} (an update "
-                      f"rule, not a cost): use method={alias!r} (--method {alias}); it "
-                      "descends J", FutureWarning, stacklevel=2)
-        method, cost = alias, "uncertainty"
+    method, cost = _resolve(method, cost)
     t0 = time.perf_counter()
     options = dict(options or {})
     check_options(method, options, cost, accepted=method_options(method))
     if cost != "uncertainty":
         options["cost"] = cost
     problem = Problem(scenario)
-    local, n_starts, n_iter, tours = _DEFAULTS.get(method, (method, 1, 100, False))
+    local, n_starts, n_iter, tours = preset(method)
     n_starts = int(starts) if starts is not None else n_starts
     n_iter = int(iterations) if iterations is not None else n_iter
     if n_starts < 1:
@@ -411,11 +436,20 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
     else:
         feasible = [r for r in usable if r.feasible] or usable
         best = min(feasible, key=lambda r: r.cost)  # min keeps the first of equals
+    return _result(problem, method, seed, cost, local, start_list, runs, best, not_made, log, t0)
+
+
+def _result(problem: Problem, method: str, seed: int, cost: str, local: str,
+            start_list: list[tuple[str, np.ndarray]], runs: list[LocalResult],
+            best: LocalResult, not_made: list[tuple[str, str]], log: list[dict[str, Any]],
+            t0: float) -> Result:
+    """The :class:`Result` of a run begun at ``perf_counter() == t0``: the best start's plan,
+    and every start's account."""
     index = next(i for i, r in enumerate(runs) if r is best)
     z0 = start_list[index][1]
     positions = problem.positions(best.z)
     return Result(
-        scenario=scenario, method=method, seed=seed, cost=problem.cost(best.z),
+        scenario=problem.scenario, method=method, seed=seed, cost=problem.cost(best.z),
         initial_cost=problem.cost(z0),
         parameters=problem.to_public(best.z), parameter_names=problem.public_names,
         initial_parameters=problem.to_public(z0), history=best.history, positions=positions,
@@ -438,6 +472,6 @@ def optimize(scenario: Scenario, method: str = "default", *, iterations: int | N
 
 
 __all__ = ["COMMON_OPTIONS", "COSTS", "DESCRIPTIONS", "GLOBAL_METHODS", "GLOBAL_OPTIONS",
-           "OPTIMIZERS", "OPTIONS", "Context", "CostSpec", "LocalResult", "Progress",
+           "OPTIMIZERS", "OPTIONS", "PRESETS", "Context", "CostSpec", "LocalResult", "Progress",
            "cost_names", "describe", "make_starts", "method_names", "method_options",
-           "optimize", "register", "register_cost"]
+           "optimize", "preset", "register", "register_cost", "Preset"]
