@@ -315,14 +315,17 @@ class TrajectoryFamily(ABC):
         return f"{type(self).__name__}({self.size} parameters)"
 
 
-def _require_int(options: Mapping[str, Any], key: str, default: int, minimum: int) -> int:
+def require_int(options: Mapping[str, Any], key: str, default: int, minimum: int) -> int:
+    """The integer option ``key`` (``default`` if absent), at least ``minimum``; ValueError
+    naming it otherwise. For a family's :meth:`TrajectoryFamily.from_options`."""
     value = options.get(key, default)
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise ValueError(f"{key} must be an integer >= {minimum} (got {value!r})")
     return int(value)
 
 
-def _check_known(options: Mapping[str, Any], allowed: tuple[str, ...], kind: str) -> None:
+def check_known(options: Mapping[str, Any], allowed: tuple[str, ...], kind: str) -> None:
+    """ValueError naming the first option not in ``allowed`` (a family ``kind``'s options)."""
     for key in options:
         if key not in allowed:
             hint = f"; options are: {', '.join(allowed)}" if allowed else ""

@@ -20,7 +20,7 @@ from numba import njit
 
 from ..tours import closed_cumulative, closed_polyline_resample
 from ..workspace import Workspace, take
-from .base import FIT_SAMPLES, VERTEX_WEIGHT, Array, TrajectoryFamily, _check_known, _require_int
+from .base import FIT_SAMPLES, VERTEX_WEIGHT, Array, TrajectoryFamily, check_known, require_int
 
 TWO_PI = 2.0 * np.pi
 
@@ -491,8 +491,8 @@ class FourierFamily(TrajectoryFamily):
 
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> FourierFamily:
-        _check_known(options, cls.option_names(), cls.kind)
-        return cls(order=_require_int(options, "order", 1, 1))
+        check_known(options, cls.option_names(), cls.kind)
+        return cls(order=require_int(options, "order", 1, 1))
 
     # -- internal layout ----------------------------------------------------------------
     def _split(self, z: Array):

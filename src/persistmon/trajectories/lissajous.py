@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from ..tours import closed_polyline_resample
-from .base import FIT_SAMPLES, Array, TrajectoryFamily, _check_known
+from .base import FIT_SAMPLES, Array, TrajectoryFamily, check_known
 from .ellipse import wrap_phase
 
 TWO_PI = 2.0 * np.pi
@@ -37,7 +37,7 @@ class LissajousFamily(TrajectoryFamily):
 
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> LissajousFamily:
-        _check_known(options, cls.option_names(), cls.kind)
+        check_known(options, cls.option_names(), cls.kind)
         freq = options.get("frequencies", [1, 2])
         if (not isinstance(freq, list | tuple) or len(freq) != 2
                 or any(isinstance(f, bool) or not isinstance(f, int) or f < 1 for f in freq)):

@@ -22,7 +22,7 @@ from ..tours import (
     polyline_fraction,
     segment_gaps,
 )
-from .base import MARGIN, Array, TrajectoryFamily, _check_known, _require_int
+from .base import MARGIN, Array, TrajectoryFamily, check_known, require_int
 
 
 class SplineFamily(TrajectoryFamily):
@@ -54,8 +54,8 @@ class SplineFamily(TrajectoryFamily):
 
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> SplineFamily:
-        _check_known(options, cls.option_names(), cls.kind)
-        return cls(control_points=_require_int(options, "control_points", 8, 3))
+        check_known(options, cls.option_names(), cls.kind)
+        return cls(control_points=require_int(options, "control_points", 8, 3))
 
     def weights(self, rho: Array, d: int = 0) -> Array:
         """Cardinal weights ``w_i`` of the ``d``-th ``rho``-derivative, shape ``(len(rho), K)``."""
