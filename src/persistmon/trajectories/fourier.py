@@ -184,7 +184,11 @@ def _series_pass(trig, h, w, x0, y0, out, w2, out2, g, first, two, more, both):
     """One pass of :func:`_series` over the points: harmonic ``g + 1`` (and ``g + 2`` if
     ``two``) from the fundamental if ``first`` (then ``out`` starts at ``x0, y0``, else it is
     added to) or from harmonic ``g`` kept in ``h``; the last harmonic reached kept there if
-    ``more``; ``out2`` too if ``both``. Inlined with literal flags (as :func:`_vjp_pass`)."""
+    ``more``; ``out2`` too (with ``w2``) if ``both``. Inlined with literal flags (as
+    :func:`_vjp_pass`) in the four combinations :func:`_series_passes` uses, where one for
+    every way a count of harmonics can end took 6 s more to compile: an odd count above one
+    is padded with a zero harmonic instead (runs as fast to the microsecond, bench line in
+    the commit)."""
     a, b, c, d = w[g, 0], w[g, 1], w[g, 2], w[g, 3]
     a2, b2, c2, d2 = w2[g, 0], w2[g, 1], w2[g, 2], w2[g, 3]
     if two:
@@ -222,6 +226,9 @@ def _series_pass(trig, h, w, x0, y0, out, w2, out2, g, first, two, more, both):
             if both:
                 vx += e2 * sx + f2 * cx
                 vy += p2 * sy + q2 * cy
+        if both:
+            out2[k, 0] = vx
+            out2[k, 1] = vy
         if more:
             h[k, 0] = sx
             h[k, 1] = cx
@@ -229,28 +236,25 @@ def _series_pass(trig, h, w, x0, y0, out, w2, out2, g, first, two, more, both):
             h[k, 3] = cy
         out[k, 0] = px
         out[k, 1] = py
-        if both:
-            out2[k, 0] = vx
-            out2[k, 1] = vy
 
 
 @njit(cache=True, nogil=True, inline="always")
 def _series_passes(trig, w, x0, y0, out, w2, out2, both):
     G = w.shape[0]
+    if G == 1:  # the thesis' order 1: not padded (a zero harmonic costs 40% here)
+        _series_pass(trig, np.empty((0, 4)), w, x0, y0, out, w2, out2, 0, True, False, False,
+                     both)
+        return
+    if G % 2:  # a zero harmonic after the last, so that every pass takes two
+        w = np.vstack((w, np.zeros((1, 4))))
+        w2 = np.vstack((w2, np.zeros((1, 4)))) if both else w
     h = np.empty((trig.shape[0] if G > 2 else 0, 4))
-    if G == 1:
-        _series_pass(trig, h, w, x0, y0, out, w2, out2, 0, True, False, False, both)
-    elif G == 2:
+    if G <= 2:
         _series_pass(trig, h, w, x0, y0, out, w2, out2, 0, True, True, False, both)
     else:
         _series_pass(trig, h, w, x0, y0, out, w2, out2, 0, True, True, True, both)
         for g in range(2, G, 2):
-            if g + 1 == G:
-                _series_pass(trig, h, w, x0, y0, out, w2, out2, g, False, False, False, both)
-            elif g + 2 == G:
-                _series_pass(trig, h, w, x0, y0, out, w2, out2, g, False, True, False, both)
-            else:
-                _series_pass(trig, h, w, x0, y0, out, w2, out2, g, False, True, True, both)
+            _series_pass(trig, h, w, x0, y0, out, w2, out2, g, False, True, True, both)
 
 
 @njit(cache=True, nogil=True)
