@@ -4,7 +4,8 @@
   speeds, evenly spaced along it, the reference a practitioner would try first; or, in the
   partitioned variant, each agent loops the tour of its own share of the targets.
 * Lawnmower sweep: a boustrophedon over the targets' bounding box, lanes one sensing radius
-  apart, closed into a loop, the agents evenly spaced along it.
+  apart, closed into a loop, the agents evenly spaced along it (in a polygonal area, the
+  lanes clipped to the free space and joined by free paths: :func:`persistmon.routing.sweep`).
 
 Positions are exact by arc length along the tour at ``t_k = k dt``, so they go straight into
 :func:`~persistmon.uncertainty.cost_from_positions`. Without obstacles the tour is flown in
@@ -19,6 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from . import routing
 from .tours import (
     assign_groups,
     closed_cumulative,
@@ -116,7 +118,10 @@ def lawnmower_loop(problem: Problem, clearance: float | None = None) -> Array:
     """The closed boustrophedon polyline: horizontal lanes over the targets' bounding box
     (widened by half a lane), one (smallest) sensing radius apart, then back to the start;
     with obstacles, waypoints inside an inflated disc are pushed to its edge and every leg
-    goes around the obstacles."""
+    goes around the obstacles. In a polygonal area or among polygon obstacles
+    (:func:`persistmon.routing.polygonal`) the same lanes are clipped to the free space less
+    a ``clearance`` and flown as :func:`persistmon.routing.sweep` orders them (greedily, by
+    free paths, with the outline pieces no lane passes near)."""
     targets = np.asarray(problem.targets, dtype=float)
     W, H = problem.width, problem.height
     spacing = float(np.min(problem.radius))
@@ -131,6 +136,10 @@ def lawnmower_loop(problem: Problem, clearance: float | None = None) -> Array:
     way = np.array(way, dtype=float)
     if len(way) >= 2 and lanes % 2 == 1:  # odd lanes end on the far side: come back along x
         way = np.vstack([way, [[lo[0], ys[-1]]]])
+    scenario = getattr(problem, "scenario", None)
+    if scenario is not None and routing.polygonal(scenario):
+        c = default_clearance(problem.radius, W, H) if clearance is None else float(clearance)
+        return routing.sweep(scenario, lo, hi, ys, spacing, c)
     obs = np.asarray(problem.obstacles, dtype=float).reshape(-1, 3)
     if len(obs) == 0:
         return way

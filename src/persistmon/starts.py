@@ -11,8 +11,10 @@ tour's shape (:func:`fit_fourier_to_targets`). These go besides the seeded rando
 :meth:`Problem.initial`.
 
 With obstacles the tours are the shortest by the obstacle-aware distances and are flown along
-their detours around the obstacles (:func:`~persistmon.tours.obstacle_distances`), and of the
-fits those whose flown positions keep out of every obstacle are preferred.
+their detours around the obstacles (:func:`~persistmon.tours.obstacle_distances`; in a
+polygonal area or among polygon obstacles the free paths of
+:func:`persistmon.routing.free_paths`, which also stay in the area), and of the fits those
+whose flown positions keep out of every obstacle (and in the area) are preferred.
 """
 
 from __future__ import annotations
@@ -32,7 +34,6 @@ from .tours import (
     closed_polyline_resample,
     group_loop,
     obstacle_array,
-    obstacle_gap,
     partition_candidates,
     problem_paths,
 )
@@ -201,9 +202,9 @@ def _best_fit(problem: Problem, loops: list[Array], offsets: list[float],
         z = np.concatenate(parts)
         try:
             J = problem.cost(z)
-            enters = obs is not None and obstacle_gap(problem.positions(z), obs) < 0.0
+            enters = paths is not None and paths.enters(problem.positions(z))
         except DegenerateTrajectoryError:
-            J, enters = np.inf, obs is not None
+            J, enters = np.inf, paths is not None
         key = (bool(enters), float(J))
         if best is None or key < best[0]:
             best = (key, z)

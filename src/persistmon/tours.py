@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 
 if TYPE_CHECKING:
     from .problem import Problem
+    from .routing import FreePaths
 
 Array = NDArray[np.float64]
 
@@ -381,7 +382,7 @@ def group_loop(points: ArrayLike, group: ArrayLike, radius: float, width: float,
     if len(verts) < 2 or closed_cumulative(verts)[-1] < 1e-9 * max(width, height):
         if paths is None:
             return circle_loop(pts.mean(axis=0), radius, width, height)
-        return _clear_circle(pts.mean(axis=0), radius, width, height, paths)
+        return paths.clear_loop(pts.mean(axis=0), radius)
     return verts
 
 
@@ -436,6 +437,16 @@ class ObstaclePaths:
 
     def __len__(self) -> int:
         return len(self.points)
+
+    def enters(self, positions: ArrayLike) -> bool:
+        """Whether any of the positions ``(..., 2)`` is inside an obstacle disc."""
+        return obstacle_gap(positions, self.obstacles) < 0.0
+
+    def clear_loop(self, centre: ArrayLike, radius: float) -> Array:
+        """A lone target's loop about ``centre`` (:func:`circle_loop`), shrunk to keep the
+        clearance from the obstacles."""
+        return _clear_circle(np.asarray(centre, dtype=float), radius, self.width, self.height,
+                             self)
 
     def __getitem__(self, key: int | tuple[int, int]) -> Array | _PathRow:
         if isinstance(key, tuple):
@@ -589,10 +600,21 @@ def obstacle_distances(points: ArrayLike, obstacles: object, clearance: float | 
     return D, paths
 
 
-def problem_paths(problem: Problem, clearance: float | None = None) -> ObstaclePaths | None:
+def problem_paths(problem: Problem, clearance: float | None = None
+                  ) -> ObstaclePaths | FreePaths | None:
     """:func:`obstacle_distances` between a :class:`~persistmon.problem.Problem`'s targets
     around its obstacles (``clearance`` ``None``: :func:`default_clearance` of its sensing
-    radii), or ``None`` when it has no obstacles."""
+    radii), or ``None`` when it has no obstacles. A scenario with a polygonal area or polygon
+    obstacles gets the free paths of :func:`persistmon.routing.free_paths` instead (the
+    same interface), which stay in the area too."""
+    scenario = getattr(problem, "scenario", None)
+    if scenario is not None:
+        from . import routing
+
+        if routing.polygonal(scenario):
+            W, H = problem.width, problem.height
+            c = default_clearance(problem.radius, W, H) if clearance is None else float(clearance)
+            return routing.free_paths(problem.targets, scenario, c)
     obs = problem_obstacles(problem)
     if len(obs) == 0:
         return None
