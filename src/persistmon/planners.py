@@ -32,8 +32,10 @@ import time
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import shapely
 from numba import njit
 
+from . import routing
 from .costs import feasibility
 from .sensing import cache_with_models, miss_slope, pack, sensor
 from .uncertainty import _visible, cost_from_positions
@@ -64,7 +66,10 @@ def grid_graph(problem: Problem, spacing: float, neighbours: int = 4,
 
     The nodes are ``spacing`` apart and centred in the mission; a node closer than
     ``clearance`` (default ``1e-6`` times the mission size) to an obstacle's disc is removed,
-    and so is an edge whose segment comes that close."""
+    and so is an edge whose segment comes that close. In a polygonal area or among polygon
+    obstacles (:func:`persistmon.routing.polygonal`) so are the nodes and edges outside the
+    area shrunk by ``clearance`` less the polygons grown by it
+    (:func:`persistmon.routing.clear_space`)."""
     if neighbours not in (4, 8):
         raise ValueError(f"neighbours must be 4 or 8 (got {neighbours!r})")
     W, H = problem.width, problem.height
@@ -76,11 +81,18 @@ def grid_graph(problem: Problem, spacing: float, neighbours: int = 4,
     oy = 0.5 * (H - (ny - 1) * spacing)
     clearance = 1e-6 * min(W, H) if clearance is None else float(clearance)
     obs = np.reshape(problem.obstacles, (-1, 3))
+    scenario = getattr(problem, "scenario", None)
+    space = None  # a polygonal area or polygon obstacles: the area less them, by shapely
+    if scenario is not None and routing.polygonal(scenario):
+        obs = routing.disc_array(scenario)  # the discs stay exact; the polygons go in space
+        space = routing.clear_space(scenario, clearance)
     ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
     xy = np.stack([ox + ii.ravel() * spacing, oy + jj.ravel() * spacing], -1)
     free = np.ones(len(xy), dtype=bool)
     for cx, cy, R in obs:
         free &= np.hypot(xy[:, 0] - cx, xy[:, 1] - cy) >= R + clearance
+    if space is not None:
+        free &= np.asarray(shapely.covers(space, shapely.points(xy)), dtype=bool)
     index = -np.ones((nx, ny), dtype=np.int64)
     cells = np.flatnonzero(free)
     index.ravel()[cells] = np.arange(len(cells))
@@ -93,6 +105,12 @@ def grid_graph(problem: Problem, spacing: float, neighbours: int = 4,
         ok = (ti >= 0) & (ti < nx) & (tj >= 0) & (tj < ny)
         tgt = np.where(ok, index[np.clip(ti, 0, nx - 1), np.clip(tj, 0, ny - 1)], -1)
         nbr[:, d] = tgt
+    if space is not None:  # a move along a segment that leaves the space is no move
+        v, d = np.nonzero(nbr[:, 1:] >= 0)
+        u = nbr[v, d + 1]
+        ok = np.asarray(shapely.covers(space, shapely.linestrings(
+            np.stack([nodes[v], nodes[u]], axis=1))), dtype=bool) if len(v) else v > 0
+        nbr[v[~ok], d[~ok] + 1] = -1
     if len(obs):
         for v in range(len(nodes)):
             for d in range(1, len(moves)):

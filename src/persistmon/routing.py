@@ -92,6 +92,22 @@ def routing_space(scenario, clearance: float, sides: int = POLYGON_SIDES):
     return region
 
 
+def clear_space(scenario, clearance: float):
+    """The area shrunk by ``clearance`` less the polygon obstacles grown by it (round joins,
+    so exactly the points that keep ``clearance`` from them, to shapely's arcs), prepared;
+    the disc obstacles are left out (for exact tests by the caller)."""
+    c = float(clearance)
+    region = geometry.area(scenario)
+    if c > 0:
+        region = region.buffer(-c)
+    polys = [Polygon(o.polygon) for o in scenario.obstacles if o.polygon is not None]
+    if polys:
+        grown = shapely.union_all(polys)
+        region = region.difference(grown.buffer(c) if c > 0 else grown)
+    shapely.prepare(region)
+    return region
+
+
 def free_region(scenario, sides: int = POLYGON_SIDES):
     """The free space without clearance: the area less the obstacles, a disc as the
     circumscribed ``sides``-gon of its radius (so that whatever is in it is out of the disc)."""
@@ -206,7 +222,11 @@ class FreePaths:
         if not self.free.covers(point) and not self.region.is_empty:
             c = np.asarray(shapely.shortest_line(point, self.region).coords[1], dtype=float)
             point = Point(c)
-        room = float(self.free.boundary.distance(point)) if not self.free.is_empty else 0.0
+        room = float(self._area.boundary.distance(point))  # to the edges, the obstacles
+        for poly in self._polys:
+            room = min(room, float(poly.distance(point)))
+        for cx, cy, R in self.obstacles:
+            room = min(room, max(0.0, float(np.hypot(c[0] - cx, c[1] - cy)) - R))
         r = float(radius)
         if r > room - self.clearance:
             r = room - self.clearance if room - self.clearance > 0.1 * r else 0.5 * room
@@ -406,7 +426,8 @@ def sweep(scenario, lo: ArrayLike, hi: ArrayLike, ys: ArrayLike, spacing: float,
     lo = np.asarray(lo, dtype=float)
     hi = np.asarray(hi, dtype=float)
     tol = TOLERANCE * _scale(scenario)
-    frame = box(lo[0] - 10 * tol, lo[1] - 10 * tol, hi[0] + 10 * tol, hi[1] + 10 * tol)
+    # the box (a hair taller, so that the first and last lanes are inside it)
+    frame = box(lo[0], lo[1] - 10 * tol, hi[0], hi[1] + 10 * tol)
     region = routing_space(scenario, clearance).intersection(frame)
     segments = sweep_segments(region, np.asarray(ys, dtype=float), spacing, tol)
     if not segments:  # nothing free in the box: circle its centre
@@ -465,5 +486,6 @@ def _segment_order(D: Array, S: int) -> NDArray[np.int64]:
     return np.array(out, dtype=np.int64)
 
 
-__all__ = ["FreePaths", "disc_array", "distance_matrix", "free_paths", "free_region", "path",
-           "polygonal", "routing_space", "sweep", "sweep_segments", "turning_vertices"]
+__all__ = ["FreePaths", "clear_space", "disc_array", "distance_matrix", "free_paths",
+           "free_region", "path", "polygonal", "routing_space", "sweep", "sweep_segments",
+           "turning_vertices"]
