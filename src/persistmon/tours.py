@@ -7,7 +7,9 @@ time limit so that the same points always give the same tour.
 
 With obstacles (discs the agents must not enter), the distance between two points is the
 length of the shortest path around the discs inflated by a clearance (:func:`obstacle_distances`,
-a visibility graph), and a tour is flown along those paths (:func:`expand_tour`).
+a visibility graph), and a tour is flown along those paths (:func:`expand_tour`). In a
+polygonal area or among polygon obstacles the paths are :func:`persistmon.routing.free_paths`'
+instead (same interface; :func:`problem_paths` picks).
 """
 
 from __future__ import annotations
