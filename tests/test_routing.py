@@ -18,7 +18,14 @@ import persistmon as pm
 from persistmon import baselines, geometry, routing, starts
 from persistmon.planners import grid_graph, grid_plan
 from persistmon.scenario import Agent, Mission, Obstacle, Scenario, Target
-from persistmon.tours import closed_cumulative, obstacle_distances, shortest_tour, tour_length
+from persistmon.tours import (
+    ObstaclePaths,
+    closed_cumulative,
+    obstacle_distances,
+    problem_paths,
+    shortest_tour,
+    tour_length,
+)
 
 SQUARE = ((4.0, 4.0), (6.0, 4.0), (6.0, 6.0), (4.0, 6.0))
 #: a U: the notch x in [3, 7], y in [3, 10] is outside the area
@@ -293,3 +300,12 @@ def test_grid_planner_in_a_polygonal_area_moves_in_free_space():
     pos, info = grid_plan(P, horizon_steps=2)
     assert np.isfinite(info["cost"])
     assert np.all(free.covers(shapely.points(pos.reshape(-1, 2))))
+
+
+def test_rectangles_keep_the_disc_graph_and_polygons_get_free_paths():
+    thesis = pm.Problem(pm.load_scenario("examples/thesis-obstacle.toml"))
+    assert isinstance(problem_paths(thesis), ObstaclePaths)
+    assert problem_paths(pm.Problem(pm.load_scenario("examples/thesis-multi-agent.toml"))) is None
+    assert isinstance(problem_paths(polygon_problem()), routing.FreePaths)
+    # a polygonal area with no obstacle still routes (round the notch)
+    assert isinstance(problem_paths(pm.Problem(scenario(boundary=U))), routing.FreePaths)
