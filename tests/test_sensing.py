@@ -20,6 +20,7 @@ from persistmon.sensing import (
     detection,
     joint_detection,
     make_model,
+    miss_gradient,
     miss_slope,
     pack,
     sensor,
@@ -80,10 +81,15 @@ def test_kernel_matches_a_numpy_lindley_recursion():
 
 @njit(cache=False)
 def _compiled(kind, const, D):
+    """The kernels' forms: the fast path's ``miss_slope`` for its kinds, else the general
+    path's ``miss_gradient`` (at the offset ``(D, 0)``: its x-gradient is ``dp/dD``)."""
     out = np.empty((D.shape[0], 2))
     model = sensor(kind, const, 0)
     for i in range(D.shape[0]):
-        out[i, 0], out[i, 1] = miss_slope(model, D[i])
+        if kind[0] == sensing.LINEAR_KIND or kind[0] == sensing.QUADRATIC_KIND:
+            out[i, 0], out[i, 1] = miss_slope(model, D[i])
+        else:
+            _, out[i, 0], out[i, 1], _, _, _ = miss_gradient(model, D[i], 0.0, D[i], 1.0, 0.0)
     return out
 
 

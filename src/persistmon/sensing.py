@@ -157,14 +157,25 @@ def _range_miss_slope(kind, c, D):
     return 1.0, 0.0  # no such model (or one that needs a heading): it never detects
 
 
+#: the kinds of the kernels' fast path (:func:`miss_slope`): closed forms without a call to
+#: libm, so that the hot loop stays free of calls (one branch with ``exp`` in it, even
+#: never taken, cost the linear model's J 6%); the others (:data:`GAUSSIAN_KIND`,
+#: :data:`CAMERA_KIND`) take the kernels' general path, :func:`miss_gradient`
+FAST_KINDS = (LINEAR_KIND, QUADRATIC_KIND)
+
+
 @njit(cache=True, nogil=True, inline="always")
 def miss_slope(model, D):
-    """``(1 - p, dp/dD)`` of one agent's distance-only ``model`` (:func:`sensor`) at distance
-    ``D`` inside its support; compiled, inlined into the kernels. A model that needs the
-    heading (``CAMERA_KIND``) goes through :func:`miss_gradient` (the kernels given the
-    headings); here it never detects."""
+    """``(1 - p, dp/dD)`` of one agent's ``model`` (:func:`sensor`) of the fast path
+    (:data:`FAST_KINDS`) at distance ``D`` inside its support; compiled, inlined into the
+    kernels. Any other model goes through :func:`miss_gradient` (the kernels' general
+    path, :func:`general`); here it never detects."""
     kind, c = model
-    return _range_miss_slope(kind, c, D)
+    if kind == LINEAR_KIND:
+        return _linear(D, c[0], c[1])
+    if kind == QUADRATIC_KIND:
+        return _quadratic(D, c[0], c[1])
+    return 1.0, 0.0
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -686,6 +697,12 @@ def uses_heading(models: Team, n_agents: int) -> bool:
     return any(m.uses_heading for m in team(models, n_agents))
 
 
+def general(models: Team, n_agents: int) -> bool:
+    """Whether the kernels take their general path (:func:`miss_gradient`, given headings)
+    for this team: some model is not of :data:`FAST_KINDS`."""
+    return any(m.kind not in FAST_KINDS for m in team(models, n_agents))
+
+
 # -- the heading of a path without a curve: its direction of travel ------------------------------
 def _travel_steps(positions: NDArray[np.float64]):
     """``d_k = s_{k+1} - s_{k-1}`` (one-sided at the ends) along axis -2 of ``positions``,
@@ -767,5 +784,5 @@ def cache_with_models(*dispatchers: Any) -> None:
 
 __all__ = ["COMPILED_KINDS", "LINEAR", "MODELS", "QUADRATIC", "RANGE_MODELS", "Camera", "Gaussian",
            "Linear", "Quadratic", "SensingModel", "detection", "joint_detection", "make_model",
-           "miss_gradient", "miss_slope", "pack", "sensor", "team", "travel_headings",
+           "general", "miss_gradient", "miss_slope", "pack", "sensor", "team", "travel_headings",
            "travel_headings_vjp", "uses_heading"]

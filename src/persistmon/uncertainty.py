@@ -43,6 +43,7 @@ from numba import njit
 from . import parallel, workspace
 from .sensing import (
     cache_with_models,
+    general,
     miss_gradient,
     miss_slope,
     pack,
@@ -171,9 +172,10 @@ def _grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, pair
     (sums grouped otherwise; the other agents' miss product is the whole product over the
     agent's factor, or, where that factor is 0 or nearly, their factors' product).
 
-    ``heading`` ``(N, K+1, 2)`` (the agents' unit headings) is None unless a model needs it
-    (a camera): then the models go through :func:`~persistmon.sensing.miss_gradient` and the
-    records also hold ``dP/dh`` in ``ph``; without it this code is compiled away."""
+    ``heading`` ``(N, K+1, 2)`` (the agents' unit headings) is None on the fast path (every
+    model of :data:`~persistmon.sensing.FAST_KINDS`), whose loop then has no code of the
+    general one; else the models go through :func:`~persistmon.sensing.miss_gradient`, and
+    with ``ph`` (a model with heading: a camera) the records also hold ``dP/dh``."""
     n_agents, n_points, _ = pos.shape
     K = n_points - 1
     M = targets.shape[1]
@@ -346,8 +348,9 @@ def _grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, pair
                         c = miss[pair_m[e]]
                         pg[count, 0] = c * pair_gx[e]
                         pg[count, 1] = c * pair_gy[e]
-                        ph[count, 0] = c * pair_hx[e]
-                        ph[count, 1] = c * pair_hy[e]
+                        if ph is not None:
+                            ph[count, 0] = c * pair_hx[e]
+                            ph[count, 1] = c * pair_hy[e]
                 count += 1
             if rare:
                 if heading is not None:  # (compiled away without headings)
@@ -372,8 +375,9 @@ def _grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, pair
                                                         heading[nj, k, 0], heading[nj, k, 1])[1]
                         pg[first + e, 0] = others * gx
                         pg[first + e, 1] = others * gy
-                        ph[first + e, 0] = others * qx
-                        ph[first + e, 1] = others * qy
+                        if ph is not None:
+                            ph[first + e, 0] = others * qx
+                            ph[first + e, 1] = others * qy
             if rare:
                 rare = False
                 for e in range(min(n_pairs, cap - first)):
@@ -603,8 +607,9 @@ def _record(pos, k, m, tx, ty, sensors, pm, pn, pg, count, obs, heading, ph):
                 pn[count] = n
                 pg[count, 0] = others * gx
                 pg[count, 1] = others * gy
-                ph[count, 0] = others * qx
-                ph[count, 1] = others * qy
+                if ph is not None:
+                    ph[count, 0] = others * qx
+                    ph[count, 1] = others * qy
             count += 1
         return count
     for n in range(n_agents):
@@ -790,19 +795,39 @@ def _prepare(positions, targets, growth, q0, radius, obstacles, models):
 
 
 def _headings(pos, models, headings):
-    """The kernels' ``heading``: None where no agent's model needs one (the kernels are then
-    compiled without heading code), else the agents' unit headings ``(N, K+1, 2)``:
+    """The kernels' ``heading`` and whether they record ``dP/dh``: None (the fast path, its
+    code compiled without the general one) where every model is of
+    :data:`~persistmon.sensing.FAST_KINDS`; else the agents' unit headings ``(N, K+1, 2)``,
     ``headings`` if given, else the paths' direction of travel
-    (:func:`~persistmon.sensing.travel_headings`). Returns it and whether it is the latter."""
-    if not uses_heading(models, pos.shape[0]):
-        return None, False
+    (:func:`~persistmon.sensing.travel_headings`), read only where a model needs one (zeros
+    where none does). Returns it, whether some model needs it, and whether it is the
+    direction of travel."""
+    N = pos.shape[0]
+    if not general(models, N):
+        return None, False, False
+    if not uses_heading(models, N):
+        return _zero_headings(pos.shape), False, False
     if headings is None:
-        return np.ascontiguousarray(travel_headings(pos)), True
+        return np.ascontiguousarray(travel_headings(pos)), True, True
     head = np.ascontiguousarray(headings, dtype=np.float64)
     if head.shape != pos.shape:
         raise ValueError(f"headings must have the positions' shape {pos.shape} (got "
                          f"{head.shape})")
-    return head, False
+    return head, True, False
+
+
+_zero_cache: dict[tuple, np.ndarray] = {}
+
+
+def _zero_headings(shape):
+    """Read-only zeros of ``shape`` (the general path's headings that no model reads)."""
+    z = _zero_cache.get(shape)
+    if z is None:
+        if len(_zero_cache) >= 8:
+            _zero_cache.clear()
+        z = _zero_cache[shape] = np.zeros(shape)
+        z.flags.writeable = False
+    return z
 
 
 def _lazy_ok(growth, reduction, q0, dt):
@@ -838,8 +863,7 @@ def _run_simulate(pos, tgt, growth, reduction, q0, sen, dt, history, obs, head=N
     no_steps = np.empty(0, dtype=np.int64)
     J, _, _, _, _, Q = _grid_pass(pos, tgt[0], growth, reduction, q0, sen[0], dt, grid,
                                   _sight(obs), False, False, none, none, np.empty((0, 2)),
-                                  _NO_RUNS, no_steps, history, _dense(q0), head,
-                                  None if head is None else np.empty((0, 2)))
+                                  _NO_RUNS, no_steps, history, _dense(q0), head, None)
     return J, Q
 
 
@@ -853,7 +877,7 @@ def cost_from_positions(positions, targets, growth_rate, reduction_rate, initial
     headings for models that need one (a camera; None: the paths' direction of travel)."""
     pos, tgt, growth, q0, sen, obs = _prepare(positions, targets, growth_rate, initial, radius,
                                               obstacles, sensing)
-    head, _ = _headings(pos, sensing, headings)
+    head, _, _ = _headings(pos, sensing, headings)
     J, _ = _run_simulate(pos, tgt, growth, float(reduction_rate), q0, sen, float(time_step),
                          False, obs, head)
     return float(J)
@@ -864,7 +888,7 @@ def uncertainty_history(positions, targets, growth_rate, reduction_rate, initial
     """Q of every target at every step, shape ``(K+1, M)``."""
     pos, tgt, growth, q0, sen, obs = _prepare(positions, targets, growth_rate, initial, radius,
                                               obstacles, sensing)
-    head, _ = _headings(pos, sensing, headings)
+    head, _, _ = _headings(pos, sensing, headings)
     _, Q = _run_simulate(pos, tgt, growth, float(reduction_rate), q0, sen, float(time_step),
                          True, obs, head)
     return Q
@@ -874,13 +898,15 @@ def uncertainty_history(positions, targets, growth_rate, reduction_rate, initial
 _capacity_hint: dict[tuple[int, int, int], tuple[int, int]] = {}
 
 
-def _forward_records(pos, tgt, growth, reduction, q0, sen, dt, obs, head=None):
+def _forward_records(pos, tgt, growth, reduction, q0, sen, dt, obs, head=None,
+                     want_h=False):
     """J and the records of the forward pass, in this thread's workspace (valid until its
     next call): the records are large and only live through one gradient.
 
     On two threads or more, static targets' pairs are found on one (:func:`_grid_pass`
     with ``pairs`` alone) while Q steps and clips on the other; the records are the same.
-    With ``head`` (models with heading), the records also hold ``dP/dh`` (``ph``)."""
+    With ``head`` (the general path) and ``want_h`` (a model with heading), the records also
+    hold ``dP/dh`` (``ph``)."""
     n_agents, n_points, _ = pos.shape
     key = (n_agents, n_points, tgt[0].shape[1])
     hint = _capacity_hint.get(key, (0, 0))
@@ -896,7 +922,7 @@ def _forward_records(pos, tgt, growth, reduction, q0, sen, dt, obs, head=None):
         pm = work.take("pm", cap, np.int32)
         pn = work.take("pn", cap, np.int32)
         pg = work.take("pg", (cap, 2))
-        ph = None if head is None else work.take("ph", (cap, 2))
+        ph = work.take("ph", (cap, 2)) if want_h else None
         runs = work.take("runs", (run_cap, 3), np.int64)
         if grid is None:
             J, count, n_run, head_runs, start = _forward(pos, *tgt, growth, reduction, q0,
@@ -947,10 +973,10 @@ def cost_and_gradients(positions, targets, growth_rate, reduction_rate, initial,
     None): the derivative of J as a function of the positions alone."""
     pos, tgt, growth, q0, sen, obs = _prepare(positions, targets, growth_rate, initial, radius,
                                               obstacles, sensing)
-    head, travel = _headings(pos, sensing, headings)
+    head, want_h, travel = _headings(pos, sensing, headings)
     J, rec = _forward_records(pos, tgt, growth, float(reduction_rate), q0, sen, float(time_step),
-                              obs, head)
-    GH = None if head is None else workspace.take(work, "GH", pos.shape)
+                              obs, head, want_h)
+    GH = workspace.take(work, "GH", pos.shape) if want_h else None
     G = _gradient(pos, float(reduction_rate), float(time_step), rec, np.ones(tgt[0].shape[1]),
                   workspace.take(work, "G", pos.shape), GH)
     if travel:
@@ -978,15 +1004,15 @@ def per_target_gradients(positions, targets, growth_rate, reduction_rate, initia
     pass per target (thesis eq. 3.57, sec. 5.2)."""
     pos, tgt, growth, q0, sen, obs = _prepare(positions, targets, growth_rate, initial, radius,
                                               obstacles, sensing)
-    head, travel = _headings(pos, sensing, headings)
+    head, want_h, travel = _headings(pos, sensing, headings)
     _, rec = _forward_records(pos, tgt, growth, float(reduction_rate), q0, sen, float(time_step),
-                              obs, head)
+                              obs, head, want_h)
     M = tgt[0].shape[1]
     out = []
     for m in range(M):
         onehot = np.zeros(M)
         onehot[m] = 1.0
-        GH = None if head is None else np.empty(pos.shape)
+        GH = np.empty(pos.shape) if want_h else None
         G = _gradient(pos, float(reduction_rate), float(time_step), rec, onehot,
                       np.empty(pos.shape), GH)
         if travel:
