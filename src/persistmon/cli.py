@@ -431,6 +431,71 @@ def _cmd_animate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _altitude(text: str) -> float:
+    """argparse type of ``--altitude``: a finite number >= 0 (metres)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, metres (got {text!r})")
+    return value
+
+
+def _repeat(text: str) -> int:
+    """argparse type of ``--repeat``: an integer >= -1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= -1 (got {text!r})") from None
+    if value < -1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= -1 (got {value})")
+    return value
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from . import export
+    from .results import ResultFileError, load_result
+
+    origin = None
+    if args.origin is not None:
+        try:
+            origin = export.parse_origin(args.origin)
+        except ValueError as exc:
+            raise UsageError(f"--origin: {exc}") from None
+    out = Path(args.out) if args.out else export.default_out(args.format, args.result)
+    _output_dir(out.parent, given=bool(args.out), file=str(out))
+    try:
+        result = load_result(args.result)
+    except ResultFileError as exc:
+        raise UsageError(str(exc)) from None
+    try:
+        export.check_options(result.scenario, args.format, origin=origin,
+                             altitude=args.altitude)
+    except export.ExportError as exc:
+        raise UsageError(str(exc)) from None
+    if not result.feasible:
+        raise UsageError(f"{args.result}: feasibility: the plan is not feasible (violates "
+                         f"{', '.join(result.feasibility.get('violated', [])) or 'a limit'}); "
+                         "not exported for a robot to fly")
+    try:
+        plan = export.plan_from_result(result, args.tolerance, origin)
+        written = export.write(plan, args.format, out, altitude=args.altitude,
+                               footprint=args.footprint, repeat=args.repeat)
+    except export.ExportError as exc:
+        raise UsageError(str(exc)) from None
+    for p in plan.agents:
+        if p.note:
+            print(f"note: {p.note}", file=sys.stderr)
+    for p in plan.agents:
+        loop = (f"a lap of {p.period:.6g} s, {plan.laps(p)} lap(s) fill the horizon"
+                if p.closed else "flown once")
+        print(f"agent {p.agent}   {len(p.xy)} waypoints within {plan.tolerance:g} of the plan "
+              f"({loop})")
+    print(f"wrote     {', '.join(str(p) for p in written)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="persistmon",
@@ -583,6 +648,47 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--fps", type=_positive_int(1), default=12, metavar="N",
                     help="frames per second (default 12)")
     an.set_defaults(func=_cmd_animate)
+
+    from .export import FORMATS
+
+    ex = sub.add_parser(
+        "export", help="a result's plan as files robots fly (GeoJSON, CSV, KML, QGC WPL, .plan)",
+        description="Write each agent's plan as waypoints: its flown path over one lap of its "
+                    "closed curve (the loop repeats every lap), decimated by Douglas-Peucker "
+                    "so that the polyline through the waypoints stays within --tolerance of "
+                    "the plan. geojson: a LineString per agent (times as a property); csv: a "
+                    "row per waypoint (agent, t, x, y, lon, lat, heading in degrees clockwise "
+                    "from north, speed); kml: Google Earth; qgc-wpl, plan: a mission per agent "
+                    "(QGC WPL 110 text, QGroundControl .plan) that loops with a DO_JUMP. A "
+                    "curve that does not close, or a result of positions only, is exported "
+                    "as flown over the horizon, without a loop. See docs/export.md.",
+    )
+    ex.add_argument("result", metavar="RESULT.json", help="a result.json of optimize, "
+                    "baseline or simulate (its scenario read beside it)")
+    ex.add_argument("--format", required=True, choices=FORMATS, metavar="F",
+                    help="one of " + ", ".join(FORMATS))
+    ex.add_argument("--out", metavar="FILE",
+                    help="output file (default: <result stem>.<format suffix> beside the "
+                         "result); qgc-wpl and plan with several agents write "
+                         "<stem>.agent<n><suffix>")
+    ex.add_argument("--tolerance", type=_positive_float, default=1.0, metavar="M",
+                    help="how far the waypoints' polyline may stray from the plan, in the "
+                         "scenario's length unit (metres; default 1)")
+    ex.add_argument("--altitude", type=_altitude, metavar="M",
+                    help="altitude above home, metres (needed by qgc-wpl and plan; kml: "
+                         "above the ground, default on it)")
+    ex.add_argument("--footprint", action="store_true",
+                    help="geojson, kml: add each agent's sensing footprint (its path buffered "
+                         "by the sensing radius) as a polygon")
+    ex.add_argument("--origin", metavar="LON,LAT",
+                    help="place a non-geographic scenario's (0, 0) at this longitude and "
+                         "latitude (x east, y north, metres); kml, qgc-wpl and plan need it "
+                         "for such a scenario")
+    ex.add_argument("--repeat", type=_repeat, metavar="N",
+                    help="qgc-wpl, plan: the DO_JUMP's repeat count, the vehicle flies 1 + N "
+                         "laps (default: the laps that fill the scenario's horizon, less one; "
+                         "-1: for ever, on ArduPilot)")
+    ex.set_defaults(func=_cmd_export)
     return parser
 
 
