@@ -371,8 +371,9 @@ def test_qgc_wpl_read_back_with_pymavlink(geo, tmp_path):
         count = loader.load(str(f))
         items = [loader.wp(i) for i in range(count)]
         assert [w.seq for w in items] == list(range(count))
-        home, rest = items[0], items[1:]
+        home, speed, rest = items[0], items[1], items[2:]
         assert home.command == 16 and home.current == 1 and home.frame == 0
+        assert speed.command == 178 and (speed.param1, speed.param2) == (1, p.speed)
         wps = [w for w in rest if w.command == 16]
         assert all(w.frame == 3 and w.z == 30.0 and w.autocontinue == 1 for w in wps)
         ll = np.array([[w.y, w.x] for w in wps])  # x latitude, y longitude
@@ -385,7 +386,7 @@ def test_qgc_wpl_read_back_with_pymavlink(geo, tmp_path):
         if p.closed:
             assert len(jumps) == 1 and jumps[0] is rest[-1]
             target = int(jumps[0].param1)
-            assert target == 1 and items[target] is wps[0]
+            assert target == 2 and items[target] is wps[0]
             # laps flown: 1 + repeat, filling the horizon
             laps = 1 + int(jumps[0].param2)
             assert (laps - 1) * p.period < plan.horizon <= laps * p.period
@@ -412,6 +413,7 @@ def test_plan_read_back_with_json(geo, tmp_path):
         assert mission["cruiseSpeed"] == p.speed and mission["hoverSpeed"] == p.speed
         items = mission["items"]
         assert all(it["type"] == "SimpleItem" for it in items)
+        assert items[0]["command"] == 178 and items[0]["params"][:2] == [1, p.speed]
         wps = [it for it in items if it["command"] == 16]
         assert all(it["frame"] == 3 and it["params"][:4] == [0, 0, 0, None]
                    and it["params"][6] == 40.0 for it in wps)

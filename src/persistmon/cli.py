@@ -683,7 +683,8 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--origin", metavar="LON,LAT",
                     help="place a non-geographic scenario's (0, 0) at this longitude and "
                          "latitude (x east, y north, metres); kml, qgc-wpl and plan need it "
-                         "for such a scenario")
+                         "for such a scenario; a negative longitude after an equals sign: "
+                         "--origin=-122.1,47.6")
     ex.add_argument("--repeat", type=_repeat, metavar="N",
                     help="qgc-wpl, plan: the DO_JUMP's repeat count, the vehicle flies 1 + N "
                          "laps (default: the laps that fill the scenario's horizon, less one; "

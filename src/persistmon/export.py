@@ -47,6 +47,9 @@ SUFFIX = {"geojson": ".geojson", "csv": ".csv", "kml": ".kml", "qgc-wpl": ".wayp
 
 MAV_CMD_NAV_WAYPOINT = 16
 MAV_CMD_DO_JUMP = 177
+MAV_CMD_DO_CHANGE_SPEED = 178
+#: DO_CHANGE_SPEED's param 1: the speed given is the ground speed
+SPEED_TYPE_GROUND = 1.0
 MAV_FRAME_GLOBAL = 0
 MAV_FRAME_MISSION = 2
 MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
@@ -577,23 +580,29 @@ def _repeat_count(plan: Plan, path: AgentPath, repeat: int | None) -> int:
 
 def mission_items(plan: Plan, path: AgentPath, altitude: float,
                   repeat: int | None = None, fmt: str = "qgc-wpl") -> list[dict[str, Any]]:
-    """The MAVLink mission of one agent, home first (seq 0: the first waypoint, at the
-    ground, frame MAV_FRAME_GLOBAL), then a MAV_CMD_NAV_WAYPOINT per waypoint at ``altitude``
-    m above home (MAV_FRAME_GLOBAL_RELATIVE_ALT) and, for a closed path, a MAV_CMD_DO_JUMP to
-    seq 1 (the first patrol waypoint) repeated ``repeat`` times (default: the laps that fill
+    """The MAVLink mission of one agent: home (seq 0: the first waypoint, at the ground,
+    frame MAV_FRAME_GLOBAL); a MAV_CMD_DO_CHANGE_SPEED to the agent's ground speed (seq 1);
+    a MAV_CMD_NAV_WAYPOINT per waypoint at ``altitude`` m above home
+    (MAV_FRAME_GLOBAL_RELATIVE_ALT, from seq 2); and, for a closed path, a MAV_CMD_DO_JUMP to
+    seq 2 (the first patrol waypoint) repeated ``repeat`` times (default: the laps that fill
     the horizon less one; the vehicle flies 1 + repeat laps). Each item: ``seq``,
     ``command``, ``frame``, ``params`` (1 to 4), ``lat``, ``lon``, ``alt``."""
     _need_lonlat(plan, fmt)
     ll = _coords(plan, path.xy, True)
     items = [{"seq": 0, "command": MAV_CMD_NAV_WAYPOINT, "frame": MAV_FRAME_GLOBAL,
-              "params": [0.0, 0.0, 0.0, 0.0], "lat": ll[0, 1], "lon": ll[0, 0], "alt": 0.0}]
+              "params": [0.0, 0.0, 0.0, 0.0], "lat": ll[0, 1], "lon": ll[0, 0], "alt": 0.0},
+             {"seq": 1, "command": MAV_CMD_DO_CHANGE_SPEED, "frame": MAV_FRAME_MISSION,
+              "params": [SPEED_TYPE_GROUND, float(path.speed), -1.0, 0.0],
+              "lat": 0.0, "lon": 0.0, "alt": 0.0}]
+    first = len(items)
     for lon, lat in ll:
         items.append({"seq": len(items), "command": MAV_CMD_NAV_WAYPOINT,
                       "frame": MAV_FRAME_GLOBAL_RELATIVE_ALT, "params": [0.0, 0.0, 0.0, 0.0],
                       "lat": lat, "lon": lon, "alt": float(altitude)})
     if path.closed:
         items.append({"seq": len(items), "command": MAV_CMD_DO_JUMP, "frame": MAV_FRAME_MISSION,
-                      "params": [1.0, float(_repeat_count(plan, path, repeat)), 0.0, 0.0],
+                      "params": [float(first), float(_repeat_count(plan, path, repeat)), 0.0,
+                                 0.0],
                       "lat": 0.0, "lon": 0.0, "alt": 0.0})
     return items
 
@@ -616,25 +625,25 @@ def qgc_plan(plan: Plan, path: AgentPath, altitude: float,
              repeat: int | None = None) -> dict[str, Any]:
     """QGroundControl's ``.plan`` JSON of one agent's mission (:func:`mission_items`, home as
     ``plannedHomePosition``): SimpleItems of MAV_CMD_NAV_WAYPOINT in
-    MAV_FRAME_GLOBAL_RELATIVE_ALT, params ``[0, 0, 0, null, lat, lon, alt]``, and for a closed
-    path a MAV_CMD_DO_JUMP whose param 1 is the ``doJumpId`` of the first waypoint (1)."""
+    MAV_FRAME_GLOBAL_RELATIVE_ALT, params ``[0, 0, 0, null, lat, lon, alt]``, after a
+    MAV_CMD_DO_CHANGE_SPEED (doJumpId 1), and for a closed path a MAV_CMD_DO_JUMP whose param
+    1 is the ``doJumpId`` of the first waypoint (2)."""
     items = mission_items(plan, path, altitude, repeat, "plan")
     home, rest = items[0], items[1:]
     out = []
     for it in rest:
         jump_id = it["seq"]  # QGroundControl numbers its items 1, 2, ... (home is not one)
-        if it["command"] == MAV_CMD_DO_JUMP:
-            out.append({"autoContinue": True, "command": MAV_CMD_DO_JUMP, "doJumpId": jump_id,
-                        "frame": MAV_FRAME_MISSION,
-                        "params": [it["params"][0], it["params"][1], 0, 0, 0, 0, 0],
-                        "type": "SimpleItem"})
-        else:
+        if it["command"] == MAV_CMD_NAV_WAYPOINT:
             out.append({"AMSLAltAboveTerrain": None, "Altitude": it["alt"], "AltitudeMode": 1,
                         "autoContinue": True, "command": MAV_CMD_NAV_WAYPOINT,
                         "doJumpId": jump_id, "frame": MAV_FRAME_GLOBAL_RELATIVE_ALT,
                         "params": [0, 0, 0, None, round(float(it["lat"]), 10),
                                    round(float(it["lon"]), 10), it["alt"]],
                         "type": "SimpleItem"})
+        else:  # DO_CHANGE_SPEED, DO_JUMP (param 1: the doJumpId of the first waypoint)
+            out.append({"autoContinue": True, "command": it["command"], "doJumpId": jump_id,
+                        "frame": MAV_FRAME_MISSION,
+                        "params": [*it["params"], 0, 0, 0], "type": "SimpleItem"})
     return {
         "fileType": "Plan", "version": 1, "groundStation": "persistmon",
         "geoFence": {"circles": [], "polygons": [], "version": 2},
