@@ -321,6 +321,8 @@ def test_csv_geographic_columns(geo, tmp_path):
     first = [r for r in rows if r["agent"] == "0"]
     ll = np.array([[float(r["lon"]), float(r["lat"])] for r in first])
     np.testing.assert_allclose(ll, Equirectangular().to_lonlat(plan.agents[0].xy), atol=1e-9)
+    xy = np.array([[float(r["x"]), float(r["y"])] for r in first])  # the planning metres
+    np.testing.assert_allclose(xy, plan.agents[0].xy, atol=1e-6)
     # true north: the ellipse starts heading north
     assert float(first[0]["heading"]) == pytest.approx(0.0, abs=1e-3)
     assert float(first[0]["heading"]) >= 0
@@ -440,10 +442,26 @@ def test_origin_places_a_planar_scenario(run, tmp_path):
     # metres east and north of the origin: the test's own map to a millimetre (1e-8 degree)
     # on so small an area
     np.testing.assert_allclose(ll, Equirectangular().to_lonlat(plan.agents[0].xy), atol=1e-8)
+    # the azimuthal equidistant projection keeps the distance and bearing from the origin
+    from pyproj import Geod
+
+    xy = plan.agents[0].xy
+    az, _, dist = Geod(ellps="WGS84").inv(np.full(len(ll), LON0), np.full(len(ll), LAT0),
+                                          ll[:, 0], ll[:, 1])
+    np.testing.assert_allclose(dist, np.hypot(xy[:, 0], xy[:, 1]), atol=1e-4)  # 1e-10 deg
+    np.testing.assert_allclose(np.radians(az), np.arctan2(xy[:, 0], xy[:, 1]), atol=1e-5)
     with pytest.raises(ex.ExportError, match="--origin"):
         ex.plan_from_result(dataclasses.replace(
             result, scenario=dataclasses.replace(result.scenario, frame=Equirectangular())),
             1.0, origin=(LON0, LAT0))
+
+
+def test_output_paths():
+    assert ex.output_paths("plan", "d/x.plan", 1) == [Path("d/x.plan")]
+    assert ex.output_paths("qgc-wpl", "d/x.txt", 2) == [Path("d/x.agent0.txt"),
+                                                        Path("d/x.agent1.txt")]
+    assert ex.output_paths("geojson", "d/x.json", 3) == [Path("d/x.json")]
+    assert ex.default_out("qgc-wpl", "runs/a/result.json") == Path("runs/a/result.waypoints")
 
 
 def test_positions_only_result_is_exported_open(run):

@@ -292,7 +292,8 @@ def _agent_path(problem, n: int, z: np.ndarray, frame: Frame, tolerance: float,
         if q is None:
             note = (f"agent {n}'s {family.kind} curve does not close (it has no period of "
                     f"at most {MAX_INTEGER_PERIOD} in its parameter): exported as flown over "
-                    f"the horizon ({horizon:g} s), without a loop")
+                    f"the horizon ({horizon:g} s), without a loop (a spline, ellipse or "
+                    "lissajous trajectory always loops)")
     if extent is not None:
         length = _lap_length(family, z, extent)
         duration = length / speed
@@ -476,15 +477,20 @@ CSV_COLUMNS = ("agent", "t", "x", "y", "lon", "lat", "heading", "speed")
 
 def csv_text(plan: Plan) -> str:
     """A row per waypoint: agent, t (s from the start of the plan), x, y (the scenario's
-    coordinates), lon, lat (degrees, geographic scenarios), heading (degrees clockwise from
-    north, the scenario's +y axis when it is not geographic), speed (the agent's, m/s)."""
+    coordinates; for a geographic scenario, whose coordinates are lon and lat, the planning
+    frame's metres), lon, lat (degrees, geographic scenarios or with an origin), heading
+    (degrees clockwise from north, the scenario's +y axis when it is not geographic), speed
+    (the agent's, m/s)."""
     lonlat = plan.frame.geographic
+    # a geographic scenario's own coordinates are lon and lat: x and y are then the planning
+    # frame's metres
+    metres = lonlat and not isinstance(plan.frame, PlacedFrame)
     columns = [c for c in CSV_COLUMNS if lonlat or c not in ("lon", "lat")]
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(columns)
     for p in plan.agents:
-        xy = _coords(plan, p.xy, False)
+        xy = p.xy if metres else _coords(plan, p.xy, False)
         ll = _coords(plan, p.xy, True) if lonlat else None
         for k in range(len(p.xy)):
             row = [p.agent, f"{p.t[k]:.6f}", f"{xy[k, 0]:.6f}", f"{xy[k, 1]:.6f}"]
