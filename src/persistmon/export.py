@@ -349,8 +349,9 @@ def _positions_path(problem, n: int, result: Result, frame: Frame, tolerance: fl
 
 
 def free_segments(scenario) -> Callable[[np.ndarray, np.ndarray], bool]:
-    """Whether a segment stays in the mission's free space (the area less the known
-    obstacles, grown by a hair so a plan along the edge counts as inside)."""
+    """Whether a segment stays in the mission's free space: the area less every obstacle
+    (hidden ones too: they are there, only the planner does not know them beforehand),
+    grown by a hair so that a plan along an edge counts as inside."""
     import shapely
     from shapely.geometry import LineString
 
@@ -358,7 +359,7 @@ def free_segments(scenario) -> Callable[[np.ndarray, np.ndarray], bool]:
 
     m = scenario.mission
     slack = 1e-9 * max(1.0, float(m.width), float(m.height))
-    free = free_space(scenario).buffer(slack)
+    free = free_space(scenario, known_only=False).buffer(slack)
     shapely.prepare(free)
 
     def allowed(a: np.ndarray, b: np.ndarray) -> bool:
@@ -416,7 +417,7 @@ def _coords(plan: Plan, xy: np.ndarray, lonlat: bool) -> np.ndarray:
 
 
 def _rounded(values: np.ndarray, lonlat: bool) -> list:
-    """Coordinates rounded to about a millimetre (1e-8 degree), else to 1e-6 units."""
+    """Coordinates rounded to 1e-9 degree (about 0.1 mm), else to 1e-6 units."""
     return np.round(values, 9 if lonlat else 6).tolist()
 
 
