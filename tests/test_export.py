@@ -328,6 +328,25 @@ def test_csv_geographic_columns(geo, tmp_path):
     assert float(first[0]["heading"]) >= 0
 
 
+class LonLatScenario(Equirectangular):
+    """A scenario whose own coordinates are longitude and latitude (as ``EPSG:4326``)."""
+
+    def to_scenario(self, xy):
+        return self.to_lonlat(xy)
+
+
+def test_csv_x_y_are_metres_when_the_scenario_is_in_degrees(geo, tmp_path):
+    scn = dataclasses.replace(geo.scenario, frame=LonLatScenario())
+    plan = ex.plan_from_result(dataclasses.replace(geo, scenario=scn), 0.5)
+    (out,) = ex.write(plan, "csv", tmp_path / "plan.csv")
+    with open(out, newline="") as fh:
+        first = [r for r in csv.DictReader(fh) if r["agent"] == "0"]
+    xy = np.array([[float(r["x"]), float(r["y"])] for r in first])
+    np.testing.assert_allclose(xy, plan.agents[0].xy, atol=1e-6)
+    ll = np.array([[float(r["lon"]), float(r["lat"])] for r in first])
+    np.testing.assert_allclose(ll, LonLatScenario().to_lonlat(plan.agents[0].xy), atol=1e-9)
+
+
 def test_kml_read_back_with_elementtree(geo, tmp_path):
     plan = ex.plan_from_result(geo, 0.5)
     (out,) = ex.write(plan, "kml", tmp_path / "plan.kml", altitude=25.0, footprint=True)

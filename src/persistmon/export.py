@@ -478,21 +478,19 @@ CSV_COLUMNS = ("agent", "t", "x", "y", "lon", "lat", "heading", "speed")
 
 def csv_text(plan: Plan) -> str:
     """A row per waypoint: agent, t (s from the start of the plan), x, y (the scenario's
-    coordinates; for a geographic scenario, whose coordinates are lon and lat, the planning
-    frame's metres), lon, lat (degrees, geographic scenarios or with an origin), heading
-    (degrees clockwise from north, the scenario's +y axis when it is not geographic), speed
-    (the agent's, m/s)."""
+    coordinates; the planning frame's metres where those are longitude and latitude), lon,
+    lat (degrees, geographic scenarios or with an origin), heading (degrees clockwise from
+    north, the scenario's +y axis when it is not geographic), speed (the agent's, m/s)."""
     lonlat = plan.frame.geographic
-    # a geographic scenario's own coordinates are lon and lat: x and y are then the planning
-    # frame's metres
-    metres = lonlat and not isinstance(plan.frame, PlacedFrame)
     columns = [c for c in CSV_COLUMNS if lonlat or c not in ("lon", "lat")]
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(columns)
     for p in plan.agents:
-        xy = p.xy if metres else _coords(plan, p.xy, False)
+        xy = _coords(plan, p.xy, False)
         ll = _coords(plan, p.xy, True) if lonlat else None
+        if ll is not None and np.allclose(xy, ll, rtol=0.0, atol=1e-12):
+            xy = p.xy  # the scenario's coordinates are lon and lat: x, y its local metres
         for k in range(len(p.xy)):
             row = [p.agent, f"{p.t[k]:.6f}", f"{xy[k, 0]:.6f}", f"{xy[k, 1]:.6f}"]
             if ll is not None:
