@@ -415,22 +415,6 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_animate(args: argparse.Namespace) -> int:
-    out = Path(args.out) if args.out else Path(args.result).with_name("mission.gif")
-    _output_dir(out.parent, given=bool(args.out), file=str(out))
-    from .plotting import animate
-    from .results import ResultFileError, load_result
-
-    scn = load_scenario(args.scenario) if args.scenario else None
-    try:
-        result = load_result(args.result, scn)
-    except ResultFileError as exc:
-        raise UsageError(str(exc)) from None
-    path = animate(result, out, frames=args.frames, fps=args.fps)
-    print(f"wrote {path}")
-    return 0
-
-
 def _altitude(text: str) -> float:
     """argparse type of ``--altitude``: a finite number >= 0 (metres)."""
     try:
@@ -493,6 +477,22 @@ def _cmd_export(args: argparse.Namespace) -> int:
         print(f"agent {p.agent}   {len(p.xy)} waypoints within {plan.tolerance:g} of the plan "
               f"({loop})")
     print(f"wrote     {', '.join(str(p) for p in written)}")
+    return 0
+
+
+def _cmd_animate(args: argparse.Namespace) -> int:
+    out = Path(args.out) if args.out else Path(args.result).with_name("mission.gif")
+    _output_dir(out.parent, given=bool(args.out), file=str(out))
+    from .plotting import animate
+    from .results import ResultFileError, load_result
+
+    scn = load_scenario(args.scenario) if args.scenario else None
+    try:
+        result = load_result(args.result, scn)
+    except ResultFileError as exc:
+        raise UsageError(str(exc)) from None
+    path = animate(result, out, frames=args.frames, fps=args.fps)
+    print(f"wrote {path}")
     return 0
 
 
@@ -630,25 +630,6 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--quiet", action="store_true", help="print only the summary")
     sm.set_defaults(func=_cmd_simulate)
 
-    an = sub.add_parser(
-        "animate", help="an animated GIF of a result's mission",
-        description="Write an animated GIF of a result: agents with their sensing discs, "
-                    "targets coloured by their current uncertainty, hidden targets and "
-                    "obstacles appearing when found (simulate results).",
-    )
-    an.add_argument("result", metavar="RESULT.json", help="a result.json of optimize, "
-                    "baseline or simulate")
-    an.add_argument("--scenario", metavar="SCENARIO",
-                    help="the scenario file (default: the copy written beside the result, "
-                         "else the path stored in it)")
-    an.add_argument("--out", metavar="FILE.gif",
-                    help="output file (default: mission.gif next to the result)")
-    an.add_argument("--frames", type=_positive_int(2), default=120, metavar="N",
-                    help="number of frames (default 120)")
-    an.add_argument("--fps", type=_positive_int(1), default=12, metavar="N",
-                    help="frames per second (default 12)")
-    an.set_defaults(func=_cmd_animate)
-
     from .export import FORMATS
 
     ex = sub.add_parser(
@@ -690,6 +671,25 @@ def build_parser() -> argparse.ArgumentParser:
                          "laps (default: the laps that fill the scenario's horizon, less one; "
                          "-1: for ever, on ArduPilot)")
     ex.set_defaults(func=_cmd_export)
+
+    an = sub.add_parser(
+        "animate", help="an animated GIF of a result's mission",
+        description="Write an animated GIF of a result: agents with their sensing discs, "
+                    "targets coloured by their current uncertainty, hidden targets and "
+                    "obstacles appearing when found (simulate results).",
+    )
+    an.add_argument("result", metavar="RESULT.json", help="a result.json of optimize, "
+                    "baseline or simulate")
+    an.add_argument("--scenario", metavar="SCENARIO",
+                    help="the scenario file (default: the copy written beside the result, "
+                         "else the path stored in it)")
+    an.add_argument("--out", metavar="FILE.gif",
+                    help="output file (default: mission.gif next to the result)")
+    an.add_argument("--frames", type=_positive_int(2), default=120, metavar="N",
+                    help="number of frames (default 120)")
+    an.add_argument("--fps", type=_positive_int(1), default=12, metavar="N",
+                    help="frames per second (default 12)")
+    an.set_defaults(func=_cmd_animate)
     return parser
 
 
