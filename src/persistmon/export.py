@@ -280,7 +280,7 @@ def _sample_curve(family, z: np.ndarray, speed: float, duration: float, length: 
 
 
 def _agent_path(problem, n: int, z: np.ndarray, frame: Frame, tolerance: float,
-                horizon: float, allowed=None) -> AgentPath:
+                horizon: float, free: FreeSpace) -> AgentPath:
     """Agent ``n``'s waypoints from its curve ``z`` (internal parameters)."""
     family = problem.families[n]
     speed = float(problem.speed[n])
@@ -305,16 +305,19 @@ def _agent_path(problem, n: int, z: np.ndarray, frame: Frame, tolerance: float,
     if closed:
         samples[-1] = samples[0]  # the lap ends where it began (to round-off already)
     return _decimate(problem, n, frame, tolerance, t, samples, tangents, speed, closed,
-                     duration if closed else None, note, allowed)
+                     duration if closed else None, note, free)
 
 
 def _decimate(problem, n, frame, tolerance, t, samples, tangents, speed, closed, period,
-              note, allowed) -> AgentPath:
+              note, free: FreeSpace) -> AgentPath:
     error = _chord_error(samples, tangents)
     if error >= 0.5 * tolerance:
         raise ExportError(f"--tolerance: {tolerance:g} is too small for agent {n}'s path "
                           f"sampled at {len(samples)} points (between them it strays "
                           f"{error:.3g} from its chords)")
+    allowed, excursion = free.segments_for(samples, error)
+    if excursion > 0.0:
+        note = "; ".join(filter(None, [note, _outside_note(n, excursion)]))
     keep = douglas_peucker(samples, tolerance - error, allowed)
     radius = float(problem.radius[n])
     reach = problem.sensors[n].support(radius)
@@ -327,7 +330,7 @@ def _decimate(problem, n, frame, tolerance, t, samples, tangents, speed, closed,
 
 
 def _positions_path(problem, n: int, result: Result, frame: Frame, tolerance: float,
-                    allowed=None) -> AgentPath:
+                    free: FreeSpace) -> AgentPath:
     """Agent ``n``'s waypoints from the positions a result stores (no curve to fly)."""
     pos = np.asarray(result.positions[n], dtype=float)
     t = np.arange(len(pos)) * float(result.time_step)
@@ -336,36 +339,66 @@ def _positions_path(problem, n: int, result: Result, frame: Frame, tolerance: fl
     tangents[still] = [0.0, 1.0]
     # a polyline through the stored positions: what lies between them is not known, so the
     # positions themselves are the plan
+    allowed, excursion = free.segments_for(pos)
     keep = douglas_peucker(pos, tolerance, allowed)
     radius = float(problem.radius[n])
     reach = problem.sensors[n].support(radius)
     what = "closed-loop run" if result.method == "simulate" else f"{result.method} result"
+    note = (f"agent {n}: a {what} holds positions only: exported as flown over the horizon, "
+            "without a loop")
+    if excursion > 0.0:
+        note += "; " + _outside_note(n, excursion)
     return AgentPath(
         agent=n, xy=pos[keep], t=t[keep], heading=_headings(frame, pos[keep], tangents[keep]),
         speed=float(problem.speed[n]), closed=False, period=None, sensing_radius=radius,
-        footprint_radius=radius if reach is None else float(reach), samples=pos,
-        note=f"agent {n}: a {what} holds positions only: exported as flown over the horizon, "
-             "without a loop")
+        footprint_radius=radius if reach is None else float(reach), samples=pos, note=note)
 
 
-def free_segments(scenario) -> Callable[[np.ndarray, np.ndarray], bool]:
-    """Whether a segment stays in the mission's free space: the area less every obstacle
-    (hidden ones too: they are there, only the planner does not know them beforehand),
-    grown by a hair so that a plan along an edge counts as inside."""
-    import shapely
-    from shapely.geometry import LineString
+class FreeSpace:
+    """Where the waypoints' segments may go: the mission's free space, the area less every
+    obstacle (hidden ones too: they are there, only the planner does not know them
+    beforehand), grown by a hair so that a plan along an edge counts as inside."""
 
-    from .geometry import free_space
+    def __init__(self, scenario):
+        import shapely
 
-    m = scenario.mission
-    slack = 1e-9 * max(1.0, float(m.width), float(m.height))
-    free = free_space(scenario, known_only=False).buffer(slack)
-    shapely.prepare(free)
+        from .geometry import free_space
 
-    def allowed(a: np.ndarray, b: np.ndarray) -> bool:
-        return bool(free.covers(LineString([a, b])))
+        m = scenario.mission
+        self.slack = 1e-9 * max(1.0, float(m.width), float(m.height))
+        self.shape = free_space(scenario, known_only=False)
+        self.grown = self.shape.buffer(self.slack)
+        shapely.prepare(self.grown)
 
-    return allowed
+    def segments_for(self, samples: np.ndarray, error: float = 0.0
+                     ) -> tuple[Callable[[np.ndarray, np.ndarray], bool], float]:
+        """The test of a segment for a path sampled at ``samples`` (strays at most ``error``
+        from their chords), and how far the path itself leaves the free space (0 for a plan
+        that keeps inside). A plan that leaves it by ``e`` between the result's time steps
+        (feasibility is checked at the steps) may have segments out by ``e + error``, no
+        more: so the decimation need not split down to the samples there."""
+        import shapely
+        from shapely.geometry import LineString
+
+        pts = shapely.points(samples)
+        out = ~shapely.covers(self.grown, pts)
+        excursion = (float(shapely.distance(self.shape, pts[out]).max()) if out.any()
+                     else 0.0)
+        free = self.grown
+        if excursion > 0.0:
+            free = self.shape.buffer(excursion + error + self.slack)
+            shapely.prepare(free)
+
+        def allowed(a: np.ndarray, b: np.ndarray) -> bool:
+            return bool(free.covers(LineString([a, b])))
+
+        return allowed, excursion
+
+
+def _outside_note(n: int, excursion: float) -> str:
+    return (f"agent {n}'s plan comes {excursion:.3g} outside the free space between the "
+            "result's time steps (its feasibility is checked at the steps); its waypoints "
+            "keep within that")
 
 
 def plan_from_result(result: Result, tolerance: float = 1.0,
@@ -392,15 +425,15 @@ def plan_from_result(result: Result, tolerance: float = 1.0,
     problem = Problem(scn)
     horizon = float(scn.mission.horizon)
     curves = result.parameters.size > 0 and result.method != "simulate"
-    allowed = free_segments(scn)
+    free = FreeSpace(scn)
     paths = []
     if curves:
         parts = problem.split(problem.to_internal(problem.check_public(result.parameters)))
         for n, z in enumerate(parts):
-            paths.append(_agent_path(problem, n, z, frame, tolerance, horizon, allowed))
+            paths.append(_agent_path(problem, n, z, frame, tolerance, horizon, free))
     else:
         for n in range(len(scn.agents)):
-            paths.append(_positions_path(problem, n, result, frame, tolerance, allowed))
+            paths.append(_positions_path(problem, n, result, frame, tolerance, free))
     return Plan(agents=tuple(paths), frame=frame, tolerance=float(tolerance), horizon=horizon,
                 name=scn.name)
 
