@@ -380,10 +380,16 @@ class FreeSpace:
         import shapely
         from shapely.geometry import LineString
 
-        pts = shapely.points(samples)
-        out = ~shapely.covers(self.grown, pts)
-        excursion = (float(shapely.distance(self.shape, pts[out]).max()) if out.any()
-                     else 0.0)
+        excursion = 0.0
+        if len(samples) > 1:
+            # the parts of the sampled polyline outside, cut fine: how deep they go
+            outside = LineString(samples).difference(self.grown)
+            if not outside.is_empty:
+                step = max(self.slack, 1e-3 * float(np.max(np.hypot(*np.diff(samples,
+                                                                              axis=0).T))))
+                pts = shapely.points(shapely.get_coordinates(shapely.segmentize(outside,
+                                                                                 step)))
+                excursion = float(shapely.distance(self.shape, pts).max())
         free = self.grown
         if excursion > 0.0:
             free = self.shape.buffer(excursion + error + self.slack)
