@@ -315,7 +315,7 @@ def _decimate(problem, n, frame, tolerance, t, samples, tangents, speed, closed,
         raise ExportError(f"--tolerance: {tolerance:g} is too small for agent {n}'s path "
                           f"sampled at {len(samples)} points (between them it strays "
                           f"{error:.3g} from its chords)")
-    allowed, excursion = free.segments_for(samples, error)
+    allowed, excursion = free.segments_for(samples)
     if excursion > 0.0:
         note = "; ".join(filter(None, [note, _outside_note(n, excursion)]))
     keep = douglas_peucker(samples, tolerance - error, allowed)
@@ -370,13 +370,13 @@ class FreeSpace:
         self.grown = self.shape.buffer(self.slack)
         shapely.prepare(self.grown)
 
-    def segments_for(self, samples: np.ndarray, error: float = 0.0
+    def segments_for(self, samples: np.ndarray
                      ) -> tuple[Callable[[np.ndarray, np.ndarray], bool], float]:
-        """The test of a segment for a path sampled at ``samples`` (strays at most ``error``
-        from their chords), and how far the path itself leaves the free space (0 for a plan
-        that keeps inside). A plan that leaves it by ``e`` between the result's time steps
-        (feasibility is checked at the steps) may have segments out by ``e + error``, no
-        more: so the decimation need not split down to the samples there."""
+        """The test of a segment for a path sampled at ``samples``, and how far the polyline
+        through the samples leaves the free space (0 for a plan that keeps inside). A plan
+        that leaves it by ``e`` between the result's time steps (feasibility is checked at
+        the steps) may have segments out by ``e``, no more: so the decimation need not split
+        down to the samples there."""
         import shapely
         from shapely.geometry import LineString
 
@@ -392,7 +392,7 @@ class FreeSpace:
                 excursion = float(shapely.distance(self.shape, pts).max())
         free = self.grown
         if excursion > 0.0:
-            free = self.shape.buffer(excursion + error + self.slack)
+            free = self.shape.buffer(excursion + 2.0 * self.slack)
             shapely.prepare(free)
 
         def allowed(a: np.ndarray, b: np.ndarray) -> bool:
