@@ -254,6 +254,20 @@ def test_waypoints_do_not_cut_across_the_obstacle(run):
     assert distance_both_ways(p.xy, fine_plan(result, 0, p.period)) <= 4.0
 
 
+def test_a_plan_that_dips_outside_holds_its_waypoints_to_that_depth(run):
+    _, result = run
+    free = ex.FreeSpace(result.scenario)
+    # a path along y = 20.75 grazes the obstacle (its disc's lowest point at y = 20.7)
+    x = np.linspace(28.0, 32.0, 401)
+    samples = np.column_stack([x, np.full_like(x, 20.75)])
+    allowed, excursion = free.segments_for(samples)
+    assert 0.04 < excursion < 0.06
+    assert allowed(np.array([28.0, 20.74]), np.array([32.0, 20.74]))
+    assert not allowed(np.array([28.0, 20.9]), np.array([32.0, 20.9]))
+    inside, zero = free.segments_for(samples - [0.0, 1.0])
+    assert zero == 0.0 and not inside(np.array([28.0, 20.74]), np.array([32.0, 20.74]))
+
+
 # -- each format, read back ----------------------------------------------------------------
 
 def test_geojson_read_back_with_json_and_shapely(run, tmp_path):
