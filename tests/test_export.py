@@ -291,6 +291,8 @@ def test_geojson_read_back_with_json_and_shapely(run, tmp_path):
                                   fine_plan(result, p.agent, duration)) <= 0.5
         poly = shape(g["geometry"])
         assert poly.is_valid and poly.geom_type in ("Polygon", "MultiPolygon")
+        for part in getattr(poly, "geoms", [poly]):  # the right-hand rule
+            assert part.exterior.is_ccw and not any(r.is_ccw for r in part.interiors)
         # the footprint holds the path with its sensing radius around it, and no more
         r = p.sensing_radius
         assert poly.buffer(0.5 + 1e-6).covers(line.buffer(r - 0.01))

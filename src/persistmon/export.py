@@ -462,11 +462,16 @@ def _rounded(values: np.ndarray, lonlat: bool) -> list:
 
 def _footprint(path: AgentPath, tolerance: float):
     """The sensing footprint: the waypoints' polyline buffered by the footprint radius, its
-    outline simplified to ``tolerance``."""
-    from shapely.geometry import LineString, Point
+    outline simplified to ``tolerance``, exterior rings counter-clockwise and holes clockwise
+    (RFC 7946's right-hand rule; x east and y north keep the sense in lon and lat)."""
+    from shapely.geometry import LineString, MultiPolygon, Point
+    from shapely.geometry.polygon import orient
 
     geom = (LineString(path.xy) if len(path.xy) > 1 else Point(path.xy[0]))
-    return geom.buffer(path.footprint_radius, quad_segs=16).simplify(tolerance)
+    shape = geom.buffer(path.footprint_radius, quad_segs=16).simplify(tolerance)
+    if shape.geom_type == "MultiPolygon":
+        return MultiPolygon([orient(p, 1.0) for p in shape.geoms])
+    return orient(shape, 1.0)
 
 
 def _ring_coords(plan: Plan, ring, lonlat: bool) -> list:
