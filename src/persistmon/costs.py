@@ -18,6 +18,7 @@ from numba import njit
 
 from .motion import Motion
 from .plugins import GROUPS, Registry, target_of
+from .polygons import Shapes, closest_clearance, depth_penalty, from_discs, shape_distance
 from .trajectories.base import Array
 from .uncertainty import cost_and_position_gradient, cost_from_positions
 from .workspace import Workspace, take, work_kw
@@ -52,21 +53,52 @@ class Coverage(CostTerm):
         return cost_and_position_gradient(positions, *args, **kw, work=work)
 
 
+def obstacle_shapes(problem) -> Shapes:
+    """A problem's obstacles as a :class:`~persistmon.polygons.Shapes` pack (its
+    ``obstacle_shapes``, else its disc rows ``obstacles``)."""
+    shapes = getattr(problem, "obstacle_shapes", None)
+    return shapes if shapes is not None else from_discs(problem.obstacles)
+
+
+def area_shapes(problem) -> Shapes | None:
+    """A problem's area (boundary and holes) as a pack, or None for the rectangle."""
+    return getattr(problem, "area_shapes", None)
+
+
+_NO_GRADIENT = np.zeros((0, 0, 2))
+
+
+def shape_penalty(positions: Array, shapes: Shapes, margin: float, sign: float,
+                  gradient: bool) -> tuple[float, Array | None]:
+    """``sum_{n,k,s} max(0, margin - c_s(s_{n,k}))^2`` and its derivative in the positions,
+    ``c = sign * sd`` the clearance from each shape (docs/model.md#polygon-penalties)."""
+    pos = np.ascontiguousarray(positions, dtype=float)
+    G = np.zeros_like(pos) if gradient else _NO_GRADIENT
+    value = depth_penalty(pos, shapes, float(margin), float(sign), G, gradient)
+    return float(value), (G if gradient else None)
+
+
 @dataclass(frozen=True)
 class MissionBoundary(CostTerm):
     """Penalty ``dt sum_{n,k} d_{n,k}^2``, ``d`` how far ``s_n(t_k)`` is outside the mission
-    shrunk by ``margin`` (zero inside): keeps trajectories in the mission (section 3.3)."""
+    shrunk by ``margin`` (zero inside): keeps trajectories in the mission (section 3.3). A
+    mission with a ``boundary`` is that polygon less its holes, ``d = max(0, margin - c)``
+    with ``c`` the signed distance inside it (docs/model.md#polygon-penalties)."""
 
     margin: float = 0.0
     name: str = "boundary"
 
     def evaluate(self, problem, positions, gradient):
+        dt = problem.time_step
+        area = area_shapes(problem)
+        if area is not None:
+            value, G = shape_penalty(positions, area, self.margin, -1.0, gradient)
+            return dt * value, (dt * G if gradient else None)
         lo = self.margin
         hi = np.array([problem.width, problem.height]) - self.margin
         below = np.minimum(positions - lo, 0.0)
         above = np.maximum(positions - hi, 0.0)
         viol = below + above
-        dt = problem.time_step
         value = float(dt * np.sum(viol * viol))
         return value, (2.0 * dt * viol if gradient else None)
 
@@ -142,52 +174,52 @@ class NearestPoint(CostTerm):
 
 @dataclass(frozen=True)
 class ObstacleAvoidance(CostTerm):
-    """The thesis' obstacle term (eq. 3.53-3.56), generalized to discs:
+    """The thesis' obstacle term (eq. 3.53-3.56), generalized to discs and polygons:
     ``sum_o f(D_o / r)``, ``D_o`` the trajectories' closest approach to the edge of obstacle
-    o (negative inside), ``f(d) = 1 - d^2`` for ``0 <= d < 1``, ``1 + d^2`` inside (our
-    extension, so a path inside is pushed out), 0 beyond the sensing radius ``r``."""
+    o (its signed distance, negative inside; docs/model.md#polygon-penalties),
+    ``f(d) = 1 - d^2`` for ``0 <= d < 1``, ``1 + d^2`` inside (our extension, so a path
+    inside is pushed out), 0 beyond the sensing radius ``r``. The gradient goes through the
+    closest step (as :class:`NearestPoint`'s)."""
 
     name: str = "obstacle_avoidance"
 
     def evaluate(self, problem, positions, gradient):
-        obs = problem.obstacles
-        if len(obs) == 0:
+        shapes = obstacle_shapes(problem)
+        if shapes.count == 0:
             return 0.0, (np.zeros_like(positions) if gradient else None)
         r = float(np.min(problem.radius))
-        dist, an, ak = closest_approach(positions, obs[:, :2])
-        d = (dist - obs[:, 2]) / r
+        pos = np.ascontiguousarray(positions, dtype=float)
+        best, an, ak = closest_clearance(pos, shapes, 1.0)
+        d = best / r
         value = float(np.sum(np.where(d < 0, 1 + d * d, np.where(d < 1, 1 - d * d, 0.0))))
         if not gradient:
             return value, None
         G = np.zeros_like(positions)
-        for o in range(len(obs)):
-            if d[o] < 1.0 and dist[o] > 0:
+        for o in range(shapes.count):
+            if d[o] < 1.0:
                 n, k = an[o], ak[o]
+                _, gx, gy = shape_distance(pos[n, k, 0], pos[n, k, 1], o, shapes)
                 dfdd = 2 * d[o] if d[o] < 0 else -2 * d[o]
-                G[n, k] += dfdd / r * (positions[n, k] - obs[o, :2]) / dist[o]
+                G[n, k, 0] += dfdd / r * gx
+                G[n, k, 1] += dfdd / r * gy
         return value, G
 
 
 @dataclass(frozen=True)
 class ObstaclePenalty(CostTerm):
-    """Penalty ``dt sum_{n,k,o} max(0, R_o + margin - ||s_{n,k} - c_o||)^2``: zero on a
-    path that keeps ``margin`` from every disc, growing smoothly inside it."""
+    """Penalty ``dt sum_{n,k,o} max(0, margin - c_o(s_{n,k}))^2``, ``c_o`` the signed distance
+    to obstacle o (``||s - c_o|| - R_o`` for a disc, to the edges for a polygon, negative
+    inside; docs/model.md#polygon-penalties): zero on a path that keeps ``margin`` from
+    every obstacle, growing smoothly inside it."""
 
     margin: float = 0.0
     name: str = "obstacles"
 
     def evaluate(self, problem, positions, gradient):
-        obs = problem.obstacles
-        G = np.zeros_like(positions) if gradient else None
-        value = 0.0
-        for cx, cy, R in obs:
-            rel = positions - (cx, cy)
-            dist = np.hypot(rel[..., 0], rel[..., 1])
-            depth = np.maximum(0.0, R + self.margin - dist)
-            value += float(np.sum(depth * depth))
-            if gradient:
-                safe = np.where(dist > 0, dist, 1.0)
-                G -= (2.0 * depth / safe)[..., None] * rel
+        shapes = obstacle_shapes(problem)
+        if shapes.count == 0:
+            return 0.0, (np.zeros_like(positions) if gradient else None)
+        value, G = shape_penalty(positions, shapes, self.margin, 1.0, gradient)
         dt = problem.time_step
         return dt * value, (dt * G if gradient else None)
 
@@ -474,7 +506,13 @@ def cost_names() -> list[str]:
 
 
 def inside_mission(problem, positions: Array, tol: float = 1e-9) -> tuple[bool, float]:
-    """Whether every position lies in the mission rectangle, and the worst violation."""
+    """Whether every position lies in the mission (the rectangle, or the boundary polygon
+    less its holes), and the worst violation (the largest distance outside)."""
+    area = area_shapes(problem)
+    if area is not None:
+        best, _, _ = closest_clearance(np.ascontiguousarray(positions, dtype=float), area, -1.0)
+        worst = float(max(-best[0], 0.0)) if positions.size else 0.0
+        return worst <= tol, worst
     hi = np.array([problem.width, problem.height])
     worst = float(max(np.max(-positions), np.max(positions - hi), 0.0))
     return worst <= tol, worst
@@ -482,12 +520,12 @@ def inside_mission(problem, positions: Array, tol: float = 1e-9) -> tuple[bool, 
 
 def min_obstacle_clearance(problem, positions: Array) -> float | None:
     """The smallest distance from any agent at any step to any obstacle's edge (negative:
-    inside), or None without obstacles."""
-    obs = problem.obstacles
-    if len(obs) == 0:
+    inside), or None without obstacles; discs and polygons alike (their signed distance)."""
+    shapes = obstacle_shapes(problem)
+    if shapes.count == 0:
         return None
-    dist, _, _ = closest_approach(positions, obs[:, :2])
-    return float(np.min(dist - obs[:, 2]))
+    best, _, _ = closest_clearance(np.ascontiguousarray(positions, dtype=float), shapes, 1.0)
+    return float(np.min(best))
 
 
 def min_agent_separation(positions: Array) -> float | None:
@@ -518,8 +556,9 @@ def max_acceleration_ratio(problem, positions: Array) -> float | None:
 
 def feasibility(problem, positions: Array) -> dict:
     """What a returned plan must satisfy, checked on every simulation step: inside the
-    mission, outside every obstacle, agents apart by ``min_separation``, and (agents with a
-    ``max_acceleration``) the discrete acceleration within the limit at every interior step."""
+    mission (its boundary polygon, out of its holes), outside every obstacle (disc or
+    polygon), agents apart by ``min_separation``, and (agents with a ``max_acceleration``)
+    the discrete acceleration within the limit at every interior step."""
     inside, worst = inside_mission(problem, positions)
     clearance = min_obstacle_clearance(problem, positions)
     separation = min_agent_separation(positions)

@@ -16,6 +16,7 @@ from . import workspace
 from .errors import ScenarioError
 from .motion import Motion, fly
 from .parallel import run_each
+from .polygons import area_shapes, obstacle_shapes
 from .scenario import Scenario
 from .sensing import SensingModel, make_model
 from .trajectories import TrajectoryFamily, make_family
@@ -80,9 +81,18 @@ class Problem:
         self.sensors: tuple[SensingModel, ...] = tuple(make_model(a.sensing_model)
                                                        for a in scenario.agents)
         self.speed = np.array([a.speed for a in scenario.agents], dtype=float)
-        self.obstacles = scenario.obstacle_array  # (O, 3) discs
-        #: obstacles that block sensing (line of sight), or None
+        #: every obstacle as a disc ``(O, 3)`` (a polygon as the disc that holds it, see
+        #: :class:`~persistmon.scenario.Obstacle`)
+        self.obstacles = scenario.obstacle_array
+        #: obstacles that block sensing (line of sight) as discs, or None
         self.sight = self.obstacles if scenario.line_of_sight and len(self.obstacles) else None
+        #: the obstacles' exact shapes (discs and polygons) for the penalties, feasibility
+        #: and line of sight (:mod:`persistmon.polygons`)
+        self.obstacle_shapes = obstacle_shapes(scenario.obstacles)
+        #: the mission area's boundary and holes, or None for the rectangle
+        self.area_shapes = area_shapes(m)
+        #: :attr:`obstacle_shapes` if they block sensing, else None
+        self.sight_shapes = self.obstacle_shapes if self.sight is not None else None
         self.min_separation = float(m.min_separation)
 
     def sensing(self, radius_scale: float = 1.0) -> tuple:
@@ -91,7 +101,7 @@ class Problem:
         ``sensing`` (:attr:`sensors`); ``targets`` is :attr:`target_track` ``(K+1, M, 2)`` when
         targets move."""
         return (self.sensed_targets, self.growth, self.reduction, self.initial_q,
-                self.radius * radius_scale, self.time_step), {"obstacles": self.sight,
+                self.radius * radius_scale, self.time_step), {"obstacles": self.sight_shapes,
                                                               "sensing": self.sensors}
 
     @property

@@ -245,7 +245,7 @@ class Scenario:
 #: the known keys of each table, in the order they are listed in messages
 TOP_KEYS = ("name", "description", "mission", "uncertainty", "sensing", "targets",
             "target_grid", "agents", "obstacles")
-MISSION_KEYS = ("width", "height", "horizon", "time_step", "min_separation")
+MISSION_KEYS = ("width", "height", "boundary", "holes", "horizon", "time_step", "min_separation")
 SENSING_KEYS = ("line_of_sight",)
 UNCERTAINTY_KEYS = ("growth_rate", "reduction_rate", "initial")
 TARGET_KEYS = ("x", "y", "growth_rate", "initial", "motion", "known", "believed_growth_rate")
@@ -253,7 +253,7 @@ MOTION_KEYS = {"linear": ("kind", "velocity"), "circle": ("kind", "center", "per
 GRID_KEYS = ("x", "y", "shape")
 AGENT_KEYS = ("sensing_radius", "speed", "trajectory", "initial", "max_acceleration", "start",
               "start_heading", "sensing_model")
-OBSTACLE_KEYS = ("x", "y", "radius", "known")
+OBSTACLE_KEYS = ("x", "y", "radius", "polygon", "known")
 
 DEFAULT_SCENARIO = "thesis-multi-agent.toml"
 
@@ -507,17 +507,21 @@ def _parse(data: Mapping[str, Any], where: str, *, source: str | None,
         check.fail("agents", "must have at least one agent ([[agents]])")
     obstacles = tuple(_obstacle(check, table, f"obstacles[{i}]", mission) for i, table
                       in enumerate(check.tables(data.get("obstacles", []), "obstacles")))
+    kept = _in_area(check, mission, [t for t, _ in targets],
+                    len(data.get("targets", [])), agents, obstacles)
     for i, agent in enumerate(agents):
         if agent.start is None:
             continue
         for j, obstacle in enumerate(obstacles):
+            if obstacle.polygon is not None:
+                continue  # checked against its outline (_in_area)
             gap = math.hypot(agent.start[0] - obstacle.x, agent.start[1] - obstacle.y)
             if gap < obstacle.radius:
                 check.fail(f"agents[{i}].start", f"is inside obstacles[{j}] (centre "
                            f"{obstacle.x:g}, {obstacle.y:g}, radius {obstacle.radius:g}; the "
                            f"start is {gap:.3g} from its centre)", list(agent.start))
     line_of_sight = _sensing(check, data)
-    scenario = Scenario(mission=mission, targets=tuple(t for t, _ in targets), agents=agents,
+    scenario = Scenario(mission=mission, targets=tuple(kept), agents=agents,
                         reduction_rate=reduction, obstacles=obstacles,
                         line_of_sight=line_of_sight, name=name, description=description,
                         source=source)
@@ -532,13 +536,19 @@ class _Raw(str):
         return str(self)
 
 
-def _mission(check: _Checker, data: Mapping[str, Any]) -> Mission:
+def _mission(check: _Checker, data: Mapping[str, Any], frame: Frame = IDENTITY) -> Mission:
     if "mission" not in data:
-        check.fail("mission", "is required (a [mission] table with width, height, horizon)")
+        check.fail("mission", "is required (a [mission] table with width, height (or boundary), "
+                   "horizon)")
     table = check.table(data["mission"], "mission")
     check.known(table, "mission", MISSION_KEYS)
-    width = check.positive(check.number(table, "mission", "width"), "mission.width")
-    height = check.positive(check.number(table, "mission", "height"), "mission.height")
+    boundary, holes = _area(check, table, frame)
+    if boundary is None:
+        width = check.positive(check.number(table, "mission", "width"), "mission.width")
+        height = check.positive(check.number(table, "mission", "height"), "mission.height")
+    else:  # the boundary's bounding box from the origin
+        width = max(x for x, _ in boundary)
+        height = max(y for _, y in boundary)
     for key, value in (("width", width), ("height", height)):
         check.length(value, f"mission.{key}")
     horizon = check.positive(check.number(table, "mission", "horizon"), "mission.horizon")
@@ -563,7 +573,93 @@ def _mission(check: _Checker, data: Mapping[str, Any]) -> Mission:
     if sep >= min(width, height):
         check.fail("mission.min_separation", "must be smaller than the mission", sep)
     return Mission(width=width, height=height, horizon=horizon, time_step=dt,
-                   min_separation=sep)  # K >= 1
+                   min_separation=sep, boundary=boundary, holes=holes)  # K >= 1
+
+
+def _area(check: _Checker, table: Mapping[str, Any], frame: Frame):
+    """``mission.boundary`` and ``mission.holes`` (planning frame), or ``(None, ())``."""
+    if "boundary" not in table:
+        if "holes" in table:
+            check.fail("mission.holes", "needs mission.boundary (holes are cut out of it)")
+        return None, ()
+    for key in ("width", "height"):
+        if key in table:
+            check.fail(f"mission.{key}", "must not be given with mission.boundary (the "
+                       "mission's width and height are the boundary's bounding box)")
+    boundary = _outline(check, table["boundary"], "mission.boundary", frame)
+    value = table.get("holes", [])
+    if not isinstance(value, list | tuple):
+        check.fail("mission.holes", "must be an array of outlines [[[x, y], ...], ...]", value)
+    holes = tuple(_outline(check, h, f"mission.holes[{i}]", frame) for i, h in enumerate(value))
+    from shapely.geometry import Polygon
+
+    shell = Polygon(boundary)
+    cut = [Polygon(h) for h in holes]
+    for i, hole in enumerate(cut):
+        if not shell.contains(hole):
+            check.fail(f"mission.holes[{i}]", "must lie inside mission.boundary (it crosses or "
+                       "leaves it)")
+        for j in range(i):
+            if hole.intersects(cut[j]) and not hole.touches(cut[j]):
+                check.fail(f"mission.holes[{i}]", f"overlaps mission.holes[{j}]")
+    whole = Polygon(boundary, list(holes))
+    if not whole.is_valid:
+        check.fail("mission.holes", _validity(whole))
+    return boundary, holes
+
+
+def _validity(polygon) -> str:
+    """Shapely's reason a polygon is not valid, as a message: ``self-intersects near (x, y)``."""
+    import re
+
+    from shapely.validation import explain_validity
+
+    text = explain_validity(polygon)
+    found = re.match(r"\s*([^\[]*)\[\s*(\S+)\s+(\S+)\s*\]", text)
+    if not found:
+        return f"is not a valid polygon ({text})"
+    reason, x, y = found.group(1).strip(), float(found.group(2)), float(found.group(3))
+    words = {"Self-intersection": "self-intersects", "Ring Self-intersection": "self-intersects",
+             "Hole lies outside shell": "has a hole outside its outline",
+             "Interior is disconnected": "is cut in pieces by its holes",
+             "Nested holes": "has nested holes", "Too few points": "has too few points"}
+    return f"{words.get(reason, reason.lower())} near ({x:g}, {y:g})"
+
+
+def _outline(check: _Checker, value: Any, path: str, frame: Frame = IDENTITY
+             ) -> tuple[tuple[float, float], ...]:
+    """A simple polygon ``[[x, y], ...]`` (at least 3 distinct vertices, the closing vertex
+    optional), through ``frame.to_local``, checked with shapely: valid (no self-intersection),
+    of non-zero area, its coordinates >= 0 in the planning frame."""
+    if not isinstance(value, list | tuple) or len(value) < 3:
+        check.fail(path, "must be an array of at least 3 points [[x, y], ...]", value)
+    raw = []
+    for i, point in enumerate(value):
+        if not isinstance(point, list | tuple) or len(point) != 2:
+            check.fail(f"{path}[{i}]", "must be two numbers [x, y]", point)
+        raw.append([check.as_number(v, f"{path}[{i}]") for v in point])
+    local = frame.to_local(raw)
+    if not np.all(np.isfinite(local)):
+        check.fail(path, "has coordinates that are not finite in the planning frame")
+    pts = [(float(x), float(y)) for x, y in local]
+    if len(pts) > 1 and pts[0] == pts[-1]:
+        pts = pts[:-1]
+    for i, (x, y) in enumerate(pts):
+        if not (x >= 0.0 and y >= 0.0):
+            check.fail(f"{path}[{i}]", "must have coordinates >= 0 (the planning frame starts "
+                       "at the origin)", [x, y])
+        if not (x <= MAX_LENGTH and y <= MAX_LENGTH):
+            check.fail(f"{path}[{i}]", f"must have coordinates <= {MAX_LENGTH:g}", [x, y])
+    if len(set(pts)) < 3:
+        check.fail(path, "must have at least 3 distinct vertices", value)
+    from shapely.geometry import Polygon
+
+    polygon = Polygon(pts)
+    if not polygon.area > 0.0:
+        check.fail(path, "has zero area (its vertices are collinear)")
+    if not polygon.is_valid:
+        check.fail(path, _validity(polygon))
+    return tuple(pts)
 
 
 def _cost_in_range(check: _Checker, mission: Mission, targets: list[Target], initial: float,
@@ -861,14 +957,70 @@ def _flyable(check: _Checker, family, initial: Mapping[str, float], path: str,
 
 
 def _obstacle(check: _Checker, table: Mapping[str, Any], path: str,
-              mission: Mission) -> Obstacle:
+              mission: Mission, frame: Frame = IDENTITY) -> Obstacle:
     check.known(table, path, OBSTACLE_KEYS)
+    known = check.boolean(table, path, "known", True)
+    if "polygon" in table:
+        for key in ("x", "y", "radius"):
+            if key in table:
+                check.fail(f"{path}.{key}", "must not be given with polygon (a polygonal "
+                           "obstacle is its outline)")
+        outline = _outline(check, table["polygon"], f"{path}.polygon", frame)
+        for i, (x, y) in enumerate(outline):
+            if not (x <= mission.width and y <= mission.height):
+                check.fail(f"{path}.polygon[{i}]", f"must lie in the mission [0, "
+                           f"{mission.width:g}] x [0, {mission.height:g}]", [x, y])
+        from shapely.geometry import Polygon
+
+        c = Polygon(outline).centroid
+        radius = max(math.hypot(x - c.x, y - c.y) for x, y in outline)
+        return Obstacle(x=float(c.x), y=float(c.y), radius=float(radius), known=known,
+                        polygon=outline)
     x = check.inside(check.number(table, path, "x"), f"{path}.x", mission.width)
     y = check.inside(check.number(table, path, "y"), f"{path}.y", mission.height)
     radius = check.length(check.positive(check.number(table, path, "radius"), f"{path}.radius"),
                           f"{path}.radius")
-    known = check.boolean(table, path, "known", True)
     return Obstacle(x=x, y=y, radius=radius, known=known)
+
+
+def _in_area(check: _Checker, mission: Mission, targets: list[Target], explicit: int,
+             agents: tuple[Agent, ...], obstacles: tuple[Obstacle, ...]) -> list[Target]:
+    """With a ``mission.boundary``: refuse explicit targets and agent starts outside the area
+    (or in a hole) and moving targets (their motion bounces off the rectangle), and leave out
+    the ``[target_grid]``'s points outside the area. Agent starts inside a polygonal
+    obstacle are refused, with or without a boundary (as inside a disc)."""
+    from shapely import intersects_xy
+    from shapely.geometry import Polygon
+
+    for i, agent in enumerate(agents):
+        if agent.start is None:
+            continue
+        for j, obstacle in enumerate(obstacles):
+            if obstacle.polygon is not None and intersects_xy(Polygon(obstacle.polygon),
+                                                              *agent.start):
+                check.fail(f"agents[{i}].start", f"is inside obstacles[{j}] (a polygon)",
+                           list(agent.start))
+    if mission.boundary is None:
+        return targets
+    area = Polygon(mission.boundary, [list(h) for h in mission.holes])
+    xy = np.array([[t.x, t.y] for t in targets], dtype=float).reshape(-1, 2)
+    inside = intersects_xy(area, xy[:, 0], xy[:, 1])
+    for i in range(explicit):
+        if not inside[i]:
+            check.fail(f"targets[{i}]", "must lie inside mission.boundary (not in a hole)",
+                       [targets[i].x, targets[i].y])
+        if targets[i].motion is not None:
+            check.fail(f"targets[{i}].motion", "is not supported with mission.boundary yet (a "
+                       "moving target bounces off the bounding rectangle)")
+    for i, agent in enumerate(agents):
+        if agent.start is not None and not intersects_xy(area, *agent.start):
+            check.fail(f"agents[{i}].start", "must lie inside mission.boundary (not in a hole)",
+                       list(agent.start))
+    kept = targets[:explicit] + [t for t, ok in zip(targets[explicit:], inside[explicit:],
+                                                    strict=True) if ok]
+    if not kept:
+        check.fail("target_grid", "has no point inside mission.boundary")
+    return kept
 
 
 # -- memory ----------------------------------------------------------------------------------

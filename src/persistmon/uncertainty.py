@@ -38,16 +38,27 @@ and the records to rounding.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 from . import parallel, workspace
+from .polygons import Shapes, as_shapes, cache_with_models_and_shapes, segment_blocked
 from .sensing import cache_with_models, miss_slope, pack, sensor
 
 
-@njit(cache=True, nogil=True, inline="always")
 def _visible(ax, ay, tx, ty, obs):
     """Whether the segment from the agent ``(ax, ay)`` to the target ``(tx, ty)`` misses every
-    obstacle disc ``obs[o] = (x, y, radius)`` (line of sight; no obstacles: always)."""
+    obstacle (line of sight). ``obs`` is a :class:`persistmon.polygons.Shapes` pack (discs and
+    polygons: :func:`persistmon.polygons.segment_blocked`, the same kernel for every caller)
+    or, as before, disc rows ``(O, 3)`` ``(x, y, radius)``; in compiled code each kind has
+    its own specialization (below)."""
+    if isinstance(obs, Shapes):
+        return not segment_blocked(ax, ay, tx, ty, obs)
+    return _visible_discs(ax, ay, tx, ty, np.asarray(obs, dtype=float).reshape(-1, 3))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _visible_discs(ax, ay, tx, ty, obs):
     ux = tx - ax
     uy = ty - ay
     uu = ux * ux + uy * uy
@@ -63,11 +74,24 @@ def _visible(ax, ay, tx, ty, obs):
     return True
 
 
+@overload(_visible, inline="always")
+def _visible_compiled(ax, ay, tx, ty, obs):
+    if isinstance(obs, types.Array):
+        def discs(ax, ay, tx, ty, obs):
+            return _visible_discs(ax, ay, tx, ty, obs)
+        return discs
+
+    def shapes(ax, ay, tx, ty, obs):
+        return not segment_blocked(ax, ay, tx, ty, obs)
+    return shapes
+
+
 def _sight(obs):
-    """The obstacles the kernels test line of sight against, or None. The kernels are
-    compiled separately for None (``if obs is not None`` is pruned at compile time): without
-    visibility code the hot loop stays as tight as a plain cost loop (3x faster)."""
-    return obs if obs.shape[0] else None
+    """The obstacles the kernels test line of sight against (a
+    :class:`~persistmon.polygons.Shapes` pack), or None. The kernels are compiled separately
+    for None (``if obs is not None`` is pruned at compile time): without visibility code the
+    hot loop stays as tight as a plain cost loop (3x faster)."""
+    return obs if obs.count else None
 
 
 # -- spatial culling for static targets -----------------------------------------------------
@@ -650,13 +674,12 @@ def _targets(targets, n_points):
 def _prepare(positions, targets, growth, q0, radius, obstacles, models):
     """The kernels' arguments; ``sen`` is :func:`persistmon.sensing.pack`'s
     ``(sensors, reach)`` of the team's models and radii."""
-    obs = np.zeros((0, 3)) if obstacles is None else obstacles
+    obs = as_shapes(np.zeros((0, 3)) if obstacles is None else obstacles)
     pos = np.ascontiguousarray(positions, dtype=np.float64)
     return (pos, _targets(targets, pos.shape[1]),
             np.ascontiguousarray(growth, dtype=np.float64),
             np.ascontiguousarray(q0, dtype=np.float64),
-            pack(models, radius),
-            np.ascontiguousarray(np.reshape(obs, (-1, 3)), dtype=np.float64))
+            pack(models, radius), obs)
 
 
 def _lazy_ok(growth, reduction, q0, dt):
@@ -698,7 +721,8 @@ def _run_simulate(pos, tgt, growth, reduction, q0, sen, dt, history, obs):
 def cost_from_positions(positions, targets, growth_rate, reduction_rate, initial, radius,
                         time_step, obstacles=None, sensing=None):
     """J for agent ``positions`` ``(N, K+1, 2)`` at ``t_k = k dt`` and ``targets`` ``(M, 2)``
-    or, moving, ``(K+1, M, 2)``; ``obstacles`` ``(O, 3)`` block the line of sight (None:
+    or, moving, ``(K+1, M, 2)``; ``obstacles`` block the line of sight, disc rows ``(O, 3)``
+    or a :class:`~persistmon.polygons.Shapes` pack of discs and polygons (None:
     sensing sees through everything); ``sensing`` the agents' detection models (a
     :class:`~persistmon.sensing.SensingModel`, one per agent, or None: the thesis' linear
     model), each with its agent's ``radius``."""
@@ -813,3 +837,5 @@ def per_target_position_gradients(positions, targets, growth_rate, reduction_rat
 
 # the kernels inline sensing.miss_slope: their cache goes stale with sensing.py too
 cache_with_models(_grid_pass, _forward, _simulate, _detect_row)
+# ... and with polygons.py's: they inline its line-of-sight kernel
+cache_with_models_and_shapes(_grid_pass, _forward, _simulate, _detect_row)
