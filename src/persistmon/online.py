@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from .costs import Coverage, feasibility
+from .polygons import Shapes, as_shapes, clearances, from_discs, obstacle_shapes, sight_mask
 from .problem import Problem
 from .results import Result
 from .scenario import Scenario, Target
@@ -166,12 +167,13 @@ def belief_scenario(truth: Scenario, belief: Belief, step: int,
 
 
 def detections(positions: np.ndarray, points: np.ndarray, radius: np.ndarray,
-               sight: np.ndarray | None = None, sensing: Team = None) -> np.ndarray:
+               sight=None, sensing: Team = None) -> np.ndarray:
     """Whether any agent detects each point at each step: ``(S, P)`` bool for positions
     ``(N, S, 2)`` and points ``(P, 2)`` (or ``(S, P, 2)``, moving); ``sight`` obstacles
-    ``(O, 3)`` block the view. Detected: a positive detection probability of the agent's
-    ``sensing`` model (:mod:`persistmon.sensing`; None: the thesis' linear one) within its
-    support, as the uncertainty kernels count it."""
+    block the view (disc rows ``(O, 3)`` or a :class:`~persistmon.polygons.Shapes` pack).
+    Detected: a positive detection probability of the agent's ``sensing`` model
+    (:mod:`persistmon.sensing`; None: the thesis' linear one) within its support, as the
+    uncertainty kernels count it."""
     pts = points[None] if points.ndim == 2 else points  # (1 or S, P, 2)
     d = positions[:, :, None, :] - pts[None]  # (N, S, P, 2)
     d2 = np.einsum("nspa,nspa->nsp", d, d)
@@ -181,26 +183,34 @@ def detections(positions: np.ndarray, points: np.ndarray, radius: np.ndarray,
     seen = d2 < reach2[:, None, None]
     for n, model in enumerate(models):
         seen[n] &= model.detection(np.sqrt(d2[n]), radius[n]) > 0.0
-    if sight is not None and len(sight):
-        for o in sight:
-            # the segment agent -> point passes through the disc: blocked
-            a = positions[:, :, None, :]
-            u = pts[None] - a
-            c = o[:2] - a
-            uu = np.einsum("nspa,nspa->nsp", u, u)
-            t = np.clip(np.einsum("nspa,nspa->nsp", c, u) / np.where(uu > 0, uu, 1.0), 0, 1)
-            gap = t[..., None] * u - c
-            seen &= np.einsum("nspa,nspa->nsp", gap, gap) >= o[2] * o[2]
+    shapes = as_shapes(sight)
+    if shapes is not None and shapes.count:
+        # the segment agent -> point meets an obstacle (disc or polygon): blocked; the same
+        # kernel as the uncertainty's line of sight
+        stride = 1 if pts.shape[0] > 1 else 0
+        seen &= ~sight_mask(np.ascontiguousarray(positions, dtype=float),
+                            np.ascontiguousarray(pts, dtype=float), stride, shapes)
     return seen.any(axis=0)
 
 
-def edge_detections(positions: np.ndarray, obstacles: np.ndarray,
-                    radius: np.ndarray, sensing: Team = None) -> np.ndarray:
+def edge_detections(positions: np.ndarray, obstacles, radius: np.ndarray,
+                    sensing: Team = None) -> np.ndarray:
     """Whether an obstacle's edge is within an agent's sensing range (the support of its
-    ``sensing`` model): ``(S, O)`` bool."""
-    d = np.linalg.norm(positions[:, :, None, :] - obstacles[None, None, :, :2], axis=-1)
+    ``sensing`` model): ``(S, O)`` bool. ``obstacles``: disc rows ``(O, 3)``,
+    :class:`~persistmon.scenario.Obstacle` s (discs and polygons) or a
+    :class:`~persistmon.polygons.Shapes` pack; the distance is the signed distance of
+    :mod:`persistmon.polygons` (negative inside)."""
+    if isinstance(obstacles, Shapes):
+        shapes = obstacles
+    elif len(obstacles) and hasattr(obstacles[0], "radius"):
+        shapes = obstacle_shapes(obstacles)
+    else:
+        shapes = from_discs(obstacles)
+    N, S, _ = positions.shape
+    flat = np.ascontiguousarray(np.reshape(positions, (-1, 2)), dtype=float)
+    c = clearances(flat, shapes, 1.0).reshape(N, S, shapes.count)
     reach = pack(sensing, radius)[1]
-    return ((d - obstacles[None, None, :, 2]) < reach[:, None, None]).any(axis=0)
+    return (c < reach[:, None, None]).any(axis=0)
 
 
 @dataclass
@@ -309,11 +319,12 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
     gap = max(1, int(round((0.01 * m.horizon if min_interval is None else min_interval) / dt)))
     world = Problem(full_knowledge(truth))
     radius = world.radius
-    sight_all = world.obstacles if truth.line_of_sight and len(world.obstacles) else None
+    sight_all = world.sight_shapes  # every obstacle, known or not (None: no line of sight)
     # target positions at every step (K+1, M, 2), moving or not
     targets = (world.target_track if world.target_track is not None
                else np.broadcast_to(world.targets, (K + 1, *world.targets.shape)))
-    obstacles = truth.obstacle_array
+    obstacles = np.empty(len(truth.obstacles), dtype=object)  # indexable by masks
+    obstacles[:] = truth.obstacles
 
     explore = exploration_rate(truth, explore)
     belief = initial_belief(truth, explore)

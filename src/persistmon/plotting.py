@@ -244,10 +244,10 @@ def plot_trajectories(result: Result, path: str | Path, every: int = 10) -> Path
 
     fig, ax = _new_figure()
     handles: list[Any] = []
-    _draw_world(ax, w, h)
+    _draw_world(ax, w, h, scn.mission)
     for ob in scn.obstacles:
-        ax.add_patch(Circle((ob.x, ob.y), ob.radius, facecolor="0.55", edgecolor="0.3",
-                            alpha=0.8, zorder=2))
+        ax.add_patch(_obstacle_patch(ob, facecolor="0.55", edgecolor="0.3", alpha=0.8,
+                                     zorder=2))
     if scn.obstacles:
         handles.append(Line2D([], [], ls="", marker="o", ms=10, mfc="0.55", mec="0.3",
                               label="obstacle"))
@@ -433,7 +433,6 @@ def plot_comparison_trajectories(results: dict[str, Result], path: str | Path) -
     """Each method's final trajectories, side by side, with targets and obstacles."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    from matplotlib.patches import Circle, Rectangle
 
     n = len(results)
     cols = min(4, n)
@@ -446,9 +445,9 @@ def plot_comparison_trajectories(results: dict[str, Result], path: str | Path) -
     for ax, (name, res) in zip(axes.ravel(), results.items(), strict=False):
         scn = res.scenario
         w, h = float(scn.mission.width), float(scn.mission.height)
-        ax.add_patch(Rectangle((0, 0), w, h, fill=False, edgecolor="black", lw=0.8))
+        _draw_area(ax, scn.mission, lw=0.8)
         for ob in scn.obstacles:
-            ax.add_patch(Circle((ob.x, ob.y), ob.radius, facecolor="0.55", edgecolor="0.3"))
+            ax.add_patch(_obstacle_patch(ob, facecolor="0.55", edgecolor="0.3"))
         paths = [_first_lap(pos, tol=0.6) for pos in np.asarray(res.positions)]
         for k, (path_k, lane) in enumerate(zip(paths, _lanes(paths, max(w, h)), strict=True)):
             ax.plot(path_k[:, 0], path_k[:, 1], lw=1.2, color=_agent_colour(k),
@@ -479,11 +478,37 @@ def _discovery_steps(result: Result) -> tuple[dict[int, int], dict[int, int]]:
     return targets, obstacles
 
 
-def _draw_world(ax, w: float, h: float) -> None:
-    """The mission's rectangle, with a margin around it, equal axes."""
-    from matplotlib.patches import Rectangle
+def _draw_area(ax, mission, lw: float = 1.0) -> None:
+    """The mission's area: its rectangle, or its boundary polygon with its holes (shaded)."""
+    from matplotlib.patches import Polygon, Rectangle
 
-    ax.add_patch(Rectangle((0.0, 0.0), w, h, fill=False, edgecolor="black", lw=1.0, zorder=1))
+    if getattr(mission, "boundary", None) is None:
+        ax.add_patch(Rectangle((0.0, 0.0), float(mission.width), float(mission.height),
+                               fill=False, edgecolor="black", lw=lw, zorder=1))
+        return
+    ax.add_patch(Polygon(np.asarray(mission.boundary, dtype=float), closed=True, fill=False,
+                         edgecolor="black", lw=lw, zorder=1))
+    for hole in mission.holes:
+        ax.add_patch(Polygon(np.asarray(hole, dtype=float), closed=True,
+                             facecolor=(0.72, 0.82, 0.92), edgecolor="black", lw=0.8 * lw,
+                             hatch="//", zorder=1.5))
+
+
+def _obstacle_patch(ob, **style) -> Any:
+    """One obstacle as a patch: its polygon, or its disc."""
+    from matplotlib.patches import Circle, Polygon
+
+    if getattr(ob, "polygon", None) is not None:
+        return Polygon(np.asarray(ob.polygon, dtype=float), closed=True, **style)
+    return Circle((ob.x, ob.y), ob.radius, **style)
+
+
+def _draw_world(ax, w: float, h: float, mission=None) -> None:
+    """The mission's area (:func:`_draw_area`; the ``w x h`` rectangle without a
+    ``mission``), with a margin around it, equal axes."""
+    from types import SimpleNamespace
+
+    _draw_area(ax, mission if mission is not None else SimpleNamespace(width=w, height=h))
     margin = 0.05 * max(w, h)
     ax.set_xlim(-margin, w + margin)
     ax.set_ylim(-margin, h + margin)
@@ -497,7 +522,6 @@ def plot_flown(result: Result, path: str | Path) -> Path:
     the agents re-planned (numbered), known targets (filled) and hidden ones (open: their
     discovery time next to them), obstacles (hidden ones dashed)."""
     from matplotlib.lines import Line2D
-    from matplotlib.patches import Circle
 
     scn = result.scenario
     w, h = float(scn.mission.width), float(scn.mission.height)
@@ -505,13 +529,14 @@ def plot_flown(result: Result, path: str | Path) -> Path:
     dt = float(result.time_step)
     found_t, found_o = _discovery_steps(result)
     fig, ax = _new_figure()
-    _draw_world(ax, w, h)
+    _draw_world(ax, w, h, scn.mission)
     handles: list[Any] = [Line2D([], [], ls="", marker="o", ms=5, color="black",
                                  label="target (known)")]
     for j, ob in enumerate(scn.obstacles):
         hidden = not ob.known
-        ax.add_patch(Circle((ob.x, ob.y), ob.radius, facecolor="0.55" if not hidden else "0.8",
-                            edgecolor="0.3", ls="--" if hidden else "-", alpha=0.8, zorder=2))
+        ax.add_patch(_obstacle_patch(ob, facecolor="0.55" if not hidden else "0.8",
+                                     edgecolor="0.3", ls="--" if hidden else "-", alpha=0.8,
+                                     zorder=2))
         if hidden and j in found_o:
             ax.annotate(f"found t={found_o[j] * dt:.3g}", (ob.x, ob.y + ob.radius), fontsize=7,
                         ha="center", va="bottom", color="0.25", zorder=9)
@@ -595,11 +620,11 @@ def animate(result: Result, path: str | Path, frames: int = GIF_FRAMES,
     qmax = float(np.max(Q)) if Q.size and np.max(Q) > 0 else 1.0
 
     fig, ax = _new_figure((5.0, 5.0))
-    _draw_world(ax, w, h)
+    _draw_world(ax, w, h, scn.mission)
     obstacle_patches = []
     for ob in scn.obstacles:
-        patch = Circle((ob.x, ob.y), ob.radius, facecolor="0.55", edgecolor="0.3", alpha=0.85,
-                       zorder=2, visible=ob.known)
+        patch = _obstacle_patch(ob, facecolor="0.55", edgecolor="0.3", alpha=0.85, zorder=2,
+                                visible=ob.known)
         ax.add_patch(patch)
         obstacle_patches.append(patch)
     scat = ax.scatter(tg[:, 0], tg[:, 1], c=Q[0], cmap="plasma", vmin=0.0, vmax=qmax, s=36,

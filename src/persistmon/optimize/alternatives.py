@@ -291,6 +291,10 @@ class JaxObjective:
                 if a.start is not None]
         if bad:
             raise ValueError(f"lbfgsb-jax supports Fourier agents only (got {', '.join(bad)})")
+        scn = problem.scenario
+        if scn.mission.boundary is not None or any(o.polygon is not None for o in scn.obstacles):
+            raise ValueError("lbfgsb-jax supports the rectangle and disc obstacles only (the "
+                             "scenario has a polygonal boundary or obstacle)")
         kinds, weights, margins, scales = [], [], [], []
         for w, term in terms:
             if isinstance(term, Coverage):
