@@ -654,11 +654,14 @@ def _outline(check: _Checker, value: Any, path: str, frame: Frame = IDENTITY
         check.fail(path, "must have at least 3 distinct vertices", value)
     from shapely.geometry import Polygon
 
-    polygon = Polygon(pts)
-    if not polygon.area > 0.0:
+    xy = np.array(pts)
+    if np.linalg.matrix_rank(xy - xy.mean(axis=0)) < 2:
         check.fail(path, "has zero area (its vertices are collinear)")
+    polygon = Polygon(pts)
     if not polygon.is_valid:
         check.fail(path, _validity(polygon))
+    if not polygon.area > 0.0:
+        check.fail(path, "has zero area")
     return tuple(pts)
 
 
