@@ -289,8 +289,14 @@ def scenario_toml(scenario: Scenario) -> str:
     lines = [f"name = {_toml_string(scenario.name)}"]
     if scenario.description:
         lines.append(f"description = {_toml_string(scenario.description)}")
-    lines += ["", "[mission]", f"width = {_toml_value(m.width)}",
-              f"height = {_toml_value(m.height)}", f"horizon = {_toml_value(m.horizon)}",
+    lines += ["", "[mission]"]
+    if m.boundary is None:
+        lines += [f"width = {_toml_value(m.width)}", f"height = {_toml_value(m.height)}"]
+    else:
+        lines.append(f"boundary = {_toml_value(m.boundary)}")
+        if m.holes:
+            lines.append(f"holes = {_toml_value(m.holes)}")
+    lines += [f"horizon = {_toml_value(m.horizon)}",
               f"time_step = {_toml_value(m.time_step)}",
               f"min_separation = {_toml_value(m.min_separation)}"]
     default_growth = (scenario.targets[0].growth_rate if scenario.targets
@@ -324,6 +330,10 @@ def scenario_toml(scenario: Scenario) -> str:
         if a.sensing_model != "linear":
             lines.append(f"sensing_model = {_toml_value(a.sensing_model)}")
     for o in scenario.obstacles:
+        if o.polygon is not None:
+            lines += ["", "[[obstacles]]", f"polygon = {_toml_value(o.polygon)}",
+                      f"known = {_toml_value(o.known)}"]
+            continue
         lines += ["", "[[obstacles]]", f"x = {_toml_value(o.x)}", f"y = {_toml_value(o.y)}",
                   f"radius = {_toml_value(o.radius)}", f"known = {_toml_value(o.known)}"]
     return "\n".join(lines) + "\n"
