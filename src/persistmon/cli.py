@@ -342,7 +342,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from .compare import default_methods
     from .progress import StepsProgress
 
-    progress = None if args.quiet else StepsProgress(len(methods or default_methods()),
+    progress = None if args.quiet else StepsProgress(len(methods or default_methods(scn)),
                                                      "compare")
     finished = False
     try:

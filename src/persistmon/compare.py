@@ -126,13 +126,19 @@ class Comparison:
         }
 
 
-def default_methods() -> list[str]:
-    """The baselines, then every registered optimizer (``lbfgsb-jax`` only with JAX)."""
+def default_methods(scenario: Scenario | None = None) -> list[str]:
+    """The baselines, then every registered optimizer (``lbfgsb-jax`` only with JAX, and not
+    for a ``scenario`` with a polygonal boundary or obstacle, which it does not model)."""
     from .optimize import method_names
 
+    polygonal = scenario is not None and (
+        scenario.mission.boundary is not None
+        or any(o.polygon is not None for o in scenario.obstacles))
     names = list(BASELINES)
     for name in method_names():
         if name == "lbfgsb-jax":
+            if polygonal:
+                continue
             try:
                 import jax  # noqa: F401
             except ImportError:
@@ -147,7 +153,7 @@ def compare(scenario: Scenario, methods: Sequence[str] | None = None, *, seed: i
     """Run the baselines and the methods on ``scenario`` (default: all of them)."""
     from .optimize import method_names, optimize
 
-    methods = list(methods) if methods else default_methods()
+    methods = list(methods) if methods else default_methods(scenario)
     known = set(BASELINES) | set(method_names())
     for name in methods:
         if name not in known:
