@@ -89,6 +89,7 @@ def main() -> None:
     print(f"# bench/polygons.py  (python {platform.python_version()}, {os.cpu_count()} cores, "
           f"load {os.getloadavg()[0]:.2f})")
     rows: dict[str, dict[str, float]] = {}
+    pen, avoid = ObstaclePenalty(1e-3 * 20), ObstacleAvoidance()  # the margin optimize uses
     for kind in ("discs", "polygons"):
         scn = scenario(kind, horizon)
         p = Problem(scn)
@@ -96,7 +97,6 @@ def main() -> None:
         pos = p.positions(z0)
         ctx = Context(p, iterations=20)
         obj = ctx.objective(z_scale=z0)
-        pen, avoid = ObstaclePenalty(1e-3 * 20), ObstacleAvoidance()
         r = rows.setdefault(kind, {})
         r["obstacle penalty (value + gradient in the positions)"] = best_time(
             lambda p=p, pos=pos: pen.evaluate(p, pos, True))

@@ -34,7 +34,9 @@ from .trajectories.fourier import fourier_layout
 
 @dataclass(frozen=True)
 class Mission:
-    """The mission: the rectangle ``[0, width] x [0, height]``, horizon ``T`` and step ``dt``."""
+    """The mission: the rectangle ``[0, width] x [0, height]`` (or, with a ``boundary``, that
+    polygon less its ``holes``, the rectangle its bounding box), horizon ``T`` and step
+    ``dt``."""
 
     width: float
     height: float
