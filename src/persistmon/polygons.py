@@ -122,7 +122,13 @@ def as_shapes(obstacles) -> Shapes | None:
         return None
     if isinstance(obstacles, Shapes):
         return obstacles
+    if np.size(obstacles) == 0:
+        return EMPTY
     return from_discs(obstacles)
+
+
+#: no shapes at all
+EMPTY = pack([])
 
 
 # -- the kernels -------------------------------------------------------------------------------
