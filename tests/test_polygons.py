@@ -407,6 +407,24 @@ def test_scenario_with_a_boundary():
     assert closed.mission.boundary == m.boundary
 
 
+def test_polygon_obstacles_can_be_hidden():
+    scn = _load(BASE.replace("[[obstacles]]\n", "[[obstacles]]\nknown = false\n"))
+    assert not scn.obstacles[0].known and scn.obstacles[0].polygon is not None
+
+
+def test_outlines_go_through_the_frame():
+    """Every coordinate of an outline passes through the scenario's frame (``to_local``)."""
+    from persistmon.scenario import _Checker, _outline
+
+    shift = SimpleNamespace(to_local=lambda xy: np.asarray(xy, dtype=float) - (100.0, 200.0))
+    out = _outline(_Checker("s.toml"), [[100, 200], [104, 200], [104, 203]], "mission.boundary",
+                   shift)
+    assert out == ((0.0, 0.0), (4.0, 0.0), (4.0, 3.0))
+    with pytest.raises(ScenarioError, match=r"mission.boundary\[0\] must have coordinates >= 0"):
+        _outline(_Checker("s.toml"), [[99, 200], [104, 200], [104, 203]], "mission.boundary",
+                 shift)
+
+
 def test_grid_points_outside_the_area_are_left_out():
     text = BASE.replace("[[targets]]\nx = 1.0\ny = 1.0\n",
                         "[target_grid]\nx = [0.5, 9.5]\ny = [0.5, 7.5]\nshape = [10, 8]\n")
