@@ -136,9 +136,14 @@ def test_make_model_and_teams():
 
 def test_the_cache_stamp_is_salted_with_the_models_file():
     """numba would reload a kernel compiled with an older model formula (it checks only the
-    kernel's own file); the kernels that inline the models carry sensing.py's digest."""
+    kernel's own file); the kernels that inline the models carry sensing.py's digest (with
+    polygons.py's, whose line-of-sight kernel they inline too)."""
+    from persistmon import polygons
+
+    digest = polygons.models_and_shapes_digest()
+    assert digest != sensing._DIGEST and digest != polygons.DIGEST
     for kernel in (unc._grid_pass, unc._forward, unc._simulate, unc._detect_row):
-        assert kernel._cache._cache_file._source_stamp[1] == sensing._DIGEST
+        assert kernel._cache._cache_file._source_stamp[1] == digest
 
 
 def test_salting_makes_a_stale_cache_miss(tmp_path, monkeypatch):

@@ -37,13 +37,20 @@ BOUND_SLACK = 1e-9
 DIGEST = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
 
 
+def models_and_shapes_digest() -> str:
+    """The digest of sensing.py's and this file's digests together."""
+    from .sensing import _DIGEST
+
+    return hashlib.sha256((_DIGEST + DIGEST).encode()).hexdigest()
+
+
 def cache_with_models_and_shapes(*dispatchers) -> None:
     """Salt the cache of kernels that inline both :func:`persistmon.sensing.miss_slope` and
-    this file's kernels (line of sight) with both files' digests (numba checks only the
-    stamp of the kernel's own file)."""
-    from .sensing import _DIGEST, salt_cache
+    this file's kernels (line of sight) with :func:`models_and_shapes_digest` (numba checks
+    only the stamp of the kernel's own file)."""
+    from .sensing import salt_cache
 
-    salt_cache(dispatchers, hashlib.sha256((_DIGEST + DIGEST).encode()).hexdigest())
+    salt_cache(dispatchers, models_and_shapes_digest())
 
 
 class Shapes(NamedTuple):
