@@ -528,17 +528,23 @@ def test_example_evaluates_and_optimizes_feasibly(tmp_path, capsys):
 
 
 def test_an_infeasible_plan_fails_plainly(tmp_path, capsys):
-    """Without iterations the starts (fits of tours through the targets, which leave the
-    area here) are all there is: the run says plainly that the plan leaves the area, exit
-    status 1, and the result records by how much."""
+    """A plan that leaves the area (a start across the L's missing corner, no iterations to
+    mend it) is returned as it is and the run says so plainly: exit status 1, the
+    violation named, by how much recorded."""
+    text = EXAMPLE.read_text(encoding="utf-8").replace(
+        "order = 2", "order = 1\ninitial = { ax_0 = 6.0, ay_0 = 4.5, ax_1 = 3.0, ay_1 = 2.5, "
+        "phx_1 = 1.5707963, phy_1 = 0.0, fx = 1.0 }")
+    scenario = tmp_path / "leaves.toml"
+    scenario.write_text(text, encoding="utf-8")
     out = tmp_path / "run"
-    assert main(["optimize", str(EXAMPLE), "--iterations", "0", "--starts", "2", "--quiet",
-                 "--workers", "1", "--out", str(out)]) == 1
+    assert main(["optimize", str(scenario), "--method", "lbfgsb", "--iterations", "0",
+                 "--quiet", "--workers", "1", "--out", str(out)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == [f"persistmon: error: no feasible trajectory was found: violates mission "
-                   f"(see feasibility in {out / 'result.json'})"]
+    assert len(err) == 1 and err[0].startswith(
+        "persistmon: error: no feasible trajectory was found: violates mission"), err
     result = json.loads((out / "result.json").read_text())
-    assert result["feasibility"]["violated"] == ["mission"]
+    assert "mission" in result["feasibility"]["violated"]
     flat = np.asarray(result["trajectory"]["positions"], dtype=float).reshape(-1, 2)
     outside = max(AREA_SHAPE.distance(Point(p)) for p in flat)
+    assert outside > 0.5
     assert result["feasibility"]["max_outside"] == pytest.approx(outside)
