@@ -360,6 +360,18 @@ def test_online_detections_use_the_polygons():
                                np.array([1.0])).any()
 
 
+def test_exploration_cells_lie_in_the_area():
+    from persistmon.online import exploration_cells
+
+    scn = pm.load_scenario(EXAMPLE)
+    cells = exploration_cells(scn)
+    square = exploration_cells(dataclasses.replace(
+        scn, mission=dataclasses.replace(scn.mission, boundary=None, holes=())))
+    assert 0 < len(cells) < len(square)
+    assert all(AREA_SHAPE.intersects(Point(c)) for c in cells)
+    assert sum(AREA_SHAPE.intersects(Point(c)) for c in square) == len(cells)
+
+
 # -- the scenario -------------------------------------------------------------------------------
 
 BASE = """\

@@ -75,13 +75,21 @@ class Belief:
 
 def exploration_cells(truth: Scenario) -> np.ndarray:
     """Centres ``(C, 2)`` of a grid of cells over the mission, spaced by the smallest
-    sensing radius: an agent that flies over a centre senses all of its cell."""
+    sensing radius: an agent that flies over a centre senses all of its cell. With a
+    ``boundary``, only the cells whose centre lies in the area (nothing hides outside it)."""
     m = truth.mission
     r = min(a.sensing_radius for a in truth.agents)
     nx, ny = max(1, int(np.ceil(m.width / r))), max(1, int(np.ceil(m.height / r)))
     xs = (np.arange(nx) + 0.5) * m.width / nx
     ys = (np.arange(ny) + 0.5) * m.height / ny
-    return np.array([(x, y) for y in ys for x in xs], dtype=float).reshape(-1, 2)
+    cells = np.array([(x, y) for y in ys for x in xs], dtype=float).reshape(-1, 2)
+    if m.boundary is not None:
+        from shapely import intersects_xy
+
+        from .geometry import area
+
+        cells = cells[intersects_xy(area(truth), cells[:, 0], cells[:, 1])]
+    return cells
 
 
 def exploration_rate(truth: Scenario, explore: float | str = "auto") -> float:
