@@ -340,6 +340,21 @@ def test_line_of_sight_hides_a_target_behind_a_building():
     assert cost_from_positions(beside, *args, obstacles=wall.discs) == blind
 
 
+def test_grid_planner_sight_uses_the_polygons():
+    """The grid planner's detection factor goes through the same line of sight."""
+    from persistmon.planners import _miss
+    from persistmon.sensing import pack as pack_sensors
+
+    wall = obstacle_shapes((Obstacle(7.0, 1.25, 1.0, polygon=((5.0, 1.2), (9.0, 1.2),
+                                                               (9.0, 1.3), (5.0, 1.3))),))
+    sensors = pack_sensors(None, np.array([1.0]))[0]
+    target = np.array([[7.0, 0.8]])
+    behind, beside = np.array([[7.0, 1.7]]), np.array([[7.0, 0.2]])
+    assert _miss(behind, target, sensors, 0, wall)[0, 0] == 1.0  # hidden: never detected
+    assert _miss(beside, target, sensors, 0, wall)[0, 0] < 1.0
+    assert _miss(beside, target, sensors, 0, pack([("disc", wall.discs[0])]))[0, 0] == 1.0
+
+
 def test_online_detections_use_the_polygons():
     sh = obstacle_shapes(OBSTACLES)
     rng = np.random.default_rng(10)

@@ -37,6 +37,7 @@ from numba import njit
 
 from . import routing
 from .costs import feasibility
+from .polygons import EMPTY, cache_with_models_and_shapes
 from .sensing import cache_with_models, miss_slope, pack, sensor
 from .uncertainty import _visible, cost_from_positions
 
@@ -326,8 +327,8 @@ def grid_plan(problem: Problem, spacing: float | None = None, horizon_steps: int
     length = (0.25 * np.hypot(p.width, p.height) if length_scale is None
               else float(length_scale))
     terminal = float(terminal_weight) * H * plan_dt
-    obs = np.ascontiguousarray(np.reshape(p.sight if p.sight is not None else np.zeros((0, 3)),
-                                          (-1, 3)), dtype=float)
+    # what blocks the view: the exact shapes, discs and polygons (docs/model.md#line-of-sight)
+    obs = p.sight_shapes if p.sight_shapes is not None else EMPTY
     targets = np.ascontiguousarray(p.targets, dtype=float)
     growth = np.ascontiguousarray(p.growth, dtype=float)
     B = float(p.reduction)
@@ -403,6 +404,8 @@ def grid_plan(problem: Problem, spacing: float | None = None, horizon_steps: int
 
 # the kernels inline sensing.miss_slope: their cache goes stale with sensing.py too
 cache_with_models(_miss, _score, _advance)
+# ... and with polygons.py's: they inline its line-of-sight kernel (through _visible)
+cache_with_models_and_shapes(_miss, _score, _advance)
 
 
 __all__ = ["MOVES", "grid_graph", "grid_plan"]

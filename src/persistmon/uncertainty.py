@@ -38,52 +38,20 @@ and the records to rounding.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, types
-from numba.extending import overload
+from numba import njit
 
 from . import parallel, workspace
-from .polygons import Shapes, as_shapes, cache_with_models_and_shapes, segment_blocked
+from .polygons import as_shapes, cache_with_models_and_shapes, segment_blocked
 from .sensing import cache_with_models, miss_slope, pack, sensor
 
 
+@njit(cache=True, nogil=True, inline="always")
 def _visible(ax, ay, tx, ty, obs):
     """Whether the segment from the agent ``(ax, ay)`` to the target ``(tx, ty)`` misses every
-    obstacle (line of sight). ``obs`` is a :class:`persistmon.polygons.Shapes` pack (discs and
-    polygons: :func:`persistmon.polygons.segment_blocked`, the same kernel for every caller)
-    or, as before, disc rows ``(O, 3)`` ``(x, y, radius)``; in compiled code each kind has
-    its own specialization (below)."""
-    if isinstance(obs, Shapes):
-        return not segment_blocked(ax, ay, tx, ty, obs)
-    return _visible_discs(ax, ay, tx, ty, np.asarray(obs, dtype=float).reshape(-1, 3))
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _visible_discs(ax, ay, tx, ty, obs):
-    ux = tx - ax
-    uy = ty - ay
-    uu = ux * ux + uy * uy
-    for o in range(obs.shape[0]):
-        cx = obs[o, 0] - ax
-        cy = obs[o, 1] - ay
-        t = (cx * ux + cy * uy) / uu if uu > 0.0 else 0.0
-        t = min(1.0, max(0.0, t))
-        dx = t * ux - cx
-        dy = t * uy - cy
-        if dx * dx + dy * dy < obs[o, 2] * obs[o, 2]:
-            return False
-    return True
-
-
-@overload(_visible, inline="always")
-def _visible_compiled(ax, ay, tx, ty, obs):
-    if isinstance(obs, types.Array):
-        def discs(ax, ay, tx, ty, obs):
-            return _visible_discs(ax, ay, tx, ty, obs)
-        return discs
-
-    def shapes(ax, ay, tx, ty, obs):
-        return not segment_blocked(ax, ay, tx, ty, obs)
-    return shapes
+    obstacle of the :class:`~persistmon.polygons.Shapes` pack ``obs``, discs and polygons
+    (line of sight: :func:`persistmon.polygons.segment_blocked`, the one kernel for every
+    caller)."""
+    return not segment_blocked(ax, ay, tx, ty, obs)
 
 
 def _sight(obs):
