@@ -10,8 +10,8 @@ agents of order 3, line of sight on (the obstacles block sensing). For one start
 * J and its gradient with line of sight (``Problem.cost_and_gradient``);
 * one evaluation of the objective ``optimize`` uses (J + the penalties + the gradient in the
   parameters, ``Context.objective``): the figure of the issue's target, polygons <= 3x discs;
-* a short L-BFGS-B run (20 iterations, one start; the two runs take different paths, so this
-  row is indicative only).
+* a short L-BFGS-B run (20 iterations, one start, after a warm-up run), and its time per
+  evaluation (the two runs take different paths, so the total is indicative only).
 
     python bench/polygons.py           # about a minute on 2 cores (the first run compiles)
     python bench/polygons.py --quick   # T = 25
@@ -89,6 +89,7 @@ def main() -> None:
     print(f"# bench/polygons.py  (python {platform.python_version()}, {os.cpu_count()} cores, "
           f"load {os.getloadavg()[0]:.2f})")
     rows: dict[str, dict[str, float]] = {}
+    evaluations: dict[str, int] = {}
     pen, avoid = ObstaclePenalty(1e-3 * 20), ObstacleAvoidance()  # the margin optimize uses
     for kind in ("discs", "polygons"):
         scn = scenario(kind, horizon)
@@ -106,9 +107,13 @@ def main() -> None:
         r["J + gradient, line of sight"] = best_time(lambda p=p, z0=z0: p.cost_and_gradient(z0))
         r["objective: J + penalties + gradient (one evaluation)"] = best_time(
             lambda obj=obj, z0=z0: obj.evaluate(z0))
+        optimize(scn, "lbfgsb", iterations=1, starts=1, workers=1)  # warm: compile, set up
         t0 = time.perf_counter()
         res = optimize(scn, "lbfgsb", iterations=20, starts=1, workers=1)
-        r["lbfgsb, 20 iterations, 1 start (indicative)"] = time.perf_counter() - t0
+        seconds = time.perf_counter() - t0
+        r["lbfgsb, 20 iterations, 1 start (indicative: the paths differ)"] = seconds
+        r["lbfgsb: per evaluation"] = seconds / max(1, res.nfev)
+        evaluations[kind] = res.nfev
         print(f"{kind}: J(z0) = {p.cost(z0):.4f}, objective parts "
               + ", ".join(f"{k} {v:.4g}" for k, v in obj.evaluate(z0).parts.items())
               + f"; lbfgsb J = {res.cost:.4f}, feasible {res.feasible}", file=sys.stderr)
@@ -121,6 +126,9 @@ def main() -> None:
     for what in rows["discs"]:
         d, q = rows["discs"][what] * 1e3, rows["polygons"][what] * 1e3
         print(f"| {what} | {d:.2f} | {q:.2f} | {q / d:.2f}x |")
+    print()
+    print(f"lbfgsb evaluations: {evaluations['discs']} (discs), {evaluations['polygons']} "
+          "(polygons)")
     key = "objective: J + penalties + gradient (one evaluation)"
     ratio = rows["polygons"][key] / rows["discs"][key]
     print()
