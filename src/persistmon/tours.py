@@ -14,7 +14,10 @@ instead (same interface; :func:`problem_paths` picks).
 
 from __future__ import annotations
 
+import hashlib
+import threading
 import warnings
+from collections import OrderedDict
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -28,6 +31,17 @@ Array = NDArray[np.float64]
 
 #: distances are rounded to integers of this many units per length unit for OR-Tools
 DISTANCE_SCALE = 1e4
+
+#: tours already solved, by a digest of their integer distance matrix (the solver's only
+#: input, so the same digest gives the same tour): the starts, the baselines and the
+#: partitions' scores ask for the same groups' tours several times (on a 1,000-target,
+#: 10-agent mission, 252 solves of which most were repeats)
+_SOLVED: OrderedDict[bytes, NDArray[np.int64]] = OrderedDict()
+#: how many solved tours are kept (least recently used dropped first)
+SOLVED_KEPT = 256
+_SOLVED_LOCK = threading.Lock()
+#: the tour split's budget (:func:`_tour_split`): rotations x positions x run lengths x groups
+SPLIT_WORK = 200_000_000
 
 
 def _as_points(points: ArrayLike) -> Array:
@@ -74,7 +88,13 @@ def shortest_tour(points: ArrayLike, distances: ArrayLike | None = None) -> NDAr
         return np.arange(M, dtype=np.int64)
     from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 
-    matrix = np.rint(dist * DISTANCE_SCALE).astype(np.int64).tolist()
+    ints = np.ascontiguousarray(np.rint(dist * DISTANCE_SCALE).astype(np.int64))
+    key = hashlib.blake2b(ints.tobytes(), digest_size=20, key=str(M).encode()).digest()
+    with _SOLVED_LOCK:
+        if key in _SOLVED:
+            _SOLVED.move_to_end(key)
+            return _SOLVED[key].copy()
+    matrix = ints.tolist()
     manager = pywrapcp.RoutingIndexManager(M, 1, 0)
     routing = pywrapcp.RoutingModel(manager)
     transit = routing.RegisterTransitMatrix(matrix)
@@ -91,7 +111,12 @@ def shortest_tour(points: ArrayLike, distances: ArrayLike | None = None) -> NDAr
     while not routing.IsEnd(index):
         order.append(manager.IndexToNode(index))
         index = solution.Value(routing.NextVar(index))
-    return _canonical(np.array(order))
+    tour = _canonical(np.array(order))
+    with _SOLVED_LOCK:
+        _SOLVED[key] = tour.copy()
+        while len(_SOLVED) > SOLVED_KEPT:
+            _SOLVED.popitem(last=False)
+    return tour
 
 
 def tour_length(points: ArrayLike, order: ArrayLike, distances: ArrayLike | None = None) -> float:
@@ -215,8 +240,11 @@ def _tour_split(pts: Array, w: Array, n_groups: int, cap: int | None,
                 dist: Array | None = None) -> NDArray[np.int64]:
     """Labels of the best cut of the shortest tour into ``n_groups`` runs of consecutive
     targets, each run's cost its weight times its closed length (run plus closing edge),
-    over every rotation of the tour (dynamic programming, vectorized over rotations).
-    Lengths by the matrix ``dist`` when given, else in straight lines."""
+    over every rotation of the tour (dynamic programming, vectorized over rotations), or
+    over :data:`SPLIT_WORK` / (M x longest run x groups) evenly spaced rotations where that
+    is fewer (the DP's work is that product per rotation: 138 s over all 1,000 rotations
+    of a 1,000-target, 10-group tour). Lengths by the matrix ``dist`` when given, else in
+    straight lines."""
     M = len(pts)
     order = shortest_tour(pts, dist)
     seq = pts[order]
@@ -238,25 +266,28 @@ def _tour_split(pts: Array, w: Array, n_groups: int, cap: int | None,
         chord = dist[order[(s + lens - 1) % M], order[s]]
     cost = np.full((M, M + 1), np.inf)
     cost[:, 1 : longest + 1] = (cum_w[s + lens] - cum_w[s]) * (path + chord)
-    # f[a, j]: best cost of covering the first j positions after rotation a with k runs
-    rot = np.arange(M)
-    f = np.full((M, M + 1), np.inf)
+    # f[i, j]: best cost of covering the first j positions after rotation rot[i] with k runs
+    R = max(1, min(M, SPLIT_WORK // (M * longest * n_groups)))
+    rot = (np.arange(R) * M) // R  # every rotation where R == M
+    rows = np.arange(R)
+    f = np.full((R, M + 1), np.inf)
     f[:, 0] = 0.0
-    choice = np.zeros((n_groups, M, M + 1), dtype=np.int64)
+    choice = np.zeros((n_groups, R, M + 1), dtype=np.int64)
     for k in range(n_groups):
-        g = np.full((M, M + 1), np.inf)
+        g = np.full((R, M + 1), np.inf)
         for j in range(1, M + 1):
             ls = np.arange(1, min(j, longest) + 1)
             cand = f[:, j - ls] + cost[(rot[:, None] + j - ls[None, :]) % M, ls[None, :]]
             best = np.argmin(cand, axis=1)
-            g[:, j] = cand[rot, best]
+            g[:, j] = cand[rows, best]
             choice[k, :, j] = ls[best]
         f = g
-    a = int(np.argmin(f[:, M]))  # first best rotation: deterministic
+    i = int(np.argmin(f[:, M]))  # first best rotation: deterministic
+    a = int(rot[i])
     labels = np.empty(M, dtype=np.int64)
     j = M
     for k in range(n_groups - 1, -1, -1):
-        length = int(choice[k, a, j])
+        length = int(choice[k, i, j])
         labels[order[(a + np.arange(j - length, j)) % M]] = k
         j -= length
     return labels
