@@ -254,6 +254,60 @@ def test_waypoints_do_not_cut_across_the_obstacle(run):
     assert distance_both_ways(p.xy, fine_plan(result, 0, p.period)) <= 4.0
 
 
+L_AREA = """\
+name = "l-area"
+
+[mission]
+boundary = [[0.0, 0.0], [10.0, 0.0], [10.0, 5.0], [6.0, 5.0], [6.0, 8.0], [0.0, 8.0]]
+horizon = 30.0
+time_step = 0.02
+
+[uncertainty]
+growth_rate = 0.1
+reduction_rate = 3.0
+
+[[targets]]
+x = 9.0
+y = 2.0
+
+[[agents]]
+sensing_radius = 1.0
+trajectory = "spline"
+control_points = 6
+# an L-shaped loop turning round the area's inner corner (6, 5)
+
+[agents.initial]
+x_0 = 2.0
+y_0 = 2.0
+x_1 = 8.0
+y_1 = 2.0
+x_2 = 8.5
+y_2 = 4.0
+x_3 = 5.5
+y_3 = 4.3
+x_4 = 5.0
+y_4 = 6.8
+x_5 = 2.0
+y_5 = 6.3
+"""
+
+
+def test_waypoints_stay_in_a_polygonal_area(tmp_path):
+    from persistmon.optimize import optimize
+    from persistmon.scenario import load_scenario
+
+    (tmp_path / "l.toml").write_text(L_AREA)
+    result = optimize(load_scenario(tmp_path / "l.toml"), "lbfgsb", iterations=0, starts=1)
+    assert result.feasible
+    plan = ex.plan_from_result(result, 2.0)
+    p = plan.agents[0]
+    free = free_space(result.scenario)
+    assert p.closed and free.covers(LineString(p.xy)) and not p.note
+    plain = p.samples[ex.douglas_peucker(p.samples, 2.0 - p.sampling_error)]
+    assert not free.covers(LineString(plain))  # it would cut across the missing corner
+    assert distance_both_ways(p.xy, fine_plan(result, 0, p.period)) <= 2.0
+
+
 def test_a_plan_that_dips_outside_holds_its_waypoints_to_that_depth(run):
     _, result = run
     free = ex.FreeSpace(result.scenario)

@@ -402,9 +402,9 @@ class FreeSpace:
 
 
 def _outside_note(n: int, excursion: float) -> str:
-    return (f"agent {n}'s plan comes {excursion:.3g} outside the free space between the "
-            "result's time steps (its feasibility is checked at the steps); its waypoints "
-            "keep within that")
+    return (f"agent {n}'s plan comes up to {excursion:.3g} outside the free space (a plan "
+            "checked feasible, between the result's time steps only); its waypoints keep "
+            "within that depth")
 
 
 def plan_from_result(result: Result, tolerance: float = 1.0,
