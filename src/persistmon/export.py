@@ -53,8 +53,8 @@ SPEED_TYPE_GROUND = 1.0
 MAV_FRAME_GLOBAL = 0
 MAV_FRAME_MISSION = 2
 MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
-#: MAV_AUTOPILOT_GENERIC and MAV_TYPE_GENERIC in a ``.plan``: QGroundControl asks which
-#: vehicle it is when it loads the file
+#: MAV_AUTOPILOT_GENERIC and MAV_TYPE_GENERIC in a ``.plan``: the file names no firmware or
+#: vehicle (the plan is the same for any)
 MAV_AUTOPILOT_GENERIC = 0
 MAV_TYPE_GENERIC = 0
 
