@@ -233,7 +233,7 @@ BAD = {
     "unknown top-level key": ("version = 1\n" + BASE, "version is not a known field"),
     "unknown mission key": (replace("width = 6.0", "widht = 6.0"),
                             "mission.widht is not a known field "
-                            "(known: width, height, horizon, time_step, min_separation)"),
+                            "(known: width, height, horizon, time_step, min_separation"),
     "unknown uncertainty key": (replace("initial = 1.0", "inital = 1.0"),
                                 "uncertainty.inital is not a known field"),
     "unknown target key": (replace("x = 1.0\ny = 1.0", "x = 1.0\ny = 1.0\nz = 0.0"),

@@ -26,7 +26,15 @@ from typing import Any, NoReturn
 import numpy as np
 
 from .errors import ScenarioError
-from .frame import IDENTITY, Frame
+from .frame import (
+    IDENTITY,
+    Frame,
+    FrameError,
+    check_coordinate,
+    geographic_frame,
+    parse_crs,
+    shift_frame,
+)
 from .sensing import MODELS
 from .trajectories import FAMILIES
 from .trajectories.fourier import fourier_layout
@@ -245,7 +253,8 @@ class Scenario:
 #: the known keys of each table, in the order they are listed in messages
 TOP_KEYS = ("name", "description", "mission", "uncertainty", "sensing", "targets",
             "target_grid", "agents", "obstacles")
-MISSION_KEYS = ("width", "height", "horizon", "time_step", "min_separation")
+MISSION_KEYS = ("width", "height", "horizon", "time_step", "min_separation", "crs", "boundary",
+                "holes")
 SENSING_KEYS = ("line_of_sight",)
 UNCERTAINTY_KEYS = ("growth_rate", "reduction_rate", "initial")
 TARGET_KEYS = ("x", "y", "growth_rate", "initial", "motion", "known", "believed_growth_rate")
@@ -384,6 +393,10 @@ class _Checker:
 
     def __init__(self, where: str):
         self.where = where
+        #: the scenario's frame and its pyproj CRS (None: not geographic), set by
+        #: :func:`_mission` before any coordinate is read (:func:`_local`)
+        self.frame: Frame = IDENTITY
+        self.crs: Any = None
 
     def fail(self, path: str, problem: str, value: Any = _NO_VALUE) -> NoReturn:
         got = "" if value is _NO_VALUE else f" (got {_show(value)})"
@@ -520,7 +533,7 @@ def _parse(data: Mapping[str, Any], where: str, *, source: str | None,
     scenario = Scenario(mission=mission, targets=tuple(t for t, _ in targets), agents=agents,
                         reduction_rate=reduction, obstacles=obstacles,
                         line_of_sight=line_of_sight, name=name, description=description,
-                        source=source)
+                        source=source, frame=check.frame)
     _check_memory(check, memory_estimate(scenario))
     return scenario
 
@@ -537,10 +550,25 @@ def _mission(check: _Checker, data: Mapping[str, Any]) -> Mission:
         check.fail("mission", "is required (a [mission] table with width, height, horizon)")
     table = check.table(data["mission"], "mission")
     check.known(table, "mission", MISSION_KEYS)
-    width = check.positive(check.number(table, "mission", "width"), "mission.width")
-    height = check.positive(check.number(table, "mission", "height"), "mission.height")
-    for key, value in (("width", width), ("height", height)):
-        check.length(value, f"mission.{key}")
+    boundary, holes = _area(check, table)  # sets the frame: before any other coordinate
+    if boundary is not None and "width" not in table and "height" not in table:
+        # the planning frame is the boundary's bounding box, from (0, 0)
+        width = max(x for x, _ in boundary)
+        height = max(y for _, y in boundary)
+        for key, value in (("width", width), ("height", height)):
+            if not value > 0:
+                check.fail("mission.boundary", f"must enclose an area (its {key} is 0)")
+            check.length(value, f"mission.boundary ({key})")
+    else:
+        width = check.positive(check.number(table, "mission", "width"), "mission.width")
+        height = check.positive(check.number(table, "mission", "height"), "mission.height")
+        for key, value in (("width", width), ("height", height)):
+            check.length(value, f"mission.{key}")
+        for path, outline in _outlines(boundary, holes):
+            for i, (x, y) in enumerate(outline):
+                if not (0.0 <= x <= width and 0.0 <= y <= height):
+                    check.fail(f"{path}[{i}]", f"must lie in the mission [0, {width:g}] x "
+                               f"[0, {height:g}]", [x, y])
     horizon = check.positive(check.number(table, "mission", "horizon"), "mission.horizon")
     dt = check.positive(check.number(table, "mission", "time_step", 0.01), "mission.time_step")
     if dt > horizon:
@@ -563,7 +591,141 @@ def _mission(check: _Checker, data: Mapping[str, Any]) -> Mission:
     if sep >= min(width, height):
         check.fail("mission.min_separation", "must be smaller than the mission", sep)
     return Mission(width=width, height=height, horizon=horizon, time_step=dt,
-                   min_separation=sep)  # K >= 1
+                   min_separation=sep, boundary=boundary, holes=holes)  # K >= 1
+
+
+def _outlines(boundary, holes):
+    """``(field, outline)`` of the boundary and each hole (none without a boundary)."""
+    if boundary is None:
+        return []
+    return [("mission.boundary", boundary)] + [(f"mission.holes[{i}]", h)
+                                               for i, h in enumerate(holes)]
+
+
+Outline = tuple[tuple[float, float], ...]
+
+
+def _area(check: _Checker, table: Mapping[str, Any]) -> tuple[Outline | None,
+                                                                tuple[Outline, ...]]:
+    """The scenario's frame (set on ``check``) from ``[mission]`` ``crs`` and ``boundary``,
+    and the boundary and holes in the planning frame (None and () without a boundary).
+
+    * ``crs = "EPSG:4326"`` (or another 2D CRS): every coordinate in that CRS; the frame is
+      :func:`persistmon.frame.geographic_frame` of the boundary, which is required (width and
+      height are refused: they are the boundary's extent in metres);
+    * a boundary without width and height: the planning frame starts at its bounding box's
+      lower-left corner (:func:`persistmon.frame.shift_frame`, the identity if that is at the
+      origin already);
+    * otherwise (width and height given) the identity.
+    """
+    crs_text = None
+    if "crs" in table:
+        crs_text = table["crs"]
+        if not isinstance(crs_text, str):
+            check.fail("mission.crs", 'must be a string such as "EPSG:4326"', crs_text)
+        try:
+            check.crs = parse_crs(crs_text)
+        except FrameError as exc:
+            check.fail("mission.crs", str(exc))
+        if "boundary" not in table:
+            check.fail("mission.crs", "needs mission.boundary (a geographic area is given by "
+                       "its outline, [[longitude, latitude], ...] for EPSG:4326)")
+        for key in ("width", "height"):
+            if key in table:
+                check.fail(f"mission.{key}", "must not be given with mission.crs (the area is "
+                           "mission.boundary; its extent in the planning frame, in metres, is "
+                           "the mission's width and height)")
+    if "boundary" not in table:
+        if "holes" in table:
+            check.fail("mission.holes", "needs mission.boundary")
+        return None, ()
+    if ("width" in table) != ("height" in table):
+        given, other = ("width", "height") if "width" in table else ("height", "width")
+        check.fail(f"mission.{other}", f"is required with mission.{given} and mission.boundary "
+                   "(give both: the planning rectangle the boundary lies in; or neither: the "
+                   "boundary's bounding box)")
+    raw = _scenario_points(check, table["boundary"], "mission.boundary")
+    if check.crs is not None:
+        try:
+            check.frame = geographic_frame(crs_text, raw)
+        except FrameError as exc:
+            check.fail("mission.boundary", str(exc))
+    elif "width" not in table:
+        check.frame = shift_frame(raw)
+    boundary = _local_points(check, raw, "mission.boundary")
+    holes = []
+    if "holes" in table:
+        value = table["holes"]
+        if not isinstance(value, list | tuple):
+            check.fail("mission.holes", "must be an array of outlines [[[x, y], ...], ...]",
+                       value)
+        for i, hole in enumerate(value):
+            holes.append(_outline(check, hole, f"mission.holes[{i}]"))
+    return boundary, tuple(holes)
+
+
+def _outline(check: _Checker, value: Any, path: str) -> Outline:
+    """An outline ``[[x, y], ...]`` (at least 3 points) in the scenario's coordinates, as
+    planning coordinates (the frame must be set: :func:`_area`)."""
+    return _local_points(check, _scenario_points(check, value, path), path)
+
+
+def _scenario_points(check: _Checker, value: Any, path: str) -> list[tuple[float, float]]:
+    """An outline's points as read (scenario coordinates), each a place in the scenario's
+    CRS; at least 3."""
+    if not isinstance(value, list | tuple) or len(value) < 3:
+        check.fail(path, "must be an outline of at least 3 points [[x, y], ...]", value)
+    points = []
+    for i, point in enumerate(value):
+        full = f"{path}[{i}]"
+        if not isinstance(point, list | tuple) or len(point) != 2:
+            check.fail(full, "must be two numbers [x, y]", point)
+        xy = tuple(check.as_number(v, full) for v in point)
+        _place(check, xy, full)
+        points.append(xy)
+    return points
+
+
+def _place(check: _Checker, xy: tuple[float, float], path: str,
+           axes: tuple[str, str] | None = None) -> None:
+    """Refuse a point that is no place in the scenario's CRS (a longitude beyond 180, ...);
+    ``axes`` name the fields of its two coordinates (default: ``path`` for both)."""
+    bad = check_coordinate(check.crs, xy)
+    if bad is not None:
+        axis, reason = bad
+        check.fail(path if axes is None else axes[axis], reason)
+
+
+def _local_points(check: _Checker, points: list[tuple[float, float]], path: str) -> Outline:
+    """Scenario points to planning coordinates (finite, or the error naming ``path``)."""
+    local = check.frame.to_local(np.array(points, dtype=float).reshape(-1, 2))
+    if not np.all(np.isfinite(local)):
+        i = int(np.flatnonzero(~np.all(np.isfinite(local), axis=-1))[0])
+        check.fail(f"{path}[{i}]", "cannot be projected to the planning frame", list(points[i]))
+    return tuple((float(x), float(y)) for x, y in local)
+
+
+def _local(check: _Checker, xy: tuple[float, float], path: str, mission: Mission,
+           axes: tuple[str, str] | None = None) -> tuple[float, float]:
+    """A point in the scenario's coordinates as planning coordinates, inside the mission's
+    rectangle; ``axes`` name the fields of its two coordinates (default: ``path``)."""
+    _place(check, xy, path, axes)
+    x, y = _local_points(check, [xy], path)[0]
+    if not (0.0 <= x <= mission.width and 0.0 <= y <= mission.height):
+        where = (f"[{x:.6g}, {y:.6g}] in the planning frame [0, {mission.width:.6g}] x "
+                 f"[0, {mission.height:.6g}]")
+        check.fail(path, f"must lie in the mission (it is at {where})", list(xy))
+    return x, y
+
+
+def _xy(check: _Checker, table: Mapping[str, Any], path: str,
+        mission: Mission) -> tuple[float, float]:
+    """A point given as ``x = ..., y = ...`` keys, in planning coordinates."""
+    x, y = check.number(table, path, "x"), check.number(table, path, "y")
+    if check.frame is IDENTITY:
+        return (check.inside(x, f"{path}.x", mission.width),
+                check.inside(y, f"{path}.y", mission.height))
+    return _local(check, (x, y), path, mission, axes=(f"{path}.x", f"{path}.y"))
 
 
 def _cost_in_range(check: _Checker, mission: Mission, targets: list[Target], initial: float,
@@ -622,8 +784,7 @@ def _targets(check: _Checker, data: Mapping[str, Any], mission: Mission, growth:
     for i, table in enumerate(check.tables(data.get("targets", []), "targets")):
         path = f"targets[{i}]"
         check.known(table, path, TARGET_KEYS)
-        x = check.inside(check.number(table, path, "x"), f"{path}.x", mission.width)
-        y = check.inside(check.number(table, path, "y"), f"{path}.y", mission.height)
+        x, y = _xy(check, table, path, mission)
         a = check.positive(check.number(table, path, "growth_rate", growth),
                            f"{path}.growth_rate")
         q0 = check.non_negative(check.number(table, path, "initial", initial), f"{path}.initial")
@@ -666,6 +827,9 @@ def _motion(check: _Checker, value: Any, path: str, x: float, y: float,
         return _simulable(check, TargetMotion(kind="linear", velocity=(vx, vy)),
                           f"{path}.velocity", x, y, mission)
     cx, cy = _pair(check, table, path, "center")
+    if check.frame is not IDENTITY:
+        _place(check, (cx, cy), f"{path}.center")
+        cx, cy = _local_points(check, [(cx, cy)], f"{path}.center")[0]
     period = check.number(table, path, "period")
     if period == 0.0:
         check.fail(f"{path}.period", "must not be 0 (> 0: counter-clockwise, < 0: clockwise)",
@@ -735,7 +899,9 @@ def _grid_shape(check: _Checker, table: Mapping[str, Any]) -> tuple[int, int]:
 
 def _grid(check: _Checker, table: Mapping[str, Any], mission: Mission,
           shape: tuple[int, int]) -> list[tuple[float, float]]:
-    """Points of a uniform grid, y outer and x inner."""
+    """Points of a uniform grid, y outer and x inner, in planning coordinates (uniform in the
+    scenario's coordinates: for a geographic scenario, in longitude and latitude)."""
+    identity = check.frame is IDENTITY
     axes = []
     for key, count, upper in (("x", shape[0], mission.width), ("y", shape[1], mission.height)):
         path = f"target_grid.{key}"
@@ -744,12 +910,29 @@ def _grid(check: _Checker, table: Mapping[str, Any], mission: Mission,
         ends = table[key]
         if not isinstance(ends, list | tuple) or len(ends) != 2:
             check.fail(path, "must be two numbers [first, last]", ends)
-        first, last = (check.inside(check.as_number(v, path), path, upper) for v in ends)
+        first, last = (check.as_number(v, path) for v in ends)
+        if identity:
+            first, last = (check.inside(v, path, upper) for v in (first, last))
         if count == 1 and first != last:
             check.fail(path, "must have first == last when its count in shape is 1", ends)
         axes.append(np.linspace(first, last, int(count)))
     xs, ys = axes
-    return [(float(x), float(y)) for y in ys for x in xs]
+    if identity:
+        return [(float(x), float(y)) for y in ys for x in xs]
+    for x in (xs[0], xs[-1]):  # a corner that is no place (a longitude of 200)
+        for y in (ys[0], ys[-1]):
+            _place(check, (float(x), float(y)), "target_grid",
+                   axes=("target_grid.x", "target_grid.y"))
+    points = [(float(x), float(y)) for y in ys for x in xs]
+    local = check.frame.to_local(np.array(points).reshape(-1, 2))
+    inside = (np.all(np.isfinite(local), axis=-1) & (local[:, 0] >= 0.0) & (local[:, 1] >= 0.0)
+              & (local[:, 0] <= mission.width) & (local[:, 1] <= mission.height))
+    if not inside.all():
+        i = int(np.flatnonzero(~inside)[0])
+        check.fail("target_grid", "must lie in the mission (its point "
+                   f"{list(points[i])!r} is at {list(local[i])!r} in the planning frame "
+                   f"[0, {mission.width:.6g}] x [0, {mission.height:.6g}])")
+    return [(float(x), float(y)) for x, y in local]
 
 
 def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Mission) -> Agent:
@@ -797,7 +980,9 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Missio
     start = None
     if "start" in table:
         start = _pair(check, table, path, "start")
-        if not (0.0 <= start[0] <= mission.width and 0.0 <= start[1] <= mission.height):
+        if check.frame is not IDENTITY:
+            start = _local(check, start, f"{path}.start", mission)
+        elif not (0.0 <= start[0] <= mission.width and 0.0 <= start[1] <= mission.height):
             check.fail(f"{path}.start", f"must lie in the mission [0, {mission.width:g}] x "
                                         f"[0, {mission.height:g}]", table["start"])
     heading = None
@@ -863,8 +1048,7 @@ def _flyable(check: _Checker, family, initial: Mapping[str, float], path: str,
 def _obstacle(check: _Checker, table: Mapping[str, Any], path: str,
               mission: Mission) -> Obstacle:
     check.known(table, path, OBSTACLE_KEYS)
-    x = check.inside(check.number(table, path, "x"), f"{path}.x", mission.width)
-    y = check.inside(check.number(table, path, "y"), f"{path}.y", mission.height)
+    x, y = _xy(check, table, path, mission)
     radius = check.length(check.positive(check.number(table, path, "radius"), f"{path}.radius"),
                           f"{path}.radius")
     known = check.boolean(table, path, "known", True)
