@@ -270,3 +270,30 @@ def max_scale_error(radius: float, earth_radius: float = 6371008.8) -> float:
     metres from its centre (a sphere's; the ellipsoid's differs in the third digit)."""
     c = radius / earth_radius
     return c / math.sin(c) - 1.0 if c > 0 else 0.0
+
+
+def to_scenario_short(frame: Frame, xy: ArrayLike) -> NDArray[np.float64]:
+    """Planning points ``xy`` ``(n, 2)`` in the scenario's coordinates, each as the shortest
+    decimals (fewest digits after the point, both coordinates alike) that map back to ``xy`` at
+    least as closely as :meth:`Frame.to_scenario`'s own floats do.
+
+    A scenario writer uses it: a point read as ``[13.4, 52.5]`` is written so again, not as
+    ``13.399999999999997`` (the inverse projection's last bits), and reloads to the very same
+    planning point; any other point is written as closely as a float allows.
+    """
+    xy = np.array(xy, dtype=float).reshape(-1, 2)
+    raw = frame.to_scenario(xy)
+    best = raw.copy()
+    if xy.size == 0:
+        return best
+    need = np.linalg.norm(frame.to_local(raw) - xy, axis=-1)
+    done = np.zeros(len(xy), dtype=bool)
+    for digits in range(0, 17):
+        cand = np.array([[round(float(a), digits), round(float(b), digits)] for a, b in raw])
+        err = np.linalg.norm(frame.to_local(cand) - xy, axis=-1)
+        take = ~done & (err <= need)
+        best[take] = cand[take]
+        done |= take
+        if done.all():
+            break
+    return best

@@ -139,8 +139,11 @@ class Result:
             "parameter_names": list(self.parameter_names),
             "initial_parameters": [float(v) for v in self.initial_parameters],
             "history": self.history,
+            "frame": self.scenario.frame.describe(),
             "trajectory": {"time_step": self.time_step,
-                           "positions": np.round(self.positions, 10)},
+                           "positions": np.round(self.positions, 10),
+                           **_in_scenario_frame(self.scenario, self.positions)},
+            **_targets_in_frame(self.scenario),
             "feasibility": self.feasibility,
             "timing": {"seconds": self.seconds, "evaluations": self.evaluations},
             "starts": self.starts,
@@ -167,6 +170,52 @@ class Result:
         """Write ``folder/result.json`` and ``folder/result.scenario.toml``; see
         :meth:`write_json`."""
         return self.write_json(Path(folder) / "result.json")
+
+
+#: decimals kept of coordinates in result.json: metres (1e-10 m) and degrees (1e-12 deg, about
+#: 0.1 micrometre)
+METRE_DECIMALS, DEGREE_DECIMALS = 10, 12
+
+
+def _frame_arrays(scenario: Scenario, xy: np.ndarray) -> dict[str, np.ndarray]:
+    """Planning points ``xy`` in the scenario's own coordinates (``scenario``) and, for a
+    geographic scenario, as WGS 84 longitude and latitude (``lonlat``); nothing for a scenario
+    whose coordinates are the planning frame's."""
+    frame = scenario.frame
+    if frame.describe().get("kind") == "identity":
+        return {}
+    out = {}
+    given = frame.to_scenario(xy)
+    degrees = frame.geographic and _crs_in_degrees(frame)
+    out["scenario"] = np.round(given, DEGREE_DECIMALS if degrees else METRE_DECIMALS)
+    lonlat = frame.to_lonlat(xy)
+    if lonlat is not None:
+        out["lonlat"] = np.round(lonlat, DEGREE_DECIMALS)
+    return out
+
+
+def _crs_in_degrees(frame: Any) -> bool:
+    from .frame import parse_crs
+
+    return bool(parse_crs(frame.crs).is_geographic)
+
+
+def _in_scenario_frame(scenario: Scenario, positions: np.ndarray) -> dict[str, Any]:
+    """``trajectory.positions_scenario`` (the agents' positions in the scenario's
+    coordinates, e.g. longitude and latitude) and ``positions_lonlat`` (geographic only)."""
+    pos = np.asarray(positions, dtype=float)
+    return {f"positions_{k}": v for k, v in _frame_arrays(scenario, pos).items()}
+
+
+def _targets_in_frame(scenario: Scenario) -> dict[str, Any]:
+    """``targets``: the targets' positions at t = 0 in the planning frame, the scenario's
+    coordinates and (geographic) longitude and latitude; nothing for the identity frame."""
+    xy = scenario.target_positions
+    extra = _frame_arrays(scenario, xy)
+    if not extra:
+        return {}
+    return {"targets": {"positions": np.round(xy, METRE_DECIMALS),
+                        **{f"positions_{k}": v for k, v in extra.items()}}}
 
 
 def dumps(obj: Any, **kwargs: Any) -> str:
@@ -284,13 +333,38 @@ def _toml_value(value: Any) -> str:
 
 def scenario_toml(scenario: Scenario) -> str:
     """A TOML file that :func:`~persistmon.scenario.load_scenario` reads back as
-    ``scenario`` (every target written out, with its own growth rate and initial value)."""
+    ``scenario`` (every target written out, with its own growth rate and initial value).
+
+    Coordinates are written in the scenario's own (``scenario.frame.to_scenario``: longitude
+    and latitude for ``crs = "EPSG:4326"``), so the file reloads to the same planning problem
+    (a geographic one to within the projection's round trip, about 1e-9 m)."""
+    from .frame import to_scenario_short
+
     m = scenario.mission
+    frame = scenario.frame
+    identity = frame.describe().get("kind") == "identity"
+
+    def outline(points) -> list[list[float]]:
+        if identity:
+            return [[float(x), float(y)] for x, y in points]
+        return [[float(x), float(y)] for x, y in to_scenario_short(frame, points)]
+
+    def point(xy) -> list[float]:
+        return outline([xy])[0]
+
     lines = [f"name = {_toml_string(scenario.name)}"]
     if scenario.description:
         lines.append(f"description = {_toml_string(scenario.description)}")
-    lines += ["", "[mission]", f"width = {_toml_value(m.width)}",
-              f"height = {_toml_value(m.height)}", f"horizon = {_toml_value(m.horizon)}",
+    lines += ["", "[mission]"]
+    if frame.geographic:
+        lines.append(f"crs = {_toml_string(frame.crs)}")
+    if identity:  # a shifted or geographic area is its boundary's bounding box
+        lines += [f"width = {_toml_value(m.width)}", f"height = {_toml_value(m.height)}"]
+    if m.boundary is not None:
+        lines.append(f"boundary = {_toml_value(outline(m.boundary))}")
+        if m.holes:
+            lines.append(f"holes = {_toml_value([outline(h) for h in m.holes])}")
+    lines += [f"horizon = {_toml_value(m.horizon)}",
               f"time_step = {_toml_value(m.time_step)}",
               f"min_separation = {_toml_value(m.min_separation)}"]
     default_growth = (scenario.targets[0].growth_rate if scenario.targets
@@ -299,7 +373,8 @@ def scenario_toml(scenario: Scenario) -> str:
               f"reduction_rate = {_toml_value(scenario.reduction_rate)}"]
     lines += ["", "[sensing]", f"line_of_sight = {_toml_value(scenario.line_of_sight)}"]
     for t in scenario.targets:
-        lines += ["", "[[targets]]", f"x = {_toml_value(t.x)}", f"y = {_toml_value(t.y)}",
+        x, y = point((t.x, t.y))
+        lines += ["", "[[targets]]", f"x = {_toml_value(x)}", f"y = {_toml_value(y)}",
                   f"growth_rate = {_toml_value(t.growth_rate)}",
                   f"initial = {_toml_value(t.initial)}", f"known = {_toml_value(t.known)}"]
         if t.believed_growth_rate is not None:
@@ -310,7 +385,7 @@ def scenario_toml(scenario: Scenario) -> str:
             if mo.kind == "linear":
                 motion["velocity"] = mo.velocity
             else:
-                motion.update(center=mo.center, period=mo.period)
+                motion.update(center=point(mo.center), period=mo.period)
             lines.append(f"motion = {_toml_value(motion)}")
     for a in scenario.agents:
         lines += ["", "[[agents]]", f"sensing_radius = {_toml_value(a.sensing_radius)}",
@@ -320,11 +395,13 @@ def scenario_toml(scenario: Scenario) -> str:
             lines.append(f"initial = {_toml_value(dict(a.initial))}")
         for key in ("max_acceleration", "start", "start_heading"):
             if getattr(a, key) is not None:
-                lines.append(f"{key} = {_toml_value(getattr(a, key))}")
+                value = point(a.start) if key == "start" else getattr(a, key)
+                lines.append(f"{key} = {_toml_value(value)}")
         if a.sensing_model != "linear":
             lines.append(f"sensing_model = {_toml_value(a.sensing_model)}")
     for o in scenario.obstacles:
-        lines += ["", "[[obstacles]]", f"x = {_toml_value(o.x)}", f"y = {_toml_value(o.y)}",
+        x, y = point((o.x, o.y))
+        lines += ["", "[[obstacles]]", f"x = {_toml_value(x)}", f"y = {_toml_value(y)}",
                   f"radius = {_toml_value(o.radius)}", f"known = {_toml_value(o.known)}"]
     return "\n".join(lines) + "\n"
 
