@@ -400,6 +400,10 @@ def scenario_toml(scenario: Scenario) -> str:
         if a.sensing_model != "linear":
             lines.append(f"sensing_model = {_toml_value(a.sensing_model)}")
     for o in scenario.obstacles:
+        if o.polygon is not None:
+            lines += ["", "[[obstacles]]", f"polygon = {_toml_value(outline(o.polygon))}",
+                      f"known = {_toml_value(o.known)}"]
+            continue
         x, y = point((o.x, o.y))
         lines += ["", "[[obstacles]]", f"x = {_toml_value(x)}", f"y = {_toml_value(y)}",
                   f"radius = {_toml_value(o.radius)}", f"known = {_toml_value(o.known)}"]

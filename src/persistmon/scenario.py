@@ -253,8 +253,8 @@ class Scenario:
 #: the known keys of each table, in the order they are listed in messages
 TOP_KEYS = ("name", "description", "mission", "uncertainty", "sensing", "targets",
             "target_grid", "agents", "obstacles")
-MISSION_KEYS = ("width", "height", "horizon", "time_step", "min_separation", "crs", "boundary",
-                "holes")
+MISSION_KEYS = ("width", "height", "horizon", "time_step", "min_separation", "boundary", "holes",
+                "crs")
 SENSING_KEYS = ("line_of_sight",)
 UNCERTAINTY_KEYS = ("growth_rate", "reduction_rate", "initial")
 TARGET_KEYS = ("x", "y", "growth_rate", "initial", "motion", "known", "believed_growth_rate")
@@ -262,7 +262,7 @@ MOTION_KEYS = {"linear": ("kind", "velocity"), "circle": ("kind", "center", "per
 GRID_KEYS = ("x", "y", "shape")
 AGENT_KEYS = ("sensing_radius", "speed", "trajectory", "initial", "max_acceleration", "start",
               "start_heading", "sensing_model")
-OBSTACLE_KEYS = ("x", "y", "radius", "known")
+OBSTACLE_KEYS = ("x", "y", "radius", "polygon", "known")
 
 DEFAULT_SCENARIO = "thesis-multi-agent.toml"
 
@@ -518,19 +518,24 @@ def _parse(data: Mapping[str, Any], where: str, *, source: str | None,
                    for i, table in enumerate(agent_tables))
     if not agents:
         check.fail("agents", "must have at least one agent ([[agents]])")
-    obstacles = tuple(_obstacle(check, table, f"obstacles[{i}]", mission) for i, table
-                      in enumerate(check.tables(data.get("obstacles", []), "obstacles")))
+    obstacles = tuple(_obstacle(check, table, f"obstacles[{i}]", mission, check.frame)
+                      for i, table in enumerate(check.tables(data.get("obstacles", []),
+                                                             "obstacles")))
+    kept = _in_area(check, mission, [t for t, _ in targets],
+                    len(data.get("targets", [])), agents, obstacles)
     for i, agent in enumerate(agents):
         if agent.start is None:
             continue
         for j, obstacle in enumerate(obstacles):
+            if obstacle.polygon is not None:
+                continue  # checked against its outline (_in_area)
             gap = math.hypot(agent.start[0] - obstacle.x, agent.start[1] - obstacle.y)
             if gap < obstacle.radius:
                 check.fail(f"agents[{i}].start", f"is inside obstacles[{j}] (centre "
                            f"{obstacle.x:g}, {obstacle.y:g}, radius {obstacle.radius:g}; the "
                            f"start is {gap:.3g} from its centre)", list(agent.start))
     line_of_sight = _sensing(check, data)
-    scenario = Scenario(mission=mission, targets=tuple(t for t, _ in targets), agents=agents,
+    scenario = Scenario(mission=mission, targets=tuple(kept), agents=agents,
                         reduction_rate=reduction, obstacles=obstacles,
                         line_of_sight=line_of_sight, name=name, description=description,
                         source=source, frame=check.frame)
@@ -547,28 +552,20 @@ class _Raw(str):
 
 def _mission(check: _Checker, data: Mapping[str, Any]) -> Mission:
     if "mission" not in data:
-        check.fail("mission", "is required (a [mission] table with width, height, horizon)")
+        check.fail("mission", "is required (a [mission] table with width, height (or boundary), "
+                   "horizon)")
     table = check.table(data["mission"], "mission")
     check.known(table, "mission", MISSION_KEYS)
-    boundary, holes = _area(check, table)  # sets the frame: before any other coordinate
-    if boundary is not None and "width" not in table and "height" not in table:
-        # the planning frame is the boundary's bounding box, from (0, 0)
-        width = max(x for x, _ in boundary)
-        height = max(y for _, y in boundary)
-        for key, value in (("width", width), ("height", height)):
-            if not value > 0:
-                check.fail("mission.boundary", f"must enclose an area (its {key} is 0)")
-            check.length(value, f"mission.boundary ({key})")
-    else:
+    frame = _frame(check, table)  # before any coordinate is read
+    boundary, holes = _area(check, table, frame)
+    if boundary is None:
         width = check.positive(check.number(table, "mission", "width"), "mission.width")
         height = check.positive(check.number(table, "mission", "height"), "mission.height")
-        for key, value in (("width", width), ("height", height)):
-            check.length(value, f"mission.{key}")
-        for path, outline in _outlines(boundary, holes):
-            for i, (x, y) in enumerate(outline):
-                if not (0.0 <= x <= width and 0.0 <= y <= height):
-                    check.fail(f"{path}[{i}]", f"must lie in the mission [0, {width:g}] x "
-                               f"[0, {height:g}]", [x, y])
+    else:  # the boundary's bounding box from the origin
+        width = max(x for x, _ in boundary)
+        height = max(y for _, y in boundary)
+    for key, value in (("width", width), ("height", height)):
+        check.length(value, f"mission.{key}")
     horizon = check.positive(check.number(table, "mission", "horizon"), "mission.horizon")
     dt = check.positive(check.number(table, "mission", "time_step", 0.01), "mission.time_step")
     if dt > horizon:
@@ -594,37 +591,104 @@ def _mission(check: _Checker, data: Mapping[str, Any]) -> Mission:
                    min_separation=sep, boundary=boundary, holes=holes)  # K >= 1
 
 
-def _outlines(boundary, holes):
-    """``(field, outline)`` of the boundary and each hole (none without a boundary)."""
-    if boundary is None:
-        return []
-    return [("mission.boundary", boundary)] + [(f"mission.holes[{i}]", h)
-                                               for i, h in enumerate(holes)]
+def _area(check: _Checker, table: Mapping[str, Any], frame: Frame):
+    """``mission.boundary`` and ``mission.holes`` (planning frame), or ``(None, ())``."""
+    if "boundary" not in table:
+        if "holes" in table:
+            check.fail("mission.holes", "needs mission.boundary (holes are cut out of it)")
+        return None, ()
+    for key in ("width", "height"):
+        if key in table:
+            check.fail(f"mission.{key}", "must not be given with mission.boundary (the "
+                       "mission's width and height are the boundary's bounding box)")
+    boundary = _outline(check, table["boundary"], "mission.boundary", frame)
+    value = table.get("holes", [])
+    if not isinstance(value, list | tuple):
+        check.fail("mission.holes", "must be an array of outlines [[[x, y], ...], ...]", value)
+    holes = tuple(_outline(check, h, f"mission.holes[{i}]", frame) for i, h in enumerate(value))
+    from shapely.geometry import Polygon
+
+    shell = Polygon(boundary)
+    cut = [Polygon(h) for h in holes]
+    for i, hole in enumerate(cut):
+        if not shell.contains(hole):
+            check.fail(f"mission.holes[{i}]", "must lie inside mission.boundary (it crosses or "
+                       "leaves it)")
+        for j in range(i):
+            if hole.intersects(cut[j]) and not hole.touches(cut[j]):
+                check.fail(f"mission.holes[{i}]", f"overlaps mission.holes[{j}]")
+    whole = Polygon(boundary, list(holes))
+    if not whole.is_valid:
+        check.fail("mission.holes", _validity(whole))
+    return boundary, holes
 
 
-Outline = tuple[tuple[float, float], ...]
+def _validity(polygon) -> str:
+    """Shapely's reason a polygon is not valid, as a message: ``self-intersects near (x, y)``."""
+    import re
+
+    from shapely.validation import explain_validity
+
+    text = explain_validity(polygon)
+    found = re.match(r"\s*([^\[]*)\[\s*(\S+)\s+(\S+)\s*\]", text)
+    if not found:
+        return f"is not a valid polygon ({text})"
+    reason, x, y = found.group(1).strip(), float(found.group(2)), float(found.group(3))
+    words = {"Self-intersection": "self-intersects", "Ring Self-intersection": "self-intersects",
+             "Hole lies outside shell": "has a hole outside its outline",
+             "Interior is disconnected": "is cut in pieces by its holes",
+             "Nested holes": "has nested holes", "Too few points": "has too few points"}
+    return f"{words.get(reason, reason.lower())} near ({x:g}, {y:g})"
 
 
-def _area(check: _Checker, table: Mapping[str, Any]) -> tuple[Outline | None,
-                                                                tuple[Outline, ...]]:
-    """The scenario's frame (set on ``check``) from ``[mission]`` ``crs`` and ``boundary``,
-    and the boundary and holes in the planning frame (None and () without a boundary).
+def _outline(check: _Checker, value: Any, path: str, frame: Frame = IDENTITY
+             ) -> tuple[tuple[float, float], ...]:
+    """A simple polygon ``[[x, y], ...]`` (at least 3 distinct vertices, the closing vertex
+    optional), through ``frame.to_local``, checked with shapely: valid (no self-intersection),
+    of non-zero area, its coordinates >= 0 in the planning frame."""
+    raw = _raw_points(check, value, path)
+    local = frame.to_local(raw)
+    if not np.all(np.isfinite(local)):
+        check.fail(path, "has coordinates that are not finite in the planning frame")
+    pts = [(float(x), float(y)) for x, y in local]
+    if len(pts) > 1 and pts[0] == pts[-1]:
+        pts = pts[:-1]
+    for i, (x, y) in enumerate(pts):
+        if not (x >= 0.0 and y >= 0.0):
+            check.fail(f"{path}[{i}]", "must have coordinates >= 0 (the planning frame starts "
+                       "at the origin)", [x, y])
+        if not (x <= MAX_LENGTH and y <= MAX_LENGTH):
+            check.fail(f"{path}[{i}]", f"must have coordinates <= {MAX_LENGTH:g}", [x, y])
+    if len(set(pts)) < 3:
+        check.fail(path, "must have at least 3 distinct vertices", value)
+    from shapely.geometry import Polygon
 
-    * ``crs = "EPSG:4326"`` (or another 2D CRS): every coordinate in that CRS; the frame is
-      :func:`persistmon.frame.geographic_frame` of the boundary, which is required (width and
-      height are refused: they are the boundary's extent in metres);
-    * a boundary without width and height: the planning frame starts at its bounding box's
-      lower-left corner (:func:`persistmon.frame.shift_frame`, the identity if that is at the
-      origin already);
-    * otherwise (width and height given) the identity.
+    polygon = Polygon(pts)
+    if not polygon.area > 0.0:
+        check.fail(path, "has zero area (its vertices are collinear)")
+    if not polygon.is_valid:
+        check.fail(path, _validity(polygon))
+    return tuple(pts)
+
+
+def _frame(check: _Checker, table: Mapping[str, Any]) -> Frame:
+    """The scenario's frame from ``[mission]`` ``crs`` and ``boundary``, also set on
+    ``check`` (and the pyproj CRS as ``check.crs``), before any coordinate is read:
+
+    * ``crs = "EPSG:4326"`` (or another 2D CRS pyproj knows): every coordinate is in that CRS;
+      the frame is :func:`persistmon.frame.geographic_frame` of the boundary, which is
+      required (its extent in metres is the mission's width and height);
+    * a boundary far from the origin (a coordinate < 0, or a margin to an axis larger than the
+      boundary's own extent, e.g. UTM eastings): a shift to its bounding box's lower-left
+      corner (:func:`persistmon.frame.shift_frame`);
+    * otherwise the identity.
     """
-    crs_text = None
     if "crs" in table:
-        crs_text = table["crs"]
-        if not isinstance(crs_text, str):
-            check.fail("mission.crs", 'must be a string such as "EPSG:4326"', crs_text)
+        text = table["crs"]
+        if not isinstance(text, str):
+            check.fail("mission.crs", 'must be a string such as "EPSG:4326"', text)
         try:
-            check.crs = parse_crs(crs_text)
+            check.crs = parse_crs(text)
         except FrameError as exc:
             check.fail("mission.crs", str(exc))
         if "boundary" not in table:
@@ -636,54 +700,33 @@ def _area(check: _Checker, table: Mapping[str, Any]) -> tuple[Outline | None,
                            "mission.boundary; its extent in the planning frame, in metres, is "
                            "the mission's width and height)")
     if "boundary" not in table:
-        if "holes" in table:
-            check.fail("mission.holes", "needs mission.boundary")
-        return None, ()
-    if ("width" in table) != ("height" in table):
-        given, other = ("width", "height") if "width" in table else ("height", "width")
-        check.fail(f"mission.{other}", f"is required with mission.{given} and mission.boundary "
-                   "(give both: the planning rectangle the boundary lies in; or neither: the "
-                   "boundary's bounding box)")
-    raw = _scenario_points(check, table["boundary"], "mission.boundary")
+        return IDENTITY
+    raw = _raw_points(check, table["boundary"], "mission.boundary")
     if check.crs is not None:
         try:
-            check.frame = geographic_frame(crs_text, raw)
+            check.frame = geographic_frame(table["crs"], raw)
         except FrameError as exc:
             check.fail("mission.boundary", str(exc))
-    elif "width" not in table:
+        return check.frame
+    points = np.array(raw, dtype=float)
+    low, extent = points.min(axis=0), np.ptp(points, axis=0)
+    if np.any(low < 0.0) or np.any(low > extent):
         check.frame = shift_frame(raw)
-    boundary = _local_points(check, raw, "mission.boundary")
-    holes = []
-    if "holes" in table:
-        value = table["holes"]
-        if not isinstance(value, list | tuple):
-            check.fail("mission.holes", "must be an array of outlines [[[x, y], ...], ...]",
-                       value)
-        for i, hole in enumerate(value):
-            holes.append(_outline(check, hole, f"mission.holes[{i}]"))
-    return boundary, tuple(holes)
+    return check.frame
 
 
-def _outline(check: _Checker, value: Any, path: str) -> Outline:
-    """An outline ``[[x, y], ...]`` (at least 3 points) in the scenario's coordinates, as
-    planning coordinates (the frame must be set: :func:`_area`)."""
-    return _local_points(check, _scenario_points(check, value, path), path)
-
-
-def _scenario_points(check: _Checker, value: Any, path: str) -> list[tuple[float, float]]:
-    """An outline's points as read (scenario coordinates), each a place in the scenario's
-    CRS; at least 3."""
+def _raw_points(check: _Checker, value: Any, path: str) -> list[tuple[float, float]]:
+    """An outline's points as read (the scenario's coordinates), each a place in its CRS."""
     if not isinstance(value, list | tuple) or len(value) < 3:
-        check.fail(path, "must be an outline of at least 3 points [[x, y], ...]", value)
-    points = []
+        check.fail(path, "must be an array of at least 3 points [[x, y], ...]", value)
+    raw = []
     for i, point in enumerate(value):
-        full = f"{path}[{i}]"
         if not isinstance(point, list | tuple) or len(point) != 2:
-            check.fail(full, "must be two numbers [x, y]", point)
-        xy = tuple(check.as_number(v, full) for v in point)
-        _place(check, xy, full)
-        points.append(xy)
-    return points
+            check.fail(f"{path}[{i}]", "must be two numbers [x, y]", point)
+        xy = tuple(check.as_number(v, f"{path}[{i}]") for v in point)
+        _place(check, xy, f"{path}[{i}]")
+        raw.append(xy)
+    return raw
 
 
 def _place(check: _Checker, xy: tuple[float, float], path: str,
@@ -696,7 +739,8 @@ def _place(check: _Checker, xy: tuple[float, float], path: str,
         check.fail(path if axes is None else axes[axis], reason)
 
 
-def _local_points(check: _Checker, points: list[tuple[float, float]], path: str) -> Outline:
+def _local_points(check: _Checker, points: list[tuple[float, float]],
+                  path: str) -> tuple[tuple[float, float], ...]:
     """Scenario points to planning coordinates (finite, or the error naming ``path``)."""
     local = check.frame.to_local(np.array(points, dtype=float).reshape(-1, 2))
     if not np.all(np.isfinite(local)):
@@ -1046,13 +1090,69 @@ def _flyable(check: _Checker, family, initial: Mapping[str, float], path: str,
 
 
 def _obstacle(check: _Checker, table: Mapping[str, Any], path: str,
-              mission: Mission) -> Obstacle:
+              mission: Mission, frame: Frame = IDENTITY) -> Obstacle:
     check.known(table, path, OBSTACLE_KEYS)
+    known = check.boolean(table, path, "known", True)
+    if "polygon" in table:
+        for key in ("x", "y", "radius"):
+            if key in table:
+                check.fail(f"{path}.{key}", "must not be given with polygon (a polygonal "
+                           "obstacle is its outline)")
+        outline = _outline(check, table["polygon"], f"{path}.polygon", frame)
+        for i, (x, y) in enumerate(outline):
+            if not (x <= mission.width and y <= mission.height):
+                check.fail(f"{path}.polygon[{i}]", f"must lie in the mission [0, "
+                           f"{mission.width:g}] x [0, {mission.height:g}]", [x, y])
+        from shapely.geometry import Polygon
+
+        c = Polygon(outline).centroid
+        radius = max(math.hypot(x - c.x, y - c.y) for x, y in outline)
+        return Obstacle(x=float(c.x), y=float(c.y), radius=float(radius), known=known,
+                        polygon=outline)
     x, y = _xy(check, table, path, mission)
     radius = check.length(check.positive(check.number(table, path, "radius"), f"{path}.radius"),
                           f"{path}.radius")
-    known = check.boolean(table, path, "known", True)
     return Obstacle(x=x, y=y, radius=radius, known=known)
+
+
+def _in_area(check: _Checker, mission: Mission, targets: list[Target], explicit: int,
+             agents: tuple[Agent, ...], obstacles: tuple[Obstacle, ...]) -> list[Target]:
+    """With a ``mission.boundary``: refuse explicit targets and agent starts outside the area
+    (or in a hole) and moving targets (their motion bounces off the rectangle), and leave out
+    the ``[target_grid]``'s points outside the area. Agent starts inside a polygonal
+    obstacle are refused, with or without a boundary (as inside a disc)."""
+    from shapely import intersects_xy
+    from shapely.geometry import Polygon
+
+    for i, agent in enumerate(agents):
+        if agent.start is None:
+            continue
+        for j, obstacle in enumerate(obstacles):
+            if obstacle.polygon is not None and intersects_xy(Polygon(obstacle.polygon),
+                                                              *agent.start):
+                check.fail(f"agents[{i}].start", f"is inside obstacles[{j}] (a polygon)",
+                           list(agent.start))
+    if mission.boundary is None:
+        return targets
+    area = Polygon(mission.boundary, [list(h) for h in mission.holes])
+    xy = np.array([[t.x, t.y] for t in targets], dtype=float).reshape(-1, 2)
+    inside = intersects_xy(area, xy[:, 0], xy[:, 1])
+    for i in range(explicit):
+        if not inside[i]:
+            check.fail(f"targets[{i}]", "must lie inside mission.boundary (not in a hole)",
+                       [targets[i].x, targets[i].y])
+        if targets[i].motion is not None:
+            check.fail(f"targets[{i}].motion", "is not supported with mission.boundary yet (a "
+                       "moving target bounces off the bounding rectangle)")
+    for i, agent in enumerate(agents):
+        if agent.start is not None and not intersects_xy(area, *agent.start):
+            check.fail(f"agents[{i}].start", "must lie inside mission.boundary (not in a hole)",
+                       list(agent.start))
+    kept = targets[:explicit] + [t for t, ok in zip(targets[explicit:], inside[explicit:],
+                                                    strict=True) if ok]
+    if not kept:
+        check.fail("target_grid", "has no point inside mission.boundary")
+    return kept
 
 
 # -- memory ----------------------------------------------------------------------------------
