@@ -431,6 +431,20 @@ def _cmd_animate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_import(args: argparse.Namespace) -> int:
+    from .geojson import Options, import_geojson
+
+    out = Path(args.out)
+    _output_dir(out.parent if str(out.parent) else Path("."), given=True, file=args.out)
+    options = Options(agents=args.agents, speed=args.speed, sensing_radius=args.sensing_radius,
+                      trajectory=args.trajectory, order=args.order, horizon=args.horizon,
+                      time_step=args.time_step, growth_rate=args.growth_rate,
+                      reduction_rate=args.reduction_rate, name=args.name)
+    path = import_geojson(args.geojson, out, options, template=args.template)
+    print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="persistmon",
@@ -583,6 +597,48 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--fps", type=_positive_int(1), default=12, metavar="N",
                     help="frames per second (default 12)")
     an.set_defaults(func=_cmd_animate)
+
+    from .trajectories import FAMILIES
+
+    im = sub.add_parser(
+        "import", help="a GeoJSON map (area, obstacles, targets) as a geographic scenario",
+        description="Turn a GeoJSON FeatureCollection into a scenario with crs = EPSG:4326: the "
+                    "Polygon with the property role = \"area\" is the area (its interior "
+                    "rings holes), the other Polygons obstacles, the Points targets (optional "
+                    "properties growth_rate, initial). Agents, horizon and uncertainty come "
+                    "from the options, else a --template scenario (its [[agents]], [sensing], "
+                    "[uncertainty], horizon and time step). Lengths are metres, speeds m/s.",
+    )
+    im.add_argument("geojson", metavar="GEOJSON", help="the GeoJSON file")
+    im.add_argument("--out", required=True, metavar="SCENARIO.toml",
+                    help="the scenario file to write")
+    im.add_argument("--template", metavar="TEMPLATE.toml",
+                    help="a scenario whose agents, sensing, uncertainty, horizon and time step "
+                         "are copied (the options below override them)")
+    im.add_argument("--agents", type=_positive_int(1), metavar="N",
+                    help="number of agents (default: the template's, else 1)")
+    im.add_argument("--speed", type=_positive_float, metavar="V",
+                    help="every agent's speed, m/s (default: the template's, else 1)")
+    im.add_argument("--sensing-radius", type=_positive_float, metavar="R",
+                    help="every agent's sensing radius, metres (required without --template)")
+    im.add_argument("--trajectory", choices=list(FAMILIES), metavar="NAME",
+                    help=f"every agent's trajectory family ({', '.join(FAMILIES)}; default: "
+                         "the template's, else fourier)")
+    im.add_argument("--order", type=_positive_int(1), metavar="G",
+                    help="the Fourier trajectories' order")
+    im.add_argument("--horizon", type=_positive_float, metavar="T",
+                    help="the mission's horizon, seconds (required without --template)")
+    im.add_argument("--time-step", type=_positive_float, metavar="DT",
+                    help="the simulation's time step, seconds (default: the template's, else "
+                         "the schema's 0.01)")
+    im.add_argument("--growth-rate", type=_positive_float, metavar="A",
+                    help="the targets' growth rate where a Point has none (default: the "
+                         "template's, else 0.1)")
+    im.add_argument("--reduction-rate", type=_positive_float, metavar="B",
+                    help="the agents' reduction rate (default: the template's, else 3)")
+    im.add_argument("--name", help="the scenario's name (default: the FeatureCollection's "
+                                   "name, else the GeoJSON file's stem)")
+    im.set_defaults(func=_cmd_import)
     return parser
 
 
