@@ -18,7 +18,8 @@ Three frames:
 
 Why azimuthal equidistant: centred on the area, its scale error depends only on the distance
 ``d`` from the centre, ``d / R / sin(d / R) - 1 ~ (d / R)^2 / 6`` across the radius and none
-along it: 1.0e-7 (0.1 mm per km) at 5 km, i.e. over an area 10 km across, and 4e-6 at 30 km.
+along it: 1.0e-7 (0.1 mm per km) at 5 km, 2e-7 at the corners of a 10 x 10 km square (where a
+distance across the area is off by 0.6 mm at most, tests/test_frame.py), 4e-6 at 30 km.
 A transverse Mercator on the area's central meridian is as good (``(x / R)^2 / 2``, 3e-7 at
 5 km) but only east-west; UTM's zones are 6 degrees wide and scaled by 0.9996, an error of up
 to 4e-4 (4 m per 10 km) in the middle of a zone. PROJ computes the ellipsoidal azimuthal
@@ -34,9 +35,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-#: the largest scale error a geographic frame accepts over its area (an area more than about
-#: 1000 km across: plan in pieces, or in a projected CRS of your own)
-MAX_SCALE_ERROR = 1e-2
+#: the largest scale error a geographic frame accepts over its area, 0.1%: an area more than
+#: about 1000 km across is refused (plan it in pieces)
+MAX_SCALE_ERROR = 1e-3
 
 
 @dataclass(frozen=True)

@@ -337,7 +337,8 @@ def scenario_toml(scenario: Scenario) -> str:
 
     Coordinates are written in the scenario's own (``scenario.frame.to_scenario``: longitude
     and latitude for ``crs = "EPSG:4326"``), so the file reloads to the same planning problem
-    (a geographic one to within the projection's round trip, about 1e-9 m)."""
+    (a point that is no short decimal in degrees to within a few nanometres: the last bit of
+    a latitude is about 1 nm)."""
     from .frame import to_scenario_short
 
     m = scenario.mission
