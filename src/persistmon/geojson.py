@@ -386,5 +386,9 @@ def import_geojson(path: str | Path, out: str | Path, options: Options | None = 
     tables = _template(template) if template is not None else None
     text = scenario_text(collection, str(path), options, tables,
                          None if template is None else Path(template).name)
-    parse_scenario(tomllib.loads(text), str(out))  # refuse to write what would not load
+    try:  # refuse to write what would not load
+        parse_scenario(tomllib.loads(text), str(out))
+    except ScenarioError as exc:
+        raise GeoJSONError(f"{exc} (in the scenario made from {path}, its options and "
+                           f"template: not written)") from None
     return write_atomic(out, text.encode("utf-8"))
