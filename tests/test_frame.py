@@ -263,6 +263,11 @@ start = [412030.0, 5312010.0]
         "5312000.0", "0.0").replace("5312040.0", "40.0").replace("412010.5", "2.0").replace(
         "5312020.25", "3.0").replace("412030.0", "4.0").replace("5312010.0", "5.0")
     assert parse_scenario(tomllib.loads(near)).frame == IDENTITY
+    # and a negative coordinate is shifted away
+    negative = near.replace("[[1.0, 0.0]", "[[-1.0, 0.0]", 1)
+    scn = parse_scenario(tomllib.loads(negative))
+    assert scn.frame == Shift(origin=(-1.0, 0.0)) and scn.mission.boundary[0] == (0.0, 0.0)
+    assert (scn.targets[0].x, scn.mission.width) == (3.0, 52.0)
 
 
 def test_a_target_grid_is_uniform_in_the_scenarios_coordinates():

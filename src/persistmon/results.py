@@ -359,9 +359,9 @@ def scenario_toml(scenario: Scenario) -> str:
     lines += ["", "[mission]"]
     if frame.geographic:
         lines.append(f"crs = {_toml_string(frame.crs)}")
-    if identity:  # a shifted or geographic area is its boundary's bounding box
+    if m.boundary is None:
         lines += [f"width = {_toml_value(m.width)}", f"height = {_toml_value(m.height)}"]
-    if m.boundary is not None:
+    else:  # the mission is the boundary's bounding box
         lines.append(f"boundary = {_toml_value(outline(m.boundary))}")
         if m.holes:
             lines.append(f"holes = {_toml_value([outline(h) for h in m.holes])}")
