@@ -199,6 +199,16 @@ def _not_a_feature(d):
     d["features"][1] = {"type": "Polygon", "coordinates": [HALL]}
 
 
+def _obstacle_across(d):
+    d["features"][1]["geometry"]["coordinates"][0] = [
+        [13.409, 52.502], [13.411, 52.502], [13.411, 52.503], [13.409, 52.502]]
+
+
+def _obstacle_outside(d):
+    d["features"][1]["geometry"]["coordinates"][0] = [
+        [13.5, 52.502], [13.51, 52.502], [13.51, 52.503], [13.5, 52.502]]
+
+
 def _known(d):
     d["features"][2]["properties"]["known"] = "no"
 
@@ -223,6 +233,9 @@ BAD = {
     "a point as the area": (_point_area, "features[2]: an area must be a Polygon, not a Point"),
     "no targets": (_no_targets, "has no targets (Point features)"),
     "not a feature": (_not_a_feature, 'features[1]: must be a Feature'),
+    "obstacle across the edge": (_obstacle_across, "features[1]: the obstacle crosses the edge "
+                                                   "of the area (features[0])"),
+    "obstacle outside": (_obstacle_outside, "features[1]: the obstacle lies outside the area"),
     "known": (_known, 'features[2].properties.known: must be true or false (got "no")'),
 }
 

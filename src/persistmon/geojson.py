@@ -6,7 +6,8 @@ The features, in WGS 84 longitude and latitude (RFC 7946), are read as:
   holes: a river, a lake, a no-fly zone);
 * obstacles: every other Polygon (``role = "obstacle"`` or no role; a MultiPolygon gives one
   obstacle per part; an obstacle's own interior rings are dropped: it covers its courtyard),
-  with an optional boolean ``known`` property;
+  with an optional boolean ``known`` property; each inside the area's outline (a building
+  across the edge is refused: clip it first);
 * targets: every Point (``role = "target"`` or no role; a MultiPoint gives one target per
   point) with optional ``growth_rate``, ``initial``, ``known`` and ``believed_growth_rate``
   properties (the defaults are the scenario's ``[uncertainty]``, as in a TOML scenario);
@@ -211,7 +212,8 @@ def _number(r: _Reader, props: Mapping[str, Any], key: str, at: str) -> float | 
 
 
 def _check_targets(r: _Reader, c: Collection) -> None:
-    """Every target in the area (on its edge counts), and its properties' types."""
+    """Every target in the area (on its edge counts), every obstacle inside the area's
+    outline, and their properties' types."""
     from shapely.geometry import Point, Polygon
 
     area = Polygon(c.area[0], c.area[1:])
@@ -230,7 +232,18 @@ def _check_targets(r: _Reader, c: Collection) -> None:
         if "known" in props and not isinstance(props["known"], bool):
             r.fail(f"{at}.properties.known", f"must be true or false (got "
                    f"{_show(props['known'])})")
-    for i, _, props in c.obstacles:
+    shell = Polygon(c.area[0])
+    for i, outline, props in c.obstacles:
+        obstacle = Polygon(outline)
+        if not obstacle.is_valid:
+            from shapely.validation import explain_validity
+
+            r.fail(f"features[{i}]", f"the obstacle is not a valid polygon "
+                   f"({explain_validity(obstacle)})")
+        if not shell.covers(obstacle):
+            how = "lies outside" if not shell.intersects(obstacle) else "crosses the edge of"
+            r.fail(f"features[{i}]", f"the obstacle {how} the area (features[{c.area_index}]): "
+                   "clip it to the area, or leave it out")
         if "known" in props and not isinstance(props["known"], bool):
             r.fail(f"features[{i}].properties.known", f"must be true or false (got "
                    f"{_show(props['known'])})")
