@@ -300,3 +300,48 @@ def test_a_bad_template_names_the_template(tmp_path, capsys):
     src = write(tmp_path, collection())
     with pytest.raises(ScenarioError, match=r"t\.toml: mission\.horizon is required"):
         import_geojson(src, tmp_path / "x.toml", Options(), template=template)
+
+
+# -- the example ---------------------------------------------------------------------------------
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+#: the command examples/make_search_and_rescue_geo.py documents
+SAR_IMPORT = ["--template", str(EXAMPLES / "search-and-rescue.toml"), "--speed", "12",
+              "--sensing-radius", "40"]
+
+
+def test_the_search_and_rescue_map_is_regenerated(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "sar.geojson"
+    subprocess.run([sys.executable, str(EXAMPLES / "make_search_and_rescue_geo.py"), str(out)],
+                   check=True, capture_output=True)
+    assert out.read_text() == (EXAMPLES / "search-and-rescue.geojson").read_text()
+
+
+def test_the_search_and_rescue_scenario_is_the_import_of_its_map(tmp_path):
+    out = tmp_path / "search-and-rescue-geo.toml"
+    assert main(["import", str(EXAMPLES / "search-and-rescue.geojson"), "--out", str(out),
+                 *SAR_IMPORT]) == 0
+    assert out.read_text() == (EXAMPLES / "search-and-rescue-geo.toml").read_text()
+
+
+def test_the_search_and_rescue_scenario():
+    from shapely.geometry import Point, Polygon
+    from shapely.ops import unary_union
+
+    scn = load_scenario(EXAMPLES / "search-and-rescue-geo.toml")
+    assert scn.frame.geographic and scn.mission.holes  # the river
+    assert 400 < scn.mission.width < 1000 and 400 < scn.mission.height < 1000  # metres
+    assert len(scn.agents) == 3 and all(a.speed == 12.0 and a.sensing_radius == 40.0
+                                        for a in scn.agents)
+    assert len(scn.targets) == 48 and len(scn.obstacles) == 7
+    assert all(o.polygon is not None for o in scn.obstacles)
+    rubble = unary_union([Polygon(o.polygon) for o in scn.obstacles])
+    river = Polygon(scn.mission.holes[0])
+    gaps = np.array([rubble.distance(Point(t.x, t.y)) for t in scn.targets])
+    assert gaps.min() >= 7.99  # metres clear of the rubble
+    assert min(river.distance(Point(t.x, t.y)) for t in scn.targets) >= 7.99
+    # the prior: A = 0.02 + 0.15 exp(-d / 75 m), d in the planning frame's metres
+    assert np.allclose(scn.growth_rates, 0.02 + 0.15 * np.exp(-gaps / 75.0), atol=6e-5)

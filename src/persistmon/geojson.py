@@ -77,7 +77,9 @@ class Collection:
     area_index: int
     obstacles: list[tuple[int, list[list[float]], dict[str, Any]]]
     targets: list[tuple[int, list[float], dict[str, Any]]]
+    #: the collection's own ``name`` and ``description`` members, if strings
     name: str | None = None
+    description: str | None = None
 
 
 class _Reader:
@@ -163,9 +165,10 @@ def read_collection(data: Any, where: str) -> Collection:
         r.fail("", 'has no area (a Polygon feature with the property role = "area")')
     if not targets:
         r.fail("", "has no targets (Point features)")
-    name = data.get("name") if isinstance(data.get("name"), str) else None
+    name, description = (data.get(k) if isinstance(data.get(k), str) else None
+                         for k in ("name", "description"))
     return Collection(area=area, area_index=area_index, obstacles=obstacles, targets=targets,
-                      name=name)
+                      name=name, description=description)
 
 
 def _position(r: _Reader, value: Any, at: str) -> list[float]:
@@ -320,13 +323,14 @@ def scenario_text(collection: Collection, source: str, options: Options,
         uncertainty["reduction_rate"] = options.reduction_rate
     name = options.name or c.name or Path(source).stem
     origin = f" and the template {template_name}" if template_name else ""
-    lines = [f"# Imported by `persistmon import` from {Path(source).name}{origin}: the area is "
-             f"features[{c.area_index}],",
-             "# coordinates are [longitude, latitude] (WGS 84); distances, speeds and radii "
-             "are metres.",
+    lines = [f"# Imported by `persistmon import` from {Path(source).name}{origin}.",
+             f"# The area is features[{c.area_index}]; coordinates are [longitude, latitude] "
+             "(WGS 84);",
+             "# distances, speeds and radii are metres.",
              f"name = {_toml_string(name)}"]
-    if template is not None and isinstance(template.get("description"), str):
-        lines.append(f"description = {_toml_string(template['description'])}")
+    description = c.description or (template or {}).get("description")
+    if isinstance(description, str):
+        lines.append(f"description = {_toml_string(description)}")
     lines += ["", "[mission]", f"crs = {_toml_string(CRS)}",
               f"boundary = {_toml_value(c.area[0])}"]
     if len(c.area) > 1:

@@ -245,6 +245,7 @@ def plot_trajectories(result: Result, path: str | Path, every: int = 10) -> Path
     fig, ax = _new_figure()
     handles: list[Any] = []
     _draw_world(ax, w, h, scn.mission)
+    _frame_labels(ax, scn)
     for ob in scn.obstacles:
         ax.add_patch(_obstacle_patch(ob, facecolor="0.55", edgecolor="0.3", alpha=0.8,
                                      zorder=2))
@@ -517,6 +518,19 @@ def _draw_world(ax, w: float, h: float, mission=None) -> None:
     ax.set_ylabel("y")
 
 
+def _frame_labels(ax, scenario) -> None:
+    """Axis labels that say what the planning frame's metres are when they are not the
+    scenario's own coordinates (a geographic or shifted scenario)."""
+    desc = scenario.frame.describe()
+    if desc.get("kind") == "geographic":
+        ax.set_xlabel("x (m, local frame)")
+        ax.set_ylabel("y (m, local frame)")
+    elif desc.get("kind") == "shift":
+        ox, oy = desc["origin"]
+        ax.set_xlabel(f"x - {ox:g}")
+        ax.set_ylabel(f"y - {oy:g}")
+
+
 def plot_flown(result: Result, path: str | Path) -> Path:
     """A closed-loop mission (:func:`persistmon.simulate`): the flown paths, the points where
     the agents re-planned (numbered), known targets (filled) and hidden ones (open: their
@@ -530,6 +544,7 @@ def plot_flown(result: Result, path: str | Path) -> Path:
     found_t, found_o = _discovery_steps(result)
     fig, ax = _new_figure()
     _draw_world(ax, w, h, scn.mission)
+    _frame_labels(ax, scn)
     handles: list[Any] = [Line2D([], [], ls="", marker="o", ms=5, color="black",
                                  label="target (known)")]
     for j, ob in enumerate(scn.obstacles):
@@ -621,6 +636,7 @@ def animate(result: Result, path: str | Path, frames: int = GIF_FRAMES,
 
     fig, ax = _new_figure((5.0, 5.0))
     _draw_world(ax, w, h, scn.mission)
+    _frame_labels(ax, scn)
     obstacle_patches = []
     for ob in scn.obstacles:
         patch = _obstacle_patch(ob, facecolor="0.55", edgecolor="0.3", alpha=0.85, zorder=2,
