@@ -12,6 +12,7 @@ import tomllib
 
 import numpy as np
 import pytest
+import shapely
 from pyproj import CRS, Geod, Transformer
 
 import persistmon as pm
@@ -50,10 +51,34 @@ def test_round_trips_at_a_nanometre_and_a_picodegree():
     back = frame.to_local(frame.to_scenario(local))
     assert np.abs(back - local).max() < 5e-9
     assert np.abs(back - local).mean() < 1e-9
-    # the planning frame starts at the area's bounding box
-    corners = frame.to_local(AREA)
-    assert corners.min(axis=0).tolist() == [0.0, 0.0]
-    assert 9000 < corners[:, 0].max() < 11000 and 9000 < corners[:, 1].max() < 11000
+    # the planning frame starts at the area's bounding box (its edges densified: the southern
+    # parallel's projection sags 2.2 m below its corners over 10 km)
+    outline = frame.to_local(frame.densify(AREA))
+    assert outline.min(axis=0).tolist() == [0.0, 0.0]
+    assert 2.1 < frame.to_local(AREA)[:, 1].min() < 2.3
+    assert 9000 < outline[:, 0].max() < 11000 and 9000 < outline[:, 1].max() < 11000
+
+
+def test_long_edges_follow_their_parallels_within_a_centimetre():
+    from shapely.geometry import LineString
+
+    frame = geographic_frame("EPSG:4326", AREA)
+    dense = frame.densify(AREA)
+    assert len(dense) > len(AREA) and dense[:1] == [(7.78, 47.95)]
+    assert all(p in dense for p in map(tuple, AREA))
+    # points along every edge in lon/lat, against the planning polygon's edges
+    ring = LineString(list(map(tuple, frame.to_local(dense + dense[:1]))))
+    t = np.linspace(0.0, 1.0, 101)[:, None]
+    corners = np.array(AREA + AREA[:1])
+    along = np.concatenate([a + t * (b - a) for a, b in
+                            zip(corners[:-1], corners[1:], strict=True)])
+    gaps = [ring.distance(shapely.Point(p)) for p in frame.to_local(along)]
+    assert max(gaps) < 0.01
+    # a short edge (a building) is kept as it is, and so is a frame's densified outline
+    house = [(7.8, 47.98), (7.8003, 47.98), (7.8003, 47.9802), (7.8, 47.9802)]
+    assert frame.densify(house) == house
+    assert frame.densify(dense) == dense
+    assert IDENTITY.densify(house) == house
 
 
 def test_a_projected_crs_round_trips_and_reports_lonlat():
@@ -186,8 +211,9 @@ def test_every_coordinate_goes_through_the_frame():
     frame = scn.frame
     assert isinstance(frame, Geographic)
     m = scn.mission
-    assert np.allclose(np.array(m.boundary), frame.to_local(
-        [[7.80, 47.98], [7.812, 47.98], [7.812, 47.988], [7.80, 47.988]]), atol=0)
+    given = [[7.80, 47.98], [7.812, 47.98], [7.812, 47.988], [7.80, 47.988]]
+    assert len(m.boundary) == 6  # the 900 m parallels cut in two (an 18 mm sagitta)
+    assert np.array(m.boundary).tolist() == frame.to_local(frame.densify(given)).tolist()
     assert (m.width, m.height) == tuple(np.array(m.boundary).max(axis=0))
     assert 850 < m.width < 950 and 850 < m.height < 950  # metres
     assert np.array(m.holes[0]) == pytest.approx(frame.to_local(
@@ -219,7 +245,7 @@ def test_a_written_geographic_scenario_reloads_to_the_same_problem():
     scn = geo_scenario()
     text = scenario_toml(scn)
     assert 'crs = "EPSG:4326"' in text and "width" not in text
-    assert "boundary = [[7.8, 47.98], [7.812, 47.98]" in text  # the scenario's own decimals
+    assert "boundary = [[7.8, 47.98], [7.806, 47.98], [7.812, 47.98]" in text  # short decimals
     again = parse_scenario(tomllib.loads(text), "again.toml")
     same = dataclasses.replace(again, name=scn.name, source=scn.source)
     assert same == scn  # bit for bit: the frame, every planning coordinate

@@ -57,7 +57,8 @@ def test_a_feature_collection_imports_loads_and_evaluates(tmp_path):
     assert [t.initial for t in scn.targets] == [1.0, 2.0, 1.0]
     lonlat = scn.frame.to_lonlat(scn.target_positions)
     assert np.abs(lonlat - [[13.402, 52.501], [13.408, 52.505], [13.405, 52.5035]]).max() < 1e-12
-    assert len(scn.mission.holes) == 1 and len(scn.mission.boundary) == 4  # closing point dropped
+    assert len(scn.mission.holes) == 1 and len(scn.mission.holes[0]) == 4  # closing one dropped
+    assert len(scn.mission.boundary) == 6  # the 680 m parallels cut in two (a 12 mm sagitta)
     (hall,) = scn.obstacles
     assert np.abs(scn.frame.to_lonlat(np.array(hall.polygon)) - HALL[:-1]).max() < 1e-12
     assert 600 < scn.mission.width < 700 and 600 < scn.mission.height < 700  # metres

@@ -38,6 +38,12 @@ from numpy.typing import ArrayLike, NDArray
 #: the largest scale error a geographic frame accepts over its area, 0.1%: an area more than
 #: about 1000 km across is refused (plan it in pieces)
 MAX_SCALE_ERROR = 1e-3
+#: metres: how far a polygon's edge in the planning frame may be from the scenario's straight
+#: edge between two longitude, latitude vertices (:meth:`Frame.densify`)
+DENSIFY_TOLERANCE = 0.01
+#: decimals of the points :meth:`Geographic.densify` inserts (1e-9 degrees, 0.1 mm): short
+#: decimals, so a scenario written back holds them exactly
+DENSIFY_DECIMALS = 9
 
 
 @dataclass(frozen=True)
@@ -65,6 +71,13 @@ class Frame:
     def describe(self) -> dict:
         """What ``result.json`` records of the frame."""
         return {"kind": "identity"}
+
+    def densify(self, outline: ArrayLike) -> list[tuple[float, float]]:
+        """A closed outline (scenario coordinates, ``(n, 2)``, the closing vertex optional)
+        with points inserted on its edges where the planning frame's straight edge between
+        two vertices would be more than :data:`DENSIFY_TOLERANCE` from the scenario's: none
+        here (a straight edge stays straight)."""
+        return [(float(x), float(y)) for x, y in np.asarray(outline, dtype=float).reshape(-1, 2)]
 
 
 #: the frame of a scenario that gives planning coordinates directly
@@ -126,7 +139,8 @@ class Geographic(Frame):
 
     def __getstate__(self):
         # the transformers are rebuilt on first use (pickles stay small and portable)
-        return {k: v for k, v in self.__dict__.items() if k != "_transformers"}
+        return {k: v for k, v in self.__dict__.items() if k not in ("_transformers",
+                                                                      "_degrees")}
 
     def projected(self, xy: ArrayLike) -> NDArray[np.float64]:
         """Scenario coordinates to the local projection (metres, before the offset)."""
@@ -147,6 +161,39 @@ class Geographic(Frame):
         a = np.array(xy, dtype=float) + np.asarray(self.offset, dtype=float)
         x, y = self._transformers[which].transform(a[..., 0], a[..., 1])
         return np.stack([np.asarray(x, dtype=float), np.asarray(y, dtype=float)], axis=-1)
+
+    def densify(self, outline: ArrayLike) -> list[tuple[float, float]]:
+        """Points inserted on the edges of an outline in longitude and latitude: an edge is
+        straight in longitude and latitude (RFC 7946; a parallel, say), its projection is not
+        (a parallel's sagitta is ``L^2 tan(lat) / 8 R``: 0.3 m over 3.4 km at 52 degrees), so
+        an edge whose projected midpoint is more than :data:`DENSIFY_TOLERANCE` from the
+        chord's is cut into ``n`` equal parts in longitude and latitude, the sagitta falling
+        with ``n^2``. The new points are rounded to :data:`DENSIFY_DECIMALS`. A projected CRS's
+        edges are kept (straight there, and nearly so in the local frame)."""
+        points = super().densify(outline)
+        if not self._degrees or len(points) < 2:
+            return points
+        closed = points[0] == points[-1]
+        ring = points[:-1] if closed else points
+        a = np.array(ring)
+        b = np.roll(a, -1, axis=0)
+        mid = self.projected(0.5 * (a + b))
+        chord = 0.5 * (self.projected(a) + self.projected(b))
+        sagitta = np.linalg.norm(mid - chord, axis=-1)
+        out: list[tuple[float, float]] = []
+        for i, (p, q) in enumerate(zip(a, b, strict=True)):
+            out.append(ring[i])
+            if not sagitta[i] > DENSIFY_TOLERANCE:
+                continue
+            n = math.ceil(math.sqrt(sagitta[i] / DENSIFY_TOLERANCE))
+            for k in range(1, n):
+                x, y = p + (q - p) * (k / n)
+                out.append((round(float(x), DENSIFY_DECIMALS), round(float(y), DENSIFY_DECIMALS)))
+        return out + [out[0]] if closed else out
+
+    @functools.cached_property
+    def _degrees(self) -> bool:
+        return bool(parse_crs(self.crs).is_geographic)
 
     def scale_error(self, xy: ArrayLike) -> float:
         """The largest relative scale error of the projection at scenario points ``xy``
@@ -235,7 +282,8 @@ def geographic_frame(crs_text: str, outline: ArrayLike) -> Geographic:
         center_lon = (center_lon + 180.0) % 360.0 - 180.0
     center_lat = 0.5 * (float(lats.min()) + float(lats.max()))
     frame = Geographic(crs=crs_text, center=(center_lon, center_lat))
-    projected = frame.projected(points)
+    # the offset of the outline as the planning frame holds it (its edges densified)
+    projected = frame.projected(frame.densify(points))
     if not np.all(np.isfinite(projected)):
         raise FrameError("the area cannot be projected (a coordinate is not a place)")
     frame = Geographic(crs=crs_text, center=(center_lon, center_lat),

@@ -671,6 +671,11 @@ def _outline(check: _Checker, value: Any, path: str, frame: Frame = IDENTITY
         check.fail(path, _validity(polygon))
     if not polygon.area > 0.0:
         check.fail(path, "has zero area")
+    dense = frame.densify(raw)  # a geographic outline's long edges follow its lon/lat lines
+    if len(dense) != len(raw):
+        pts = [(float(x), float(y)) for x, y in frame.to_local(dense)]
+        if len(pts) > 1 and pts[0] == pts[-1]:
+            pts = pts[:-1]
     return tuple(pts)
 
 
