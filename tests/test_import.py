@@ -69,6 +69,20 @@ def test_a_feature_collection_imports_loads_and_evaluates(tmp_path):
     assert not list(tmp_path.glob(".*.tmp"))  # written atomically: no temporary file left
 
 
+def test_a_hole_may_be_a_feature_of_its_own(tmp_path):
+    data = collection()
+    area = data["features"][0]
+    area["geometry"]["coordinates"] = [AREA]
+    data["features"].append(feature("Polygon", [POND], role="hole", name="pond"))
+    scn = load_scenario(import_geojson(write(tmp_path, data), tmp_path / "h.toml", OPTIONS))
+    assert len(scn.mission.holes) == 1
+    assert np.abs(scn.frame.to_lonlat(np.array(scn.mission.holes[0])) - POND[:-1]).max() < 1e-12
+    # a target in it is outside the area
+    data["features"][3]["geometry"]["coordinates"] = [13.403, 52.505]
+    with pytest.raises(GeoJSONError, match=r"features\[3\]: the target .* lies outside"):
+        import_geojson(write(tmp_path, data), tmp_path / "h.toml", OPTIONS)
+
+
 def test_the_text_written(tmp_path):
     c = read_collection(collection(), "map.geojson")
     text = scenario_text(c, "map.geojson", OPTIONS)
@@ -210,6 +224,15 @@ def _obstacle_outside(d):
         [13.5, 52.502], [13.51, 52.502], [13.51, 52.503], [13.5, 52.502]]
 
 
+def _hole_outside(d):
+    d["features"].append(feature("Polygon", [[[13.5, 52.502], [13.51, 52.502], [13.51, 52.503],
+                                              [13.5, 52.502]]], role="hole"))
+
+
+def _point_hole(d):
+    d["features"][2]["properties"] = {"role": "hole"}
+
+
 def _known(d):
     d["features"][2]["properties"]["known"] = "no"
 
@@ -227,7 +250,7 @@ BAD = {
     "open ring": (_open_ring, "features[1].geometry.coordinates[0]: must be closed"),
     "longitude": (_longitude, "features[2].geometry.coordinates: longitude 213.4 is not in "
                               "[-180, 180]"),
-    "role": (_role, 'features[1].properties.role: must be one of area, obstacle, target (got '
+    "role": (_role, 'features[1].properties.role: must be one of area, hole, obstacle, target (got '
                     '"building")'),
     "growth rate": (_growth, 'features[2].properties.growth_rate: must be a finite number '
                              '(got "high")'),
@@ -237,6 +260,8 @@ BAD = {
     "obstacle across the edge": (_obstacle_across, "features[1]: the obstacle crosses the edge "
                                                    "of the area (features[0])"),
     "obstacle outside": (_obstacle_outside, "features[1]: the obstacle lies outside the area"),
+    "hole outside": (_hole_outside, "features[5]: the hole is not inside the area (features[0])"),
+    "a point as a hole": (_point_hole, "features[2]: a hole must be a Polygon, not a Point"),
     "known": (_known, 'features[2].properties.known: must be true or false (got "no")'),
 }
 

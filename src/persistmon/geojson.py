@@ -3,7 +3,8 @@
 The features, in WGS 84 longitude and latitude (RFC 7946), are read as:
 
 * the area: the one Polygon whose property ``role`` is ``"area"`` (its interior rings are
-  holes: a river, a lake, a no-fly zone);
+  holes: a river, a lake, a no-fly zone); a Polygon with ``role = "hole"`` is one more hole
+  (a river drawn as a feature of its own), inside the area;
 * obstacles: every other Polygon (``role = "obstacle"`` or no role; a MultiPolygon gives one
   obstacle per part; an obstacle's own interior rings are dropped: it covers its courtyard),
   with an optional boolean ``known`` property; each inside the area's outline (a building
@@ -36,7 +37,7 @@ from .errors import ScenarioError
 #: the GeoJSON file's CRS: RFC 7946 coordinates are WGS 84 longitude, latitude
 CRS = "EPSG:4326"
 #: the ``role`` values a feature may have
-ROLES = ("area", "obstacle", "target")
+ROLES = ("area", "hole", "obstacle", "target")
 #: the target properties carried into the scenario (others, e.g. ``name``, are ignored)
 TARGET_PROPERTIES = ("growth_rate", "initial", "known", "believed_growth_rate")
 #: the largest GeoJSON file read
@@ -77,6 +78,8 @@ class Collection:
     area_index: int
     obstacles: list[tuple[int, list[list[float]], dict[str, Any]]]
     targets: list[tuple[int, list[float], dict[str, Any]]]
+    #: the holes given as features of their own (``role = "hole"``): (index, outer ring)
+    holes: list[tuple[int, list[list[float]]]] = field(default_factory=list)
     #: the collection's own ``name`` and ``description`` members, if strings
     name: str | None = None
     description: str | None = None
@@ -117,6 +120,7 @@ def read_collection(data: Any, where: str) -> Collection:
     area_index = -1
     obstacles: list[tuple[int, list[list[float]], dict[str, Any]]] = []
     targets: list[tuple[int, list[float], dict[str, Any]]] = []
+    holes: list[tuple[int, list[list[float]]]] = []
     for i, feature in enumerate(features):
         at = f"features[{i}]"
         if not isinstance(feature, Mapping) or feature.get("type") != "Feature":
@@ -148,11 +152,14 @@ def read_collection(data: Any, where: str) -> Collection:
                     if area is not None:
                         r.fail(at, f"is a second area (features[{area_index}] is one already)")
                     area, area_index = rings, i
+                elif role == "hole":
+                    holes.append((i, rings[0]))
                 else:
                     obstacles.append((i, rings[0], dict(props)))
         elif kind in ("Point", "MultiPoint"):
-            if role in ("area", "obstacle"):
-                r.fail(at, f"an {role} must be a Polygon, not a {kind}")
+            if role in ("area", "hole", "obstacle"):
+                article = "a" if role == "hole" else "an"
+                r.fail(at, f"{article} {role} must be a Polygon, not a {kind}")
             points = ([coords] if kind == "Point" else
                       coords if isinstance(coords, list) else r.fail(gat, "must be a list"))
             for j, point in enumerate(points):
@@ -168,7 +175,7 @@ def read_collection(data: Any, where: str) -> Collection:
     name, description = (data.get(k) if isinstance(data.get(k), str) else None
                          for k in ("name", "description"))
     return Collection(area=area, area_index=area_index, obstacles=obstacles, targets=targets,
-                      name=name, description=description)
+                      holes=holes, name=name, description=description)
 
 
 def _position(r: _Reader, value: Any, at: str) -> list[float]:
@@ -219,7 +226,12 @@ def _check_targets(r: _Reader, c: Collection) -> None:
     outline, and their properties' types."""
     from shapely.geometry import Point, Polygon
 
-    area = Polygon(c.area[0], c.area[1:])
+    shell = Polygon(c.area[0])
+    for i, ring in c.holes:
+        if not shell.contains(Polygon(ring)):
+            r.fail(f"features[{i}]", f"the hole is not inside the area (features[{c.area_index}]"
+                   ")")
+    area = Polygon(c.area[0], c.area[1:] + [ring for _, ring in c.holes])
     if not area.is_valid:
         from shapely.validation import explain_validity
 
@@ -235,7 +247,6 @@ def _check_targets(r: _Reader, c: Collection) -> None:
         if "known" in props and not isinstance(props["known"], bool):
             r.fail(f"{at}.properties.known", f"must be true or false (got "
                    f"{_show(props['known'])})")
-    shell = Polygon(c.area[0])
     for i, outline, props in c.obstacles:
         obstacle = Polygon(outline)
         if not obstacle.is_valid:
@@ -333,8 +344,9 @@ def scenario_text(collection: Collection, source: str, options: Options,
         lines.append(f"description = {_toml_string(description)}")
     lines += ["", "[mission]", f"crs = {_toml_string(CRS)}",
               f"boundary = {_toml_value(c.area[0])}"]
-    if len(c.area) > 1:
-        lines.append(f"holes = {_toml_value(c.area[1:])}")
+    holes = c.area[1:] + [ring for _, ring in c.holes]
+    if holes:
+        lines.append(f"holes = {_toml_value(holes)}")
     lines.append(f"horizon = {_toml_value(float(horizon))}")
     if time_step is not None:
         lines.append(f"time_step = {_toml_value(float(time_step))}")
