@@ -387,3 +387,34 @@ def test_the_example_scenarios_keep_the_identity_frame():
     from persistmon.scenario import default_scenario_path
 
     assert load_scenario(default_scenario_path()).frame == IDENTITY
+
+
+def test_a_scenario_in_a_projected_crs_plans_in_true_metres():
+    """UTM coordinates (scale 0.9996 and more off the zone's centre) are re-projected: the
+    planning frame's distances are geodesic, not UTM's."""
+    geo = geo_scenario()
+    utm = Transformer.from_crs(CRS.from_epsg(4326), CRS.from_epsg(32632), always_xy=True)
+
+    def east_north(match) -> str:
+        lon, lat = float(match.group(1)), float(match.group(2))
+        x, y = utm.transform(lon, lat)
+        return f"[{x!r}, {y!r}]"
+
+    import re
+
+    text = re.sub(r"\[(7\.\d+), (47\.\d+)\]", east_north, GEO).replace("EPSG:4326", "EPSG:32632")
+    text = re.sub(r"x = (7\.\d+)\ny = (47\.\d+)",
+                  lambda m: "x = {!r}\ny = {!r}".format(*utm.transform(float(m.group(1)),
+                                                                       float(m.group(2)))),
+                  text)
+    scn = geo_scenario(text)
+    assert scn.frame.geographic and scn.frame.crs == "EPSG:32632"
+    # the same places as the lon/lat scenario, to a millimetre (the frames' centres differ
+    # by the UTM grid's curvature: compare distances, not coordinates)
+    a, b = scn.target_positions, geo.target_positions
+    assert abs(np.linalg.norm(a[0] - a[1]) - np.linalg.norm(b[0] - b[1])) < 1e-3
+    lonlat = scn.frame.to_lonlat(scn.target_positions)
+    assert np.abs(lonlat - [[7.802, 47.982], [7.810, 47.9865]]).max() < 1e-9
+    # UTM's own distance is off by its scale, about 4e-4 here
+    x, y = utm.transform([7.802, 7.810], [47.982, 47.9865])
+    assert abs(np.hypot(x[0] - x[1], y[0] - y[1]) / np.linalg.norm(a[0] - a[1]) - 1) > 1e-4
