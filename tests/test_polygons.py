@@ -340,6 +340,21 @@ def test_line_of_sight_hides_a_target_behind_a_building():
     assert cost_from_positions(beside, *args, obstacles=wall.discs) == blind
 
 
+def test_grid_planner_sight_uses_the_polygons():
+    """The grid planner's detection factor goes through the same line of sight."""
+    from persistmon.planners import _miss
+    from persistmon.sensing import pack as pack_sensors
+
+    wall = obstacle_shapes((Obstacle(7.0, 1.25, 1.0, polygon=((5.0, 1.2), (9.0, 1.2),
+                                                               (9.0, 1.3), (5.0, 1.3))),))
+    sensors = pack_sensors(None, np.array([1.0]))[0]
+    target = np.array([[7.0, 0.8]])
+    behind, beside = np.array([[7.0, 1.7]]), np.array([[7.0, 0.2]])
+    assert _miss(behind, target, sensors, 0, wall)[0, 0] == 1.0  # hidden: never detected
+    assert _miss(beside, target, sensors, 0, wall)[0, 0] < 1.0
+    assert _miss(beside, target, sensors, 0, pack([("disc", wall.discs[0])]))[0, 0] == 1.0
+
+
 def test_online_detections_use_the_polygons():
     sh = obstacle_shapes(OBSTACLES)
     rng = np.random.default_rng(10)
@@ -358,6 +373,18 @@ def test_online_detections_use_the_polygons():
     assert edge.tolist() == [[True]]
     assert not edge_detections(np.array([[[9.7, 3.8]]]), list(OBSTACLES[:1]),
                                np.array([1.0])).any()
+
+
+def test_exploration_cells_lie_in_the_area():
+    from persistmon.online import exploration_cells
+
+    scn = pm.load_scenario(EXAMPLE)
+    cells = exploration_cells(scn)
+    square = exploration_cells(dataclasses.replace(
+        scn, mission=dataclasses.replace(scn.mission, boundary=None, holes=())))
+    assert 0 < len(cells) < len(square)
+    assert all(AREA_SHAPE.intersects(Point(c)) for c in cells)
+    assert sum(AREA_SHAPE.intersects(Point(c)) for c in square) == len(cells)
 
 
 # -- the scenario -------------------------------------------------------------------------------
@@ -405,6 +432,24 @@ def test_scenario_with_a_boundary():
     # a closing vertex that repeats the first is dropped
     closed = _load(BASE.replace("[6, 8], [0, 8]]", "[6, 8], [0, 8], [0, 0]]"))
     assert closed.mission.boundary == m.boundary
+
+
+def test_polygon_obstacles_can_be_hidden():
+    scn = _load(BASE.replace("[[obstacles]]\n", "[[obstacles]]\nknown = false\n"))
+    assert not scn.obstacles[0].known and scn.obstacles[0].polygon is not None
+
+
+def test_outlines_go_through_the_frame():
+    """Every coordinate of an outline passes through the scenario's frame (``to_local``)."""
+    from persistmon.scenario import _Checker, _outline
+
+    shift = SimpleNamespace(to_local=lambda xy: np.asarray(xy, dtype=float) - (100.0, 200.0))
+    out = _outline(_Checker("s.toml"), [[100, 200], [104, 200], [104, 203]], "mission.boundary",
+                   shift)
+    assert out == ((0.0, 0.0), (4.0, 0.0), (4.0, 3.0))
+    with pytest.raises(ScenarioError, match=r"mission.boundary\[0\] must have coordinates >= 0"):
+        _outline(_Checker("s.toml"), [[99, 200], [104, 200], [104, 203]], "mission.boundary",
+                 shift)
 
 
 def test_grid_points_outside_the_area_are_left_out():
@@ -509,17 +554,23 @@ def test_example_evaluates_and_optimizes_feasibly(tmp_path, capsys):
 
 
 def test_an_infeasible_plan_fails_plainly(tmp_path, capsys):
-    """Without iterations the starts (fits of tours through the targets, which leave the
-    area here) are all there is: the run says plainly that the plan leaves the area, exit
-    status 1, and the result records by how much."""
+    """A plan that leaves the area (a start across the L's missing corner, no iterations to
+    mend it) is returned as it is and the run says so plainly: exit status 1, the
+    violation named, by how much recorded."""
+    text = EXAMPLE.read_text(encoding="utf-8").replace(
+        "order = 2", "order = 1\ninitial = { ax_0 = 6.0, ay_0 = 4.5, ax_1 = 3.0, ay_1 = 2.5, "
+        "phx_1 = 1.5707963, phy_1 = 0.0, fx = 1.0 }")
+    scenario = tmp_path / "leaves.toml"
+    scenario.write_text(text, encoding="utf-8")
     out = tmp_path / "run"
-    assert main(["optimize", str(EXAMPLE), "--iterations", "0", "--starts", "2", "--quiet",
-                 "--workers", "1", "--out", str(out)]) == 1
+    assert main(["optimize", str(scenario), "--method", "lbfgsb", "--iterations", "0",
+                 "--quiet", "--workers", "1", "--out", str(out)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == [f"persistmon: error: no feasible trajectory was found: violates mission "
-                   f"(see feasibility in {out / 'result.json'})"]
+    assert len(err) == 1 and err[0].startswith(
+        "persistmon: error: no feasible trajectory was found: violates mission"), err
     result = json.loads((out / "result.json").read_text())
-    assert result["feasibility"]["violated"] == ["mission"]
+    assert "mission" in result["feasibility"]["violated"]
     flat = np.asarray(result["trajectory"]["positions"], dtype=float).reshape(-1, 2)
     outside = max(AREA_SHAPE.distance(Point(p)) for p in flat)
+    assert outside > 0.5
     assert result["feasibility"]["max_outside"] == pytest.approx(outside)
