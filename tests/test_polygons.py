@@ -441,9 +441,10 @@ def test_polygon_obstacles_can_be_hidden():
 
 def test_outlines_go_through_the_frame():
     """Every coordinate of an outline passes through the scenario's frame (``to_local``)."""
+    from persistmon.frame import Shift
     from persistmon.scenario import _Checker, _outline
 
-    shift = SimpleNamespace(to_local=lambda xy: np.asarray(xy, dtype=float) - (100.0, 200.0))
+    shift = Shift(origin=(100.0, 200.0))
     out = _outline(_Checker("s.toml"), [[100, 200], [104, 200], [104, 203]], "mission.boundary",
                    shift)
     assert out == ((0.0, 0.0), (4.0, 0.0), (4.0, 3.0))
