@@ -418,3 +418,14 @@ def test_a_scenario_in_a_projected_crs_plans_in_true_metres():
     # UTM's own distance is off by its scale, about 4e-4 here
     x, y = utm.transform([7.802, 7.810], [47.982, 47.9865])
     assert abs(np.hypot(x[0] - x[1], y[0] - y[1]) / np.linalg.norm(a[0] - a[1]) - 1) > 1e-4
+
+
+def test_the_geographic_example_is_deterministic_and_written_back_bit_for_bit():
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "search-and-rescue-geo.toml"
+    one, two = load_scenario(path), load_scenario(path)
+    assert one == two and one.frame == two.frame
+    assert np.array(one.mission.holes[0]).tobytes() == np.array(two.mission.holes[0]).tobytes()
+    again = parse_scenario(tomllib.loads(scenario_toml(one)), str(path))
+    assert again == one  # every planning coordinate, the frame, the densified outlines
