@@ -14,7 +14,8 @@ Three frames:
 * :class:`Geographic`: the scenario's coordinates are in a CRS (``EPSG:4326``: longitude and
   latitude in degrees), projected to a local azimuthal equidistant projection centred on the
   area (:func:`geographic_frame`) and shifted so that the area's bounding box starts at
-  ``(0, 0)``.
+  ``(0, 0)``; its long edges are densified (:meth:`Frame.densify`) so that the planning
+  polygon follows the scenario's straight longitude-latitude edges within 1 cm.
 
 Why azimuthal equidistant: centred on the area, its scale error depends only on the distance
 ``d`` from the centre, ``d / R / sin(d / R) - 1 ~ (d / R)^2 / 6`` across the radius and none
@@ -253,7 +254,9 @@ def geographic_frame(crs_text: str, outline: ArrayLike) -> Geographic:
     coordinates ``(n, 2)``): the projection centred on the outline's bounding box (in
     longitude and latitude), the offset its projected bounding box's lower-left corner.
 
-    Deterministic: the same outline gives the same frame, bit for bit.
+    Deterministic: the same outline gives the same frame, bit for bit (with the same PROJ
+    version; 9.5.1 when this was written). The offset is that of the densified outline
+    (:meth:`Geographic.densify`), as the planning frame holds it.
 
     Raises:
         FrameError: ``crs_text`` is no usable CRS, or the area is too large for one local
