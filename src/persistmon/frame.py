@@ -21,10 +21,11 @@ Why azimuthal equidistant: centred on the area, its scale error depends only on 
 ``d`` from the centre, ``d / R / sin(d / R) - 1 ~ (d / R)^2 / 6`` across the radius and none
 along it: 1.0e-7 (0.1 mm per km) at 5 km, 2e-7 at the corners of a 10 x 10 km square (where a
 distance across the area is off by 0.6 mm at most, tests/test_frame.py), 4e-6 at 30 km.
-A transverse Mercator on the area's central meridian is as good (``(x / R)^2 / 2``, 3e-7 at
-5 km) but only east-west; UTM's zones are 6 degrees wide and scaled by 0.9996, an error of up
-to 4e-4 (4 m per 10 km) in the middle of a zone. PROJ computes the ellipsoidal azimuthal
-equidistant projection from geodesics, so a distance from the centre is the geodesic's.
+A transverse Mercator on the area's central meridian errs by ``(x / R)^2 / 2`` at ``x`` east or
+west of it, 3e-7 at 5 km, three times as much; UTM's zones are 6 degrees wide and scaled by
+0.9996, an error of up to 4e-4 (4 m per 10 km) in the middle of a zone. PROJ computes the
+ellipsoidal azimuthal equidistant projection from geodesics, so a distance from the centre is
+the geodesic's.
 """
 
 from __future__ import annotations
