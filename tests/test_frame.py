@@ -312,6 +312,19 @@ shape = [3, 2]
     scn = geo_scenario(text)
     grid = [[x, y] for y in (47.981, 47.987) for x in (7.801, 7.806, 7.811)]
     assert scn.target_positions.tolist() == scn.frame.to_local(grid).tolist()
+    # a grid over the whole box keeps its points in the area (the rest are outside it or in
+    # the hole, or on an edge by millimetres)
+    whole = geo_scenario(text.replace("x = [7.801, 7.811]", "x = [7.80, 7.812]").replace(
+        "y = [47.981, 47.987]", "y = [47.98, 47.988]").replace("shape = [3, 2]",
+                                                               "shape = [13, 9]"))
+    area = shapely.Polygon(whole.mission.boundary, [list(h) for h in whole.mission.holes])
+    kept = whole.target_positions
+    assert 13 * 9 - 2 * 13 - 2 * 9 < len(kept) < 13 * 9
+    assert all(area.intersects(shapely.Point(p)) for p in kept)
+    every = whole.frame.to_local([[x, y] for y in np.linspace(47.98, 47.988, 9)
+                                  for x in np.linspace(7.80, 7.812, 13)])
+    inner = [p for p in every if area.buffer(-0.01).contains(shapely.Point(p))]
+    assert all(any(np.array_equal(p, q) for q in kept) for p in inner)
 
 
 def test_result_json_reports_the_scenarios_coordinates(tmp_path):

@@ -978,15 +978,11 @@ def _grid(check: _Checker, table: Mapping[str, Any], mission: Mission,
             _place(check, (float(x), float(y)), "target_grid",
                    axes=("target_grid.x", "target_grid.y"))
     points = [(float(x), float(y)) for y in ys for x in xs]
-    local = check.frame.to_local(np.array(points).reshape(-1, 2))
-    inside = (np.all(np.isfinite(local), axis=-1) & (local[:, 0] >= 0.0) & (local[:, 1] >= 0.0)
-              & (local[:, 0] <= mission.width) & (local[:, 1] <= mission.height))
-    if not inside.all():
-        i = int(np.flatnonzero(~inside)[0])
-        check.fail("target_grid", "must lie in the mission (its point "
-                   f"{list(points[i])!r} is at {list(local[i])!r} in the planning frame "
-                   f"[0, {mission.width:.6g}] x [0, {mission.height:.6g}])")
-    return [(float(x), float(y)) for x, y in local]
+    local = _local_points(check, points, "target_grid")
+    # a grid uniform in longitude and latitude is no rectangle in the planning frame: its
+    # points outside the mission's box are outside the boundary too, and left out like those
+    # (persistmon.scenario._in_area)
+    return [(x, y) for x, y in local if 0.0 <= x <= mission.width and 0.0 <= y <= mission.height]
 
 
 def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Mission) -> Agent:
