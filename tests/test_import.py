@@ -320,6 +320,26 @@ def test_bad_options_are_one_line(tmp_path, capsys, args, expected):
     assert not (tmp_path / "x.toml").exists()
 
 
+def test_a_target_on_the_edge_is_refused_as_the_loader_would(tmp_path):
+    data = collection()
+    # on the area's southern edge in lon/lat: a millimetre outside the planning polygon, whose
+    # edge is cut at 1 cm from the parallel (this point is not one of its vertices)
+    data["features"][3]["geometry"]["coordinates"] = [13.4025, 52.5]
+    with pytest.raises(GeoJSONError, match=r"features\[3\]: the target \[13.4025, 52.5\] "
+                                           r"lies on the edge of the area or a hole"):
+        import_geojson(write(tmp_path, data), tmp_path / "x.toml", OPTIONS)
+
+
+def test_what_the_loader_refuses_is_named_by_its_feature(tmp_path):
+    data = collection()
+    data["features"][3]["properties"]["growth_rate"] = 5.0  # above the reduction rate
+    with pytest.raises(GeoJSONError) as info:
+        import_geojson(write(tmp_path, data), tmp_path / "x.toml", OPTIONS)
+    message = str(info.value)
+    assert "uncertainty.reduction_rate must be > every growth rate" in message
+    assert "targets[1] is features[3]: not written" in message
+
+
 def test_a_bad_template_names_the_template(tmp_path, capsys):
     template = tmp_path / "t.toml"
     template.write_text("[mission]\nwidth = 1.0\nheight = 1.0\n")

@@ -237,11 +237,17 @@ def _check_targets(r: _Reader, c: Collection) -> None:
 
         r.fail(f"features[{c.area_index}]", f"the area is not a valid polygon "
                f"({explain_validity(area)})")
+    planned = _planning_area(c)
     for i, (lon, lat), props in c.targets:
         at = f"features[{i}]"
         if not area.covers(Point(lon, lat)):
             r.fail(at, f"the target [{lon!r}, {lat!r}] lies outside the area "
                    f"(features[{c.area_index}])")
+        frame, local = planned
+        if not local.intersects(Point(*frame.to_local([lon, lat]))):
+            r.fail(at, f"the target [{lon!r}, {lat!r}] lies on the edge of the area or a hole, "
+                   "a little outside it as planned (edges follow their longitude-latitude lines "
+                   "within 1 cm): move it inside")
         for key in ("growth_rate", "initial", "believed_growth_rate"):
             _number(r, props, key, at)
         if "known" in props and not isinstance(props["known"], bool):
@@ -261,6 +267,18 @@ def _check_targets(r: _Reader, c: Collection) -> None:
         if "known" in props and not isinstance(props["known"], bool):
             r.fail(f"features[{i}].properties.known", f"must be true or false (got "
                    f"{_show(props['known'])})")
+
+
+def _planning_area(c: Collection):
+    """The frame the scenario will have and its area as the loader makes it (densified
+    outlines in the planning frame), as ``(frame, shapely Polygon)``."""
+    from shapely.geometry import Polygon
+
+    from .frame import geographic_frame
+
+    frame = geographic_frame(CRS, c.area[0])
+    rings = [frame.to_local(frame.densify(ring)) for ring in c.area[1:] + [h for _, h in c.holes]]
+    return frame, Polygon(frame.to_local(frame.densify(c.area[0])), rings)
 
 
 # -- the scenario --------------------------------------------------------------------------------
@@ -374,6 +392,19 @@ def scenario_text(collection: Collection, source: str, options: Options,
     return "\n".join(lines) + "\n"
 
 
+def _feature_of(message: str, c: Collection) -> str:
+    """``"; targets[3] is features[7]"`` for the first target or obstacle a loader's message
+    names, else ``""``."""
+    import re
+
+    found = re.search(r"\b(targets|obstacles)\[(\d+)\]", message)
+    if not found:
+        return ""
+    items = c.targets if found.group(1) == "targets" else c.obstacles
+    k = int(found.group(2))
+    return f"; {found.group(0)} is features[{items[k][0]}]" if k < len(items) else ""
+
+
 def read_geojson(path: str | Path) -> Any:
     """The parsed JSON of a GeoJSON file (a one-line :class:`GeoJSONError` if unreadable)."""
     where = str(path)
@@ -419,5 +450,6 @@ def import_geojson(path: str | Path, out: str | Path, options: Options | None = 
         parse_scenario(tomllib.loads(text), str(out))
     except ScenarioError as exc:
         raise GeoJSONError(f"{exc} (in the scenario made from {path}, its options and "
-                           f"template: not written)") from None
+                           f"template{_feature_of(str(exc), collection)}: not written)"
+                           ) from None
     return write_atomic(out, text.encode("utf-8"))
