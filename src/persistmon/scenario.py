@@ -26,7 +26,15 @@ from typing import Any, NoReturn
 import numpy as np
 
 from .errors import ScenarioError
-from .frame import IDENTITY, Frame
+from .frame import (
+    IDENTITY,
+    Frame,
+    FrameError,
+    check_coordinate,
+    geographic_frame,
+    parse_crs,
+    shift_frame,
+)
 from .sensing import MODELS
 from .trajectories import FAMILIES
 from .trajectories.fourier import fourier_layout
@@ -247,7 +255,8 @@ class Scenario:
 #: the known keys of each table, in the order they are listed in messages
 TOP_KEYS = ("name", "description", "mission", "uncertainty", "sensing", "targets",
             "target_grid", "agents", "obstacles")
-MISSION_KEYS = ("width", "height", "boundary", "holes", "horizon", "time_step", "min_separation")
+MISSION_KEYS = ("width", "height", "boundary", "holes", "horizon", "time_step", "min_separation",
+                "crs")
 SENSING_KEYS = ("line_of_sight",)
 UNCERTAINTY_KEYS = ("growth_rate", "reduction_rate", "initial")
 TARGET_KEYS = ("x", "y", "growth_rate", "initial", "motion", "known", "believed_growth_rate")
@@ -386,6 +395,10 @@ class _Checker:
 
     def __init__(self, where: str):
         self.where = where
+        #: the scenario's frame and its pyproj CRS (None: not geographic), set by
+        #: :func:`_mission` before any coordinate is read (:func:`_local`)
+        self.frame: Frame = IDENTITY
+        self.crs: Any = None
 
     def fail(self, path: str, problem: str, value: Any = _NO_VALUE) -> NoReturn:
         got = "" if value is _NO_VALUE else f" (got {_show(value)})"
@@ -507,8 +520,9 @@ def _parse(data: Mapping[str, Any], where: str, *, source: str | None,
                    for i, table in enumerate(agent_tables))
     if not agents:
         check.fail("agents", "must have at least one agent ([[agents]])")
-    obstacles = tuple(_obstacle(check, table, f"obstacles[{i}]", mission) for i, table
-                      in enumerate(check.tables(data.get("obstacles", []), "obstacles")))
+    obstacles = tuple(_obstacle(check, table, f"obstacles[{i}]", mission, check.frame)
+                      for i, table in enumerate(check.tables(data.get("obstacles", []),
+                                                             "obstacles")))
     kept = _in_area(check, mission, [t for t, _ in targets],
                     len(data.get("targets", [])), agents, obstacles)
     for i, agent in enumerate(agents):
@@ -526,7 +540,7 @@ def _parse(data: Mapping[str, Any], where: str, *, source: str | None,
     scenario = Scenario(mission=mission, targets=tuple(kept), agents=agents,
                         reduction_rate=reduction, obstacles=obstacles,
                         line_of_sight=line_of_sight, name=name, description=description,
-                        source=source)
+                        source=source, frame=check.frame)
     _check_memory(check, memory_estimate(scenario))
     return scenario
 
@@ -538,12 +552,13 @@ class _Raw(str):
         return str(self)
 
 
-def _mission(check: _Checker, data: Mapping[str, Any], frame: Frame = IDENTITY) -> Mission:
+def _mission(check: _Checker, data: Mapping[str, Any]) -> Mission:
     if "mission" not in data:
         check.fail("mission", "is required (a [mission] table with width, height (or boundary), "
                    "horizon)")
     table = check.table(data["mission"], "mission")
     check.known(table, "mission", MISSION_KEYS)
+    frame = _frame(check, table)  # before any coordinate is read
     boundary, holes = _area(check, table, frame)
     if boundary is None:
         width = check.positive(check.number(table, "mission", "width"), "mission.width")
@@ -633,13 +648,7 @@ def _outline(check: _Checker, value: Any, path: str, frame: Frame = IDENTITY
     """A simple polygon ``[[x, y], ...]`` (at least 3 distinct vertices, the closing vertex
     optional), through ``frame.to_local``, checked with shapely: valid (no self-intersection),
     of non-zero area, its coordinates >= 0 in the planning frame."""
-    if not isinstance(value, list | tuple) or len(value) < 3:
-        check.fail(path, "must be an array of at least 3 points [[x, y], ...]", value)
-    raw = []
-    for i, point in enumerate(value):
-        if not isinstance(point, list | tuple) or len(point) != 2:
-            check.fail(f"{path}[{i}]", "must be two numbers [x, y]", point)
-        raw.append([check.as_number(v, f"{path}[{i}]") for v in point])
+    raw = _raw_points(check, value, path)
     local = frame.to_local(raw)
     if not np.all(np.isfinite(local)):
         check.fail(path, "has coordinates that are not finite in the planning frame")
@@ -664,7 +673,113 @@ def _outline(check: _Checker, value: Any, path: str, frame: Frame = IDENTITY
         check.fail(path, _validity(polygon))
     if not polygon.area > 0.0:
         check.fail(path, "has zero area")
+    dense = frame.densify(raw)  # a geographic outline's long edges follow its lon/lat lines
+    if len(dense) != len(raw):
+        pts = [(float(x), float(y)) for x, y in frame.to_local(dense)]
+        if len(pts) > 1 and pts[0] == pts[-1]:
+            pts = pts[:-1]
     return tuple(pts)
+
+
+def _frame(check: _Checker, table: Mapping[str, Any]) -> Frame:
+    """The scenario's frame from ``[mission]`` ``crs`` and ``boundary``, also set on
+    ``check`` (and the pyproj CRS as ``check.crs``), before any coordinate is read:
+
+    * ``crs = "EPSG:4326"`` (or another 2D CRS pyproj knows): every coordinate is in that CRS;
+      the frame is :func:`persistmon.frame.geographic_frame` of the boundary, which is
+      required (its extent in metres is the mission's width and height);
+    * a boundary far from the origin (a coordinate < 0, or a margin to an axis larger than the
+      boundary's own extent, e.g. UTM eastings): a shift to its bounding box's lower-left
+      corner (:func:`persistmon.frame.shift_frame`);
+    * otherwise the identity.
+    """
+    if "crs" in table:
+        text = table["crs"]
+        if not isinstance(text, str):
+            check.fail("mission.crs", 'must be a string such as "EPSG:4326"', text)
+        try:
+            check.crs = parse_crs(text)
+        except FrameError as exc:
+            check.fail("mission.crs", str(exc))
+        if "boundary" not in table:
+            check.fail("mission.crs", "needs mission.boundary (a geographic area is given by "
+                       "its outline, [[longitude, latitude], ...] for EPSG:4326)")
+        for key in ("width", "height"):
+            if key in table:
+                check.fail(f"mission.{key}", "must not be given with mission.crs (the area is "
+                           "mission.boundary; its extent in the planning frame, in metres, is "
+                           "the mission's width and height)")
+    if "boundary" not in table:
+        return IDENTITY
+    raw = _raw_points(check, table["boundary"], "mission.boundary")
+    if check.crs is not None:
+        try:
+            check.frame = geographic_frame(table["crs"], raw)
+        except FrameError as exc:
+            check.fail("mission.boundary", str(exc))
+        return check.frame
+    points = np.array(raw, dtype=float)
+    low, extent = points.min(axis=0), np.ptp(points, axis=0)
+    if np.any(low < 0.0) or np.any(low > extent):
+        check.frame = shift_frame(raw)
+    return check.frame
+
+
+def _raw_points(check: _Checker, value: Any, path: str) -> list[tuple[float, float]]:
+    """An outline's points as read (the scenario's coordinates), each a place in its CRS."""
+    if not isinstance(value, list | tuple) or len(value) < 3:
+        check.fail(path, "must be an array of at least 3 points [[x, y], ...]", value)
+    raw = []
+    for i, point in enumerate(value):
+        if not isinstance(point, list | tuple) or len(point) != 2:
+            check.fail(f"{path}[{i}]", "must be two numbers [x, y]", point)
+        xy = tuple(check.as_number(v, f"{path}[{i}]") for v in point)
+        _place(check, xy, f"{path}[{i}]")
+        raw.append(xy)
+    return raw
+
+
+def _place(check: _Checker, xy: tuple[float, float], path: str,
+           axes: tuple[str, str] | None = None) -> None:
+    """Refuse a point that is no place in the scenario's CRS (a longitude beyond 180, ...);
+    ``axes`` name the fields of its two coordinates (default: ``path`` for both)."""
+    bad = check_coordinate(check.crs, xy)
+    if bad is not None:
+        axis, reason = bad
+        check.fail(path if axes is None else axes[axis], reason)
+
+
+def _local_points(check: _Checker, points: list[tuple[float, float]],
+                  path: str) -> tuple[tuple[float, float], ...]:
+    """Scenario points to planning coordinates (finite, or the error naming ``path``)."""
+    local = check.frame.to_local(np.array(points, dtype=float).reshape(-1, 2))
+    if not np.all(np.isfinite(local)):
+        i = int(np.flatnonzero(~np.all(np.isfinite(local), axis=-1))[0])
+        check.fail(f"{path}[{i}]", "cannot be projected to the planning frame", list(points[i]))
+    return tuple((float(x), float(y)) for x, y in local)
+
+
+def _local(check: _Checker, xy: tuple[float, float], path: str, mission: Mission,
+           axes: tuple[str, str] | None = None) -> tuple[float, float]:
+    """A point in the scenario's coordinates as planning coordinates, inside the mission's
+    rectangle; ``axes`` name the fields of its two coordinates (default: ``path``)."""
+    _place(check, xy, path, axes)
+    x, y = _local_points(check, [xy], path)[0]
+    if not (0.0 <= x <= mission.width and 0.0 <= y <= mission.height):
+        where = (f"[{x:.6g}, {y:.6g}] in the planning frame [0, {mission.width:.6g}] x "
+                 f"[0, {mission.height:.6g}]")
+        check.fail(path, f"must lie in the mission (it is at {where})", list(xy))
+    return x, y
+
+
+def _xy(check: _Checker, table: Mapping[str, Any], path: str,
+        mission: Mission) -> tuple[float, float]:
+    """A point given as ``x = ..., y = ...`` keys, in planning coordinates."""
+    x, y = check.number(table, path, "x"), check.number(table, path, "y")
+    if check.frame is IDENTITY:
+        return (check.inside(x, f"{path}.x", mission.width),
+                check.inside(y, f"{path}.y", mission.height))
+    return _local(check, (x, y), path, mission, axes=(f"{path}.x", f"{path}.y"))
 
 
 def _cost_in_range(check: _Checker, mission: Mission, targets: list[Target], initial: float,
@@ -723,8 +838,7 @@ def _targets(check: _Checker, data: Mapping[str, Any], mission: Mission, growth:
     for i, table in enumerate(check.tables(data.get("targets", []), "targets")):
         path = f"targets[{i}]"
         check.known(table, path, TARGET_KEYS)
-        x = check.inside(check.number(table, path, "x"), f"{path}.x", mission.width)
-        y = check.inside(check.number(table, path, "y"), f"{path}.y", mission.height)
+        x, y = _xy(check, table, path, mission)
         a = check.positive(check.number(table, path, "growth_rate", growth),
                            f"{path}.growth_rate")
         q0 = check.non_negative(check.number(table, path, "initial", initial), f"{path}.initial")
@@ -767,6 +881,9 @@ def _motion(check: _Checker, value: Any, path: str, x: float, y: float,
         return _simulable(check, TargetMotion(kind="linear", velocity=(vx, vy)),
                           f"{path}.velocity", x, y, mission)
     cx, cy = _pair(check, table, path, "center")
+    if check.frame is not IDENTITY:
+        _place(check, (cx, cy), f"{path}.center")
+        cx, cy = _local_points(check, [(cx, cy)], f"{path}.center")[0]
     period = check.number(table, path, "period")
     if period == 0.0:
         check.fail(f"{path}.period", "must not be 0 (> 0: counter-clockwise, < 0: clockwise)",
@@ -836,7 +953,9 @@ def _grid_shape(check: _Checker, table: Mapping[str, Any]) -> tuple[int, int]:
 
 def _grid(check: _Checker, table: Mapping[str, Any], mission: Mission,
           shape: tuple[int, int]) -> list[tuple[float, float]]:
-    """Points of a uniform grid, y outer and x inner."""
+    """Points of a uniform grid, y outer and x inner, in planning coordinates (uniform in the
+    scenario's coordinates: for a geographic scenario, in longitude and latitude)."""
+    identity = check.frame is IDENTITY
     axes = []
     for key, count, upper in (("x", shape[0], mission.width), ("y", shape[1], mission.height)):
         path = f"target_grid.{key}"
@@ -845,12 +964,25 @@ def _grid(check: _Checker, table: Mapping[str, Any], mission: Mission,
         ends = table[key]
         if not isinstance(ends, list | tuple) or len(ends) != 2:
             check.fail(path, "must be two numbers [first, last]", ends)
-        first, last = (check.inside(check.as_number(v, path), path, upper) for v in ends)
+        first, last = (check.as_number(v, path) for v in ends)
+        if identity:
+            first, last = (check.inside(v, path, upper) for v in (first, last))
         if count == 1 and first != last:
             check.fail(path, "must have first == last when its count in shape is 1", ends)
         axes.append(np.linspace(first, last, int(count)))
     xs, ys = axes
-    return [(float(x), float(y)) for y in ys for x in xs]
+    if identity:
+        return [(float(x), float(y)) for y in ys for x in xs]
+    for x in (xs[0], xs[-1]):  # a corner that is no place (a longitude of 200)
+        for y in (ys[0], ys[-1]):
+            _place(check, (float(x), float(y)), "target_grid",
+                   axes=("target_grid.x", "target_grid.y"))
+    points = [(float(x), float(y)) for y in ys for x in xs]
+    local = _local_points(check, points, "target_grid")
+    # a grid uniform in longitude and latitude is no rectangle in the planning frame: its
+    # points outside the mission's box are outside the boundary too, and left out like those
+    # (persistmon.scenario._in_area)
+    return [(x, y) for x, y in local if 0.0 <= x <= mission.width and 0.0 <= y <= mission.height]
 
 
 def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Mission) -> Agent:
@@ -898,7 +1030,9 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Missio
     start = None
     if "start" in table:
         start = _pair(check, table, path, "start")
-        if not (0.0 <= start[0] <= mission.width and 0.0 <= start[1] <= mission.height):
+        if check.frame is not IDENTITY:
+            start = _local(check, start, f"{path}.start", mission)
+        elif not (0.0 <= start[0] <= mission.width and 0.0 <= start[1] <= mission.height):
             check.fail(f"{path}.start", f"must lie in the mission [0, {mission.width:g}] x "
                                         f"[0, {mission.height:g}]", table["start"])
     heading = None
@@ -981,8 +1115,7 @@ def _obstacle(check: _Checker, table: Mapping[str, Any], path: str,
         radius = max(math.hypot(x - c.x, y - c.y) for x, y in outline)
         return Obstacle(x=float(c.x), y=float(c.y), radius=float(radius), known=known,
                         polygon=outline)
-    x = check.inside(check.number(table, path, "x"), f"{path}.x", mission.width)
-    y = check.inside(check.number(table, path, "y"), f"{path}.y", mission.height)
+    x, y = _xy(check, table, path, mission)
     radius = check.length(check.positive(check.number(table, path, "radius"), f"{path}.radius"),
                           f"{path}.radius")
     return Obstacle(x=x, y=y, radius=radius, known=known)
