@@ -441,9 +441,10 @@ def test_polygon_obstacles_can_be_hidden():
 
 def test_outlines_go_through_the_frame():
     """Every coordinate of an outline passes through the scenario's frame (``to_local``)."""
+    from persistmon.frame import Shift
     from persistmon.scenario import _Checker, _outline
 
-    shift = SimpleNamespace(to_local=lambda xy: np.asarray(xy, dtype=float) - (100.0, 200.0))
+    shift = Shift(origin=(100.0, 200.0))
     out = _outline(_Checker("s.toml"), [[100, 200], [104, 200], [104, 203]], "mission.boundary",
                    shift)
     assert out == ((0.0, 0.0), (4.0, 0.0), (4.0, 3.0))
@@ -479,8 +480,7 @@ BAD = {
                           "mission.boundary must have at least 3 distinct vertices"),
     "collinear": (("[[0, 0], [10, 0], [10, 5], [6, 5], [6, 8], [0, 8]]",
                    "[[0, 0], [5, 0], [10, 0]]"), "mission.boundary has zero area"),
-    "negative coordinate": (("[6, 8], [0, 8]]", "[6, 8], [-1, 8]]"),
-                            "mission.boundary[5] must have coordinates >= 0"),
+    # a boundary with a negative coordinate is shifted to start at the origin (test_frame.py)
     "not a point": (("[6, 8], [0, 8]]", "[6, 8], [0]]"),
                     "mission.boundary[5] must be two numbers [x, y]"),
     "not a number": (("[6, 8], [0, 8]]", '[6, 8], [0, "8"]]'),
