@@ -87,8 +87,8 @@ LON0, LAT0 = 8.5, 47.4
 
 class Equirectangular(Frame):
     """The test's own geographic frame: planning metres east and north of (LON0, LAT0), by
-    the equirectangular map with the ellipsoid's radii there (what branch ``geo`` will do
-    with pyproj)."""
+    the equirectangular map with the ellipsoid's radii there (independent of
+    persistmon.frame's projection, which test_a_geographic_scenario_round_trips uses)."""
 
     # WGS 84's radii of curvature at LAT0: along the meridian (M) and across it (N)
     _A, _E2 = 6_378_137.0, 0.00669437999014
@@ -561,6 +561,75 @@ def test_positions_only_result_is_exported_open(run):
         assert not p.closed and "positions only" in p.note
         np.testing.assert_allclose(p.xy[0], result.positions[p.agent, 0])
         assert distance_both_ways(p.xy, result.positions[p.agent]) <= 0.5
+
+
+GEO_SCENARIO = """\
+name = "geo-export-test"
+
+[mission]
+crs = "EPSG:4326"
+boundary = [[8.5000, 47.4000], [8.5030, 47.4000], [8.5030, 47.4015], [8.5000, 47.4015]]
+horizon = 120.0
+time_step = 0.05
+
+[uncertainty]
+growth_rate = 0.1
+reduction_rate = 3.0
+
+[[targets]]
+x = 8.5010
+y = 47.4007
+
+[[agents]]
+sensing_radius = 20.0
+speed = 5.0
+trajectory = "ellipse"
+initial = { cx = 110.0, cy = 80.0, a = 70.0, b = 45.0, rot = 0.4, phase = 0.0 }
+"""
+
+
+def test_a_geographic_scenario_round_trips(tmp_path, capsys):
+    """A scenario in longitude and latitude (the frame of persistmon.frame): the mission
+    files hold the plan's longitude and latitude, inside the scenario's own outline, at the
+    geodesic distances of the planning frame's metres."""
+    from pymavlink import mavwp
+    from pyproj import Geod
+    from shapely.geometry import Point, Polygon
+
+    from persistmon.optimize import optimize
+    from persistmon.scenario import load_scenario
+
+    (tmp_path / "g.toml").write_text(GEO_SCENARIO)
+    scn = load_scenario(tmp_path / "g.toml")
+    assert scn.frame.geographic
+    path = optimize(scn, "lbfgsb", iterations=0, starts=1).write(tmp_path / "run")
+    out = tmp_path / "g.waypoints"
+    assert main(["export", str(path), "--format", "qgc-wpl", "--altitude", "15",
+                 "--out", str(out)]) == 0
+    loader = mavwp.MAVWPLoader()
+    wps = [loader.wp(i) for i in range(loader.load(str(out))) if loader.wp(i).command == 16]
+    lonlat = np.array([[w.y, w.x] for w in wps[1:]])
+    outline = Polygon([(8.5000, 47.4000), (8.5030, 47.4000), (8.5030, 47.4015),
+                       (8.5000, 47.4015)])
+    assert all(outline.contains(Point(*ll)) for ll in lonlat)
+    # the start: the ellipse's end (cx + a cos rot, cy + a sin rot) in planning metres; its
+    # geodesic distance to the target is the planar one
+    start = np.array([110.0 + 70.0 * math.cos(0.4), 80.0 + 70.0 * math.sin(0.4)])
+    target = load_result(path).scenario.target_positions[0]
+    _, _, d = Geod(ellps="WGS84").inv(lonlat[0, 0], lonlat[0, 1], 8.5010, 47.4007)
+    assert d == pytest.approx(float(np.hypot(*(start - target))), abs=1e-3)
+    # ...and it flies counter-clockwise, perpendicular to the major axis: a heading of
+    # 90 - (rot + 90) degrees from true north
+    assert main(["export", str(path), "--format", "csv", "--out", str(tmp_path / "g.csv")]) == 0
+    with open(tmp_path / "g.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert float(rows[0]["heading"]) == pytest.approx(-math.degrees(0.4) % 360, abs=0.01)
+    np.testing.assert_allclose([float(rows[0]["x"]), float(rows[0]["y"])], start, atol=1e-5)
+    np.testing.assert_allclose([float(rows[0]["lon"]), float(rows[0]["lat"])], lonlat[0],
+                               atol=1e-9)
+    # an origin for a scenario on the map already is refused
+    assert main(["export", str(path), "--format", "kml", "--origin", "8.5,47.4"]) == 2
+    assert "geographic already" in capsys.readouterr().err
 
 
 # -- the command line ------------------------------------------------------------------------
