@@ -240,11 +240,9 @@ def _integer_period(family, z: np.ndarray) -> int | None:
 def _lap_length(family, z: np.ndarray, extent: float) -> float:
     """The arc length of the curve over ``rho`` in ``[0, extent]`` (the motion's own
     quadrature, so a lap flown at constant speed ends where it began)."""
-    from .motion import _panel_table
+    from .motion import arc_length
 
-    h = 1.0 / family.panels_per_unit
-    count = int(round(extent / h))
-    return float(_panel_table(family, z, count, h)[3][-1])
+    return arc_length(family, z, extent)
 
 
 def _headings(frame: Frame, xy: np.ndarray, tangent: np.ndarray) -> np.ndarray:

@@ -578,6 +578,14 @@ def _panel_table(family: TrajectoryFamily, z: Array, count: int, h: float,
     return node_rho, vel, speed, cum, coef, aux
 
 
+def arc_length(family: TrajectoryFamily, z: Array, extent: float) -> float:
+    """The arc length of the curve over ``rho`` in ``[0, extent]`` by the motion's own
+    quadrature (so a lap flown at constant speed ends where it began); ``extent`` a whole
+    number of panels (``1 / family.panels_per_unit``)."""
+    h = 1.0 / family.panels_per_unit
+    return float(_panel_table(family, z, int(round(extent / h)), h)[3][-1])
+
+
 @njit(cache=True, nogil=True)
 def _arc_targets(sdt, period_length, period, rem, lap, offset):
     """Step k's arc length ``s_k = sdt k`` as completed periods ``lap`` (of length
