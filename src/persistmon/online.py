@@ -34,8 +34,18 @@ from types import MappingProxyType
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from .costs import Coverage, feasibility
+from .polygons import (
+    Shapes,
+    as_shapes,
+    clearances,
+    from_discs,
+    obstacle_shapes,
+    shape_distance,
+    sight_mask,
+)
 from .problem import Problem
 from .results import Result
 from .scenario import Scenario, Target
@@ -74,13 +84,21 @@ class Belief:
 
 def exploration_cells(truth: Scenario) -> np.ndarray:
     """Centres ``(C, 2)`` of a grid of cells over the mission, spaced by the smallest
-    sensing radius: an agent that flies over a centre senses all of its cell."""
+    sensing radius: an agent that flies over a centre senses all of its cell. With a
+    ``boundary``, only the cells whose centre lies in the area (nothing hides outside it)."""
     m = truth.mission
     r = min(a.sensing_radius for a in truth.agents)
     nx, ny = max(1, int(np.ceil(m.width / r))), max(1, int(np.ceil(m.height / r)))
     xs = (np.arange(nx) + 0.5) * m.width / nx
     ys = (np.arange(ny) + 0.5) * m.height / ny
-    return np.array([(x, y) for y in ys for x in xs], dtype=float).reshape(-1, 2)
+    cells = np.array([(x, y) for y in ys for x in xs], dtype=float).reshape(-1, 2)
+    if m.boundary is not None:
+        from shapely import intersects_xy
+
+        from .geometry import area
+
+        cells = cells[intersects_xy(area(truth), cells[:, 0], cells[:, 1])]
+    return cells
 
 
 def exploration_rate(truth: Scenario, explore: float | str = "auto") -> float:
@@ -166,14 +184,15 @@ def belief_scenario(truth: Scenario, belief: Belief, step: int,
 
 
 def detections(positions: np.ndarray, points: np.ndarray, radius: np.ndarray,
-               sight: np.ndarray | None = None, sensing: Team = None,
+               sight=None, sensing: Team = None,
                headings: np.ndarray | None = None) -> np.ndarray:
     """Whether any agent detects each point at each step: ``(S, P)`` bool for positions
     ``(N, S, 2)`` and points ``(P, 2)`` (or ``(S, P, 2)``, moving); ``sight`` obstacles
-    ``(O, 3)`` block the view. Detected: a positive detection probability of the agent's
-    ``sensing`` model (:mod:`persistmon.sensing`; None: the thesis' linear one) within its
-    support, as the uncertainty kernels count it; a camera looks along ``headings``
-    ``(N, S, 2)`` (None: the positions' direction of travel)."""
+    block the view (disc rows ``(O, 3)`` or a :class:`~persistmon.polygons.Shapes` pack).
+    Detected: a positive detection probability of the agent's ``sensing`` model
+    (:mod:`persistmon.sensing`; None: the thesis' linear one) within its support, as the
+    uncertainty kernels count it; a camera looks along ``headings`` ``(N, S, 2)`` (None: the
+    positions' direction of travel)."""
     pts = points[None] if points.ndim == 2 else points  # (1 or S, P, 2)
     d = positions[:, :, None, :] - pts[None]  # (N, S, P, 2)
     d2 = np.einsum("nspa,nspa->nsp", d, d)
@@ -186,43 +205,62 @@ def detections(positions: np.ndarray, points: np.ndarray, radius: np.ndarray,
     for n, model in enumerate(models):
         head = None if headings is None else headings[n][:, None, :]
         seen[n] &= model.probability(-d[n], head, radius[n]) > 0.0
-    if sight is not None and len(sight):
-        for o in sight:
-            # the segment agent -> point passes through the disc: blocked
-            a = positions[:, :, None, :]
-            u = pts[None] - a
-            c = o[:2] - a
-            uu = np.einsum("nspa,nspa->nsp", u, u)
-            t = np.clip(np.einsum("nspa,nspa->nsp", c, u) / np.where(uu > 0, uu, 1.0), 0, 1)
-            gap = t[..., None] * u - c
-            seen &= np.einsum("nspa,nspa->nsp", gap, gap) >= o[2] * o[2]
+    shapes = as_shapes(sight)
+    if shapes is not None and shapes.count:
+        # the segment agent -> point meets an obstacle (disc or polygon): blocked; the same
+        # kernel as the uncertainty's line of sight
+        stride = 1 if pts.shape[0] > 1 else 0
+        seen &= ~sight_mask(np.ascontiguousarray(positions, dtype=float),
+                            np.ascontiguousarray(pts, dtype=float), stride, shapes)
     return seen.any(axis=0)
 
 
-def edge_detections(positions: np.ndarray, obstacles: np.ndarray,
-                    radius: np.ndarray, sensing: Team = None,
-                    headings: np.ndarray | None = None) -> np.ndarray:
+@njit(cache=True, nogil=True)
+def _nearest(points, sh):
+    """Signed distance of every point ``(P, 2)`` to every shape and the unit direction from
+    the point to the shape's nearest edge point: ``(P, S, 3)``."""
+    out = np.empty((points.shape[0], sh.discs.shape[0], 3))
+    for i in range(points.shape[0]):
+        for s in range(sh.discs.shape[0]):
+            sd, gx, gy = shape_distance(points[i, 0], points[i, 1], s, sh)
+            # the gradient points away from the nearest point outside, towards it inside
+            sign = -1.0 if sd > 0.0 else 1.0
+            out[i, s, 0] = sd
+            out[i, s, 1] = sign * gx
+            out[i, s, 2] = sign * gy
+    return out
+
+
+def edge_detections(positions: np.ndarray, obstacles, radius: np.ndarray,
+                    sensing: Team = None, headings: np.ndarray | None = None) -> np.ndarray:
     """Whether an obstacle's edge is within an agent's sensing range (the support of its
-    ``sensing`` model; for a camera, also in its sector about ``headings``, None: the
-    direction of travel: the disc is seen within ``alpha`` plus the angle it subtends, or
-    around the agent): ``(S, O)`` bool."""
-    rel = obstacles[None, None, :, :2] - positions[:, :, None, :]  # (N, S, O, 2)
-    d = np.linalg.norm(rel, axis=-1)
+    ``sensing`` model; for a camera, its nearest edge point also in the sector about
+    ``headings``, None: the direction of travel; or the agent inside): ``(S, O)`` bool.
+    ``obstacles``: disc rows ``(O, 3)``, :class:`~persistmon.scenario.Obstacle` s (discs and
+    polygons) or a :class:`~persistmon.polygons.Shapes` pack; the distance is the signed
+    distance of :mod:`persistmon.polygons` (negative inside)."""
+    if isinstance(obstacles, Shapes):
+        shapes = obstacles
+    elif len(obstacles) and hasattr(obstacles[0], "radius"):
+        shapes = obstacle_shapes(obstacles)
+    else:
+        shapes = from_discs(obstacles)
+    N, S, _ = positions.shape
+    flat = np.ascontiguousarray(np.reshape(positions, (-1, 2)), dtype=float)
     reach = pack(sensing, radius)[1]
-    R = obstacles[None, None, :, 2]
-    seen = (d - R) < reach[:, None, None]
     models = team(sensing, len(np.asarray(radius).reshape(-1)))
-    if any(m.uses_heading for m in models):
-        if headings is None:
-            headings = travel_headings(positions)
-        for n, model in enumerate(models):
-            if not model.uses_heading:
-                continue
-            cos_b = np.sum(headings[n][:, None, :] * rel[n], axis=-1) / np.where(
-                d[n] > 0, d[n], 1.0)
-            beta = np.arccos(np.clip(cos_b, -1.0, 1.0))
-            gamma = np.arcsin(np.clip(R[0] / np.where(d[n] > 0, d[n], 1.0), 0.0, 1.0))
-            seen[n] &= (d[n] <= R[0]) | (beta < np.deg2rad(model.half_angle) + gamma)
+    if not any(m.uses_heading for m in models):
+        c = clearances(flat, shapes, 1.0).reshape(N, S, shapes.count)
+        return (c < reach[:, None, None]).any(axis=0)
+    near = _nearest(flat, shapes).reshape(N, S, shapes.count, 3)
+    seen = near[..., 0] < reach[:, None, None]
+    if headings is None:
+        headings = travel_headings(positions)
+    for n, model in enumerate(models):
+        if model.uses_heading:
+            cos_b = np.sum(headings[n][:, None, :] * near[n, ..., 1:], axis=-1)
+            seen[n] &= (near[n, ..., 0] <= 0.0) | (
+                cos_b > np.cos(np.deg2rad(model.half_angle)))
     return seen.any(axis=0)
 
 
@@ -332,11 +370,12 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
     gap = max(1, int(round((0.01 * m.horizon if min_interval is None else min_interval) / dt)))
     world = Problem(full_knowledge(truth))
     radius = world.radius
-    sight_all = world.obstacles if truth.line_of_sight and len(world.obstacles) else None
+    sight_all = world.sight_shapes  # every obstacle, known or not (None: no line of sight)
     # target positions at every step (K+1, M, 2), moving or not
     targets = (world.target_track if world.target_track is not None
                else np.broadcast_to(world.targets, (K + 1, *world.targets.shape)))
-    obstacles = truth.obstacle_array
+    obstacles = np.empty(len(truth.obstacles), dtype=object)  # indexable by masks
+    obstacles[:] = truth.obstacles
 
     explore = exploration_rate(truth, explore)
     belief = initial_belief(truth, explore)

@@ -41,6 +41,7 @@ import numpy as np
 from numba import njit
 
 from . import parallel, workspace
+from .polygons import as_shapes, cache_with_models_and_shapes, segment_blocked
 from .sensing import (
     cache_with_models,
     general,
@@ -57,27 +58,18 @@ from .sensing import (
 @njit(cache=True, nogil=True, inline="always")
 def _visible(ax, ay, tx, ty, obs):
     """Whether the segment from the agent ``(ax, ay)`` to the target ``(tx, ty)`` misses every
-    obstacle disc ``obs[o] = (x, y, radius)`` (line of sight; no obstacles: always)."""
-    ux = tx - ax
-    uy = ty - ay
-    uu = ux * ux + uy * uy
-    for o in range(obs.shape[0]):
-        cx = obs[o, 0] - ax
-        cy = obs[o, 1] - ay
-        t = (cx * ux + cy * uy) / uu if uu > 0.0 else 0.0
-        t = min(1.0, max(0.0, t))
-        dx = t * ux - cx
-        dy = t * uy - cy
-        if dx * dx + dy * dy < obs[o, 2] * obs[o, 2]:
-            return False
-    return True
+    obstacle of the :class:`~persistmon.polygons.Shapes` pack ``obs``, discs and polygons
+    (line of sight: :func:`persistmon.polygons.segment_blocked`, the one kernel for every
+    caller)."""
+    return not segment_blocked(ax, ay, tx, ty, obs)
 
 
 def _sight(obs):
-    """The obstacles the kernels test line of sight against, or None. The kernels are
-    compiled separately for None (``if obs is not None`` is pruned at compile time): without
-    visibility code the hot loop stays as tight as a plain cost loop (3x faster)."""
-    return obs if obs.shape[0] else None
+    """The obstacles the kernels test line of sight against (a
+    :class:`~persistmon.polygons.Shapes` pack), or None. The kernels are compiled separately
+    for None (``if obs is not None`` is pruned at compile time): without visibility code the
+    hot loop stays as tight as a plain cost loop (3x faster)."""
+    return obs if obs.count else None
 
 
 # -- spatial culling for static targets -----------------------------------------------------
@@ -785,13 +777,12 @@ def _targets(targets, n_points):
 def _prepare(positions, targets, growth, q0, radius, obstacles, models):
     """The kernels' arguments; ``sen`` is :func:`persistmon.sensing.pack`'s
     ``(sensors, reach)`` of the team's models and radii."""
-    obs = np.zeros((0, 3)) if obstacles is None else obstacles
+    obs = as_shapes(np.zeros((0, 3)) if obstacles is None else obstacles)
     pos = np.ascontiguousarray(positions, dtype=np.float64)
     return (pos, _targets(targets, pos.shape[1]),
             np.ascontiguousarray(growth, dtype=np.float64),
             np.ascontiguousarray(q0, dtype=np.float64),
-            pack(models, radius),
-            np.ascontiguousarray(np.reshape(obs, (-1, 3)), dtype=np.float64))
+            pack(models, radius), obs)
 
 
 def _headings(pos, models, headings):
@@ -870,7 +861,8 @@ def _run_simulate(pos, tgt, growth, reduction, q0, sen, dt, history, obs, head=N
 def cost_from_positions(positions, targets, growth_rate, reduction_rate, initial, radius,
                         time_step, obstacles=None, sensing=None, headings=None):
     """J for agent ``positions`` ``(N, K+1, 2)`` at ``t_k = k dt`` and ``targets`` ``(M, 2)``
-    or, moving, ``(K+1, M, 2)``; ``obstacles`` ``(O, 3)`` block the line of sight (None:
+    or, moving, ``(K+1, M, 2)``; ``obstacles`` block the line of sight, disc rows ``(O, 3)``
+    or a :class:`~persistmon.polygons.Shapes` pack of discs and polygons (None:
     sensing sees through everything); ``sensing`` the agents' detection models (a
     :class:`~persistmon.sensing.SensingModel`, one per agent, or None: the thesis' linear
     model), each with its agent's ``radius``; ``headings`` ``(N, K+1, 2)`` the agents' unit
@@ -1033,3 +1025,5 @@ def per_target_position_gradients(positions, targets, growth_rate, reduction_rat
 
 # the kernels inline sensing.miss_slope: their cache goes stale with sensing.py too
 cache_with_models(_grid_pass, _forward, _simulate, _detect_row)
+# ... and with polygons.py's: they inline its line-of-sight kernel
+cache_with_models_and_shapes(_grid_pass, _forward, _simulate, _detect_row)
