@@ -38,7 +38,7 @@ from numba import njit
 from . import routing
 from .costs import feasibility
 from .polygons import EMPTY, cache_with_models_and_shapes
-from .sensing import cache_with_models, miss_gradient, pack, sensor
+from .sensing import cache_with_models, general, miss_gradient, miss_slope, pack, sensor
 from .uncertainty import _visible, cost_from_positions
 
 if TYPE_CHECKING:
@@ -170,7 +170,8 @@ def _headings(pos, h0):
 def _miss(pos, targets, sensors, n, obs, head):
     """``prod`` factor ``1 - p(w_m, s)`` of agent ``n`` (of the team's ``sensors``,
     :func:`persistmon.sensing.pack`) at every sample ``pos``, ``(L+1, M)``, heading ``head``
-    ``(L+1, 2)`` (for a model that needs one)."""
+    ``(L+1, 2)`` (the general path, :func:`persistmon.sensing.general`; None: the fast
+    path, compiled without it)."""
     L1 = pos.shape[0]
     M = targets.shape[0]
     out = np.ones((L1, M))
@@ -183,7 +184,11 @@ def _miss(pos, targets, sensors, n, obs, head):
             d2 = dx * dx + dy * dy
             if d2 < reach2[n] and _visible(pos[k, 0], pos[k, 1], targets[m, 0], targets[m, 1],
                                            obs):
-                out[k, m] = miss_gradient(model, dx, dy, np.sqrt(d2), head[k, 0], head[k, 1])[1]
+                if head is None:
+                    out[k, m] = miss_slope(model, np.sqrt(d2))[0]
+                else:
+                    out[k, m] = miss_gradient(model, dx, dy, np.sqrt(d2), head[k, 0],
+                                              head[k, 1])[1]
     return out
 
 
@@ -192,7 +197,8 @@ def _score(seqs, nbr, nodes, start, frac, others_miss, others_pos, q0, targets, 
            sensors, n, dl, obs, terminal, length, separation, h0):
     """The look-ahead score of every move sequence (``inf`` where a move is not allowed;
     ``1e200 (1 + violations)`` where it comes closer than ``separation`` to another agent);
-    the agent's heading is its direction of travel (``h0`` where it has not moved yet)."""
+    the agent's heading is its direction of travel (``h0`` where it has not moved yet; None:
+    the fast path, no heading)."""
     S, H = seqs.shape
     M = targets.shape[0]
     sub = frac.shape[0]
@@ -231,16 +237,21 @@ def _score(seqs, nbr, nodes, start, frac, others_miss, others_pos, q0, targets, 
         for m in range(M):
             q[m] = q0[m]
         total = 0.5 * q.sum()
-        hx, hy = h0[0], h0[1]
+        if h0 is not None:
+            hx, hy = h0[0], h0[1]
         for k in range(L + 1):
-            hx, hy = _heading(pos, k, hx, hy)
+            if h0 is not None:
+                hx, hy = _heading(pos, k, hx, hy)
             for m in range(M):
                 dx = pos[k, 0] - targets[m, 0]
                 dy = pos[k, 1] - targets[m, 1]
                 d2 = dx * dx + dy * dy
                 own = 1.0
                 if d2 < r2 and _visible(pos[k, 0], pos[k, 1], targets[m, 0], targets[m, 1], obs):
-                    own = miss_gradient(model, dx, dy, np.sqrt(d2), hx, hy)[1]
+                    if h0 is None:
+                        own = miss_slope(model, np.sqrt(d2))[0]
+                    else:
+                        own = miss_gradient(model, dx, dy, np.sqrt(d2), hx, hy)[1]
                 p = 1.0 - own * others_miss[k, m]
                 if k > 0:
                     nq = q[m] + dl * (growth[m] - 0.5 * B * (p_prev[m] + p))
@@ -270,8 +281,8 @@ def _score(seqs, nbr, nodes, start, frac, others_miss, others_pos, q0, targets, 
 
 @njit(cache=True)
 def _advance(q, pos_all, targets, growth, B, sensors, dl, obs, head):
-    """Q after the samples ``pos_all`` ``(N, L+1, 2)`` with headings ``head`` (the same shape;
-    Lindley, trapezoid in P)."""
+    """Q after the samples ``pos_all`` ``(N, L+1, 2)`` with headings ``head`` (the same shape,
+    or None: the fast path; Lindley, trapezoid in P)."""
     N, L1, _ = pos_all.shape
     M = targets.shape[0]
     kind, const, reach2 = sensors
@@ -286,8 +297,11 @@ def _advance(q, pos_all, targets, growth, B, sensors, dl, obs, head):
                 d2 = dx * dx + dy * dy
                 if d2 < reach2[n] and _visible(pos_all[n, k, 0], pos_all[n, k, 1],
                                                targets[m, 0], targets[m, 1], obs):
-                    miss *= miss_gradient(sensor(kind, const, n), dx, dy, np.sqrt(d2),
-                                          head[n, k, 0], head[n, k, 1])[1]
+                    if head is None:
+                        miss *= miss_slope(sensor(kind, const, n), np.sqrt(d2))[0]
+                    else:
+                        miss *= miss_gradient(sensor(kind, const, n), dx, dy, np.sqrt(d2),
+                                              head[n, k, 0], head[n, k, 1])[1]
             p = 1.0 - miss
             if k > 0:
                 nq = q[m] + dl * (growth[m] - 0.5 * B * (p_prev[m] + p))
@@ -378,7 +392,9 @@ def grid_plan(problem: Problem, spacing: float | None = None, horizon_steps: int
                     int(order[0]))
         chosen.append(pick)
     cur = np.array(chosen, dtype=np.int64)
-    # every agent's heading (its direction of travel; before its first move, east)
+    # every agent's heading (its direction of travel; before its first move, east), for the
+    # general path (a gaussian or a camera in the team), else not followed
+    slow = general(p.sensors, N)
     heading = np.tile([1.0, 0.0], (N, 1))
 
     D = nbr.shape[1]
@@ -395,29 +411,33 @@ def grid_plan(problem: Problem, spacing: float | None = None, horizon_steps: int
                 p.scenario.target_positions_at([step_index * plan_dt])[0])
         plans[:, 0] = cur
         samples = np.stack([_sample_path(nodes[plans[n]], frac) for n in range(N)])
-        heads = np.stack([_headings(samples[n], heading[n]) for n in range(N)])
-        misses = np.stack([_miss(samples[n], targets, sensors, n, obs, heads[n])
-                           for n in range(N)])
+        heads = (np.stack([_headings(samples[n], heading[n]) for n in range(N)]) if slow
+                 else None)
+        misses = np.stack([_miss(samples[n], targets, sensors, n, obs,
+                                 None if heads is None else heads[n]) for n in range(N)])
         for n in range(N):
             others = [i for i in range(N) if i != n]
             om = (np.prod(misses[others], axis=0) if others else np.ones((L + 1, len(targets))))
             opos = samples[others] if others else np.zeros((0, L + 1, 2))
             scores = _score(seqs, nbr, nodes, int(cur[n]), frac, np.ascontiguousarray(om),
                             np.ascontiguousarray(opos), q, targets, growth, B, sensors, n, dl,
-                            obs, terminal, length, sep, heading[n])
+                            obs, terminal, length, sep, heading[n] if slow else None)
             best = int(np.argmin(scores))
             path = [int(cur[n])]
             for d in seqs[best]:
                 path.append(int(nbr[path[-1], d]))
             plans[n] = path
             samples[n] = _sample_path(nodes[plans[n]], frac)
-            heads[n] = _headings(samples[n], heading[n])
-            misses[n] = _miss(samples[n], targets, sensors, n, obs, heads[n])
+            if heads is not None:
+                heads[n] = _headings(samples[n], heading[n])
+            misses[n] = _miss(samples[n], targets, sensors, n, obs,
+                              None if heads is None else heads[n])
         # every agent makes its first move; Q follows at the look-ahead resolution
         step = np.ascontiguousarray(samples[:, : sub + 1])
         q = _advance(q, step, targets, growth, B, sensors, dl, obs,
-                     np.ascontiguousarray(heads[:, : sub + 1]))
-        heading = heads[:, sub].copy()
+                     None if heads is None else np.ascontiguousarray(heads[:, : sub + 1]))
+        if heads is not None:
+            heading = heads[:, sub].copy()
         cur = plans[:, 1].copy()
         visited.append(cur.copy())
         plans = np.concatenate([plans[:, 1:], plans[:, -1:]], axis=1)  # shift, then stay
