@@ -575,3 +575,73 @@ def test_an_infeasible_plan_fails_plainly(tmp_path, capsys):
     outside = max(AREA_SHAPE.distance(Point(p)) for p in flat)
     assert outside > 0.5
     assert result["feasibility"]["max_outside"] == pytest.approx(outside)
+
+
+# -- on the outline itself ----------------------------------------------------------------------
+
+#: points exactly on an edge (not a vertex) of the area (boundary and hole) and of the
+#: building, with the outward normal there (where the signed distance is differentiable)
+ON_EDGES = [
+    ("area", (10.0, 2.5), (1.0, 0.0)),
+    ("area", (3.0, 0.0), (0.0, -1.0)),
+    ("area", (8.0, 5.0), (0.0, 1.0)),  # the L's inner edge
+    ("area", (2.0, 5.8), (1.0, 0.0)),  # the hole's left edge: outward is into the hole
+    ("building", (8.5, 2.0), (1.0, 0.0)),
+    ("building", (7.0, 3.5), (0.0, 1.0)),
+    ("building", (7.5, 3.0), (1.0, 0.0)),  # the edge at the L's concave corner
+]
+
+
+@pytest.mark.parametrize("which, p, normal", ON_EDGES)
+def test_gradient_on_an_edge_is_its_outward_normal(which, p, normal):
+    """On an edge the signed distance is differentiable (it crosses 0 linearly along the
+    normal): its gradient is the outward normal, as its central differences say, not 0."""
+    rings = {"area": [BOUNDARY, HOLE], "building": [BUILDING]}[which]
+    sh = pack([("polygon", rings)])
+    sd, gx, gy = shape_distance(p[0], p[1], 0, sh)
+    assert sd == 0.0
+    h = 1e-6
+    fx = (shape_distance(p[0] + h, p[1], 0, sh)[0]
+          - shape_distance(p[0] - h, p[1], 0, sh)[0]) / (2 * h)
+    fy = (shape_distance(p[0], p[1] + h, 0, sh)[0]
+          - shape_distance(p[0], p[1] - h, 0, sh)[0]) / (2 * h)
+    np.testing.assert_allclose([fx, fy], normal, atol=1e-9)
+    np.testing.assert_allclose([gx, gy], normal, atol=1e-12)
+
+
+def test_gradient_on_an_oblique_edge_is_its_normal():
+    """A point on an oblique edge (the shed's, the hole's) up to rounding: the gradient is
+    the edge's outward normal, not the direction of the rounding error."""
+    for rings, (a, b) in (([SHED], (SHED[0], SHED[1])), ([BOUNDARY, HOLE], (HOLE[0], HOLE[1])),
+                          ([BOUNDARY, HOLE], (HOLE[2], HOLE[3]))):
+        sh = pack([("polygon", rings)])
+        a, b = np.asarray(a), np.asarray(b)
+        e = b - a
+        n = np.array([e[1], -e[0]]) / np.hypot(*e)
+        probe = 0.5 * (a + b) + 1e-4 * n  # which side of the edge n points to
+        if Polygon(*([rings[0]] if len(rings) == 1 else [rings[0], rings[1:]])).contains(
+                Point(probe)):
+            n = -n
+        for t in np.linspace(0.05, 0.95, 19):
+            p = a + t * e
+            _, gx, gy = shape_distance(p[0], p[1], 0, sh)
+            np.testing.assert_allclose([gx, gy], n, atol=1e-9)
+
+
+def test_area_penalty_gradient_on_the_boundary():
+    """The area penalty with a margin at positions exactly on the boundary: its gradient
+    (through the signed distance's) matches central differences."""
+    prob = _fake_problem()
+    term = MissionBoundary(margin=0.4)
+    pos = np.array([[p for w, p, _ in ON_EDGES if w == "area"]], dtype=float)
+    value, G = term.evaluate(prob, pos, True)
+    h = 1e-6
+    fd = np.zeros_like(pos)
+    for idx in np.ndindex(pos.shape):
+        up, down = pos.copy(), pos.copy()
+        up[idx] += h
+        down[idx] -= h
+        fd[idx] = (term.evaluate(prob, up, False)[0]
+                   - term.evaluate(prob, down, False)[0]) / (2 * h)
+    assert np.abs(fd).min(axis=-1).max() < 1e-6 and np.abs(fd).max() > 0.05
+    np.testing.assert_allclose(G, fd, rtol=1e-6, atol=1e-9)

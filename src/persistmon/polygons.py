@@ -12,7 +12,7 @@ A :class:`Shapes` pack holds shapes of two kinds, side by side:
   the even-odd rule: signed distance ``+-min_e dist(p, e)`` over its edges ``e``, negative
   inside. The distance to a segment is that to its nearest point ``q`` (an interior point
   or a vertex), and its gradient ``(p - q) / |p - q|``: exact everywhere except where two
-  features tie (a measure-zero set) or on the edge itself (gradient 0 there).
+  features tie (a measure-zero set); on an edge, the edge's outward normal.
 
 The mission area is one polygon shape (the boundary and its holes) whose clearance is the
 negated signed distance (positive inside the area); an obstacle's clearance is its signed
@@ -140,10 +140,71 @@ EMPTY = pack([])
 
 # -- the kernels -------------------------------------------------------------------------------
 
+@njit(cache=True, nogil=True, inline="always")
+def _crosses(px, py, ax, ay, bx, by):
+    """Whether the edge ``a b`` crosses the ray from ``p`` to the right (even-odd rule)."""
+    return ((ay > py) != (by > py)) and px < ax + (py - ay) * (bx - ax) / (by - ay)
+
+
+@njit(cache=True, nogil=True)
+def _inside(px, py, s, sh):
+    """Whether ``(px, py)`` is inside polygon shape ``s`` of ``sh`` (even-odd rule)."""
+    inside = False
+    for r in range(sh.first[s], sh.first[s + 1]):
+        j = sh.rings[r + 1] - 1
+        for i in range(sh.rings[r], sh.rings[r + 1]):
+            if _crosses(px, py, sh.verts[j, 0], sh.verts[j, 1], sh.verts[i, 0], sh.verts[i, 1]):
+                inside = not inside
+            j = i
+    return inside
+
+
+#: a position nearer a polygon's outline than this (times its distance from the origin plus
+#: one) is on it, to rounding: its gradient is then the nearest edge's outward normal
+#: (:func:`_outward_normal`), not the direction of the rounding error
+ON_EDGE = 1e-9
+#: how far off an edge's midpoint (relative to its length) its outward side is looked for
+SIDE_PROBE = 1e-6
+
+
+@njit(cache=True, nogil=True)
+def _outward_normal(px, py, s, sh):
+    """The outward normal of the edge of polygon shape ``s`` nearest ``(px, py)`` (the first
+    of those that tie): the side of it whose point just off its midpoint is outside."""
+    verts = sh.verts
+    best = np.inf
+    nx = ny = 0.0
+    for r in range(sh.first[s], sh.first[s + 1]):
+        j = sh.rings[r + 1] - 1
+        for i in range(sh.rings[r], sh.rings[r + 1]):
+            ax = verts[j, 0]
+            ay = verts[j, 1]
+            ex = verts[i, 0] - ax
+            ey = verts[i, 1] - ay
+            j = i
+            ee = ex * ex + ey * ey
+            if ee == 0.0:
+                continue
+            t = min(1.0, max(0.0, ((px - ax) * ex + (py - ay) * ey) / ee))
+            d2 = (px - ax - t * ex) ** 2 + (py - ay - t * ey) ** 2
+            if d2 < best:
+                best = d2
+                el = np.sqrt(ee)
+                nx = ey / el
+                ny = -ex / el
+                h = SIDE_PROBE * el
+                if _inside(ax + 0.5 * ex + h * nx, ay + 0.5 * ey + h * ny, s, sh):
+                    nx = -nx
+                    ny = -ny
+    return nx, ny
+
+
 @njit(cache=True, nogil=True)
 def shape_distance(px, py, s, sh):
     """Signed distance from ``(px, py)`` to shape ``s`` of the pack ``sh`` (negative inside),
-    and its gradient ``(gx, gy)`` (docs/model.md#polygon-penalties)."""
+    and its gradient ``(gx, gy)`` (docs/model.md#polygon-penalties); on a polygon's outline
+    (to rounding) the nearest edge's outward normal: on an edge the gradient (the signed
+    distance is differentiable there), on a vertex one of its one-sided derivatives."""
     lo = sh.first[s]
     hi = sh.first[s + 1]
     if lo == hi:  # a disc
@@ -168,9 +229,8 @@ def shape_distance(px, py, s, sh):
             bx = verts[i, 0]
             by = verts[i, 1]
             j = i
-            if (ay > py) != (by > py):  # even-odd: a crossing to the right of p
-                if px < ax + (py - ay) * (bx - ax) / (by - ay):
-                    inside = not inside
+            if _crosses(px, py, ax, ay, bx, by):
+                inside = not inside
             ex = bx - ax
             ey = by - ay
             ee = ex * ex + ey * ey
@@ -184,8 +244,11 @@ def shape_distance(px, py, s, sh):
                 qx = cx
                 qy = cy
     d = np.sqrt(best)
-    gx = (px - qx) / d if d > 0.0 else 0.0
-    gy = (py - qy) / d if d > 0.0 else 0.0
+    if d <= ON_EDGE * (abs(px) + abs(py) + 1.0):
+        gx, gy = _outward_normal(px, py, s, sh)
+        return (-d if inside else d), gx, gy
+    gx = (px - qx) / d
+    gy = (py - qy) / d
     if inside:
         return -d, -gx, -gy
     return d, gx, gy
@@ -323,9 +386,8 @@ def segment_blocked(ax, ay, tx, ty, sh):
                 j = i
                 if segments_meet(ax, ay, tx, ty, px, py, qx, qy):
                     return True
-                if (py > ay) != (qy > ay):
-                    if ax < px + (ay - py) * (qx - px) / (qy - py):
-                        inside = not inside
+                if _crosses(ax, ay, px, py, qx, qy):
+                    inside = not inside
         if inside:  # no edge met: the whole segment is on the agent's side
             return True
     return False
