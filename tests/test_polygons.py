@@ -645,3 +645,37 @@ def test_area_penalty_gradient_on_the_boundary():
                    - term.evaluate(prob, down, False)[0]) / (2 * h)
     assert np.abs(fd).min(axis=-1).max() < 1e-6 and np.abs(fd).max() > 0.05
     np.testing.assert_allclose(G, fd, rtol=1e-6, atol=1e-9)
+
+
+# -- degenerate input -------------------------------------------------------------------------
+
+def test_signed_distance_on_degenerate_rings():
+    """Clockwise rings, a hole touching the outline at a vertex, and points level with the
+    vertices (the even-odd ray through them) or on them: the signed distance is shapely's."""
+    outer = ((0.0, 0.0), (10.0, 0.0), (10.0, 10.0), (0.0, 10.0))
+    hole = ((0.0, 5.0), (3.0, 4.0), (3.0, 6.0))  # touches the outline at (0, 5)
+    area = Polygon(outer, [hole])
+    assert area.is_valid
+    points = [(x, y) for y in (0.0, 4.0, 5.0, 6.0, 10.0) for x in np.linspace(-1, 11, 49)]
+    points += [(x, y) for x, y in np.random.default_rng(11).uniform(-1, 11, (500, 2))]
+    for rings in ([outer, hole], [outer[::-1], hole[::-1]], [outer[::-1], hole]):
+        sh = pack([("polygon", rings)])
+        for x, y in points:
+            d = area.boundary.distance(Point(x, y))
+            expect = -d if area.contains(Point(x, y)) else d
+            assert shape_distance(x, y, 0, sh)[0] == pytest.approx(expect, abs=1e-12), (x, y)
+
+
+def test_segment_blocked_through_vertices_and_along_edges():
+    """Segments that touch a polygon at a vertex, run along an edge, end on it or lie
+    inside it are blocked exactly when shapely says they meet it."""
+    square = ((0.0, 0.0), (4.0, 0.0), (4.0, 4.0), (0.0, 4.0))
+    sh = pack([("polygon", [square])])
+    cases = [((-1, -1), (5, 5)), ((-1, 1), (1, -1)), ((-1, 0), (5, 0)), ((0, -1), (0, 5)),
+             ((-1, -1), (0, 0)), ((-1, 5), (5, -1)), ((5, 5), (6, 6)), ((1, 1), (2, 2)),
+             ((-1, 4), (5, 4)), ((-2, 0), (-1, 0)), ((4, -1), (5, 0)), ((2, 2), (2, 2)),
+             ((5, 5), (5, 5)), ((4, 4), (4, 4)), ((-1, 2), (0, 2)), ((5, 2), (4.5, 6))]
+    for a, b in cases:
+        expect = LineString([a, b]).intersects(Polygon(square)) if a != b else \
+            Point(a).intersects(Polygon(square))
+        assert segment_blocked(*a, *b, sh) == expect, (a, b)
