@@ -616,13 +616,26 @@ def _area(check: _Checker, table: Mapping[str, Any], frame: Frame):
         if not shell.contains(hole):
             check.fail(f"mission.holes[{i}]", "must lie inside mission.boundary (it crosses or "
                        "leaves it)")
+        _shares_no_edge(check, hole, shell, f"mission.holes[{i}]", "mission.boundary")
         for j in range(i):
             if hole.intersects(cut[j]) and not hole.touches(cut[j]):
                 check.fail(f"mission.holes[{i}]", f"overlaps mission.holes[{j}]")
+            _shares_no_edge(check, hole, cut[j], f"mission.holes[{i}]", f"mission.holes[{j}]")
     whole = Polygon(boundary, list(holes))
     if not whole.is_valid:
         check.fail("mission.holes", _validity(whole))
     return boundary, holes
+
+
+def _shares_no_edge(check: _Checker, hole, other, path: str, other_path: str) -> None:
+    """Refuse a hole whose outline runs along ``other``'s (a hole may touch the boundary or
+    another hole at single points only: shapely's validity calls that a self-intersection)."""
+    shared = hole.exterior.intersection(other.exterior)
+    if shared.length > 0.0:
+        at = shared.interpolate(0.5, normalized=True) if shared.geom_type == "LineString" \
+            else shared.representative_point()
+        check.fail(path, f"shares an edge with {other_path} near ({at.x:g}, {at.y:g}) (holes "
+                   "may touch it at single points only)")
 
 
 def _validity(polygon) -> str:
