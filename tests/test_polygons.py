@@ -699,3 +699,20 @@ def test_segment_blocked_through_vertices_and_along_edges():
         expect = LineString([a, b]).intersects(Polygon(square)) if a != b else \
             Point(a).intersects(Polygon(square))
         assert segment_blocked(*a, *b, sh) == expect, (a, b)
+
+
+def test_an_infeasible_baseline_fails_plainly(tmp_path, capsys):
+    """A wall across the area that no tour can route around (it joins the area's edges): the
+    TSP patrol goes through it, and ``baseline`` says so as ``optimize`` does: exit 1, one
+    line on stderr naming the violation (it used to print only "feasible NO")."""
+    text = EXAMPLE.read_text(encoding="utf-8").replace(
+        "polygon = [[1.5, 1.8], [3.0, 1.5], [3.4, 2.9], [2.0, 3.2]]",
+        "polygon = [[0, 3.7], [10, 3.7], [10, 3.8], [0, 3.8]]")
+    scenario = tmp_path / "wall.toml"
+    scenario.write_text(text, encoding="utf-8")
+    assert main(["baseline", str(scenario), "--kind", "tsp", "--out", str(tmp_path / "b")]) == 1
+    captured = capsys.readouterr()
+    err = captured.err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(
+        "persistmon: error: the tsp patrol is not feasible: violates obstacles"), err
+    assert "feasible    NO" in captured.out

@@ -305,12 +305,16 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     print(f"feasible    {_feasibility_line(feas)}")
     print(f"time        {result.seconds:.1f} s, {result.evaluations} evaluations")
     print(f"wrote       {', '.join(str(p) for p in written)}")
-    if not result.feasible:
-        print("persistmon: error: no feasible trajectory was found: violates "
-              f"{', '.join(feas['violated'])} (see feasibility in {result_path})",
-              file=sys.stderr)
-        return 1
-    return 0
+    return _infeasible_status(result, "no feasible trajectory was found", result_path)
+
+
+def _infeasible_status(result, what: str, result_path) -> int:
+    """0 for a feasible result; else 1, with one line on stderr naming what it violates."""
+    if result.feasible:
+        return 0
+    print(f"persistmon: error: {what}: violates {', '.join(result.feasibility['violated'])} "
+          f"(see feasibility in {result_path})", file=sys.stderr)
+    return 1
 
 
 def _cmd_baseline(args: argparse.Namespace) -> int:
@@ -327,9 +331,9 @@ def _cmd_baseline(args: argparse.Namespace) -> int:
     print(f"scenario    {scn.name}  ({scn.source})")
     print(f"baseline    {args.kind}")
     print(f"J           {result.cost:.6f}   (J/T {result.cost / T:.6f})")
-    print(f"feasible    {'yes' if result.feasible else 'NO'}")
+    print(f"feasible    {_feasibility_line(result.feasibility)}")
     print(f"wrote       {', '.join(str(p) for p in written)}")
-    return 0 if result.feasible else 1
+    return _infeasible_status(result, f"the {args.kind} patrol is not feasible", written[0])
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:

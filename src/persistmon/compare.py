@@ -129,11 +129,10 @@ class Comparison:
 def default_methods(scenario: Scenario | None = None) -> list[str]:
     """The baselines, then every registered optimizer (``lbfgsb-jax`` only with JAX, and not
     for a ``scenario`` with a polygonal boundary or obstacle, which it does not model)."""
+    from .geometry import polygonal as has_polygon
     from .optimize import method_names
 
-    polygonal = scenario is not None and (
-        scenario.mission.boundary is not None
-        or any(o.polygon is not None for o in scenario.obstacles))
+    polygonal = scenario is not None and has_polygon(scenario)
     names = list(BASELINES)
     for name in method_names():
         if name == "lbfgsb-jax":

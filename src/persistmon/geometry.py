@@ -15,6 +15,13 @@ from shapely.geometry import Point, Polygon, box
 DISC_QUAD_SEGS = 16
 
 
+def polygonal(scenario) -> bool:
+    """Whether the scenario's geometry has a polygon: an area given as one, or a polygon
+    obstacle (else it is the rectangle with discs that every part knew before polygons)."""
+    return (scenario.mission.boundary is not None
+            or any(o.polygon is not None for o in scenario.obstacles))
+
+
 def area(scenario):
     """The mission area as a shapely Polygon (the boundary less its holes, or the rectangle)."""
     m = scenario.mission

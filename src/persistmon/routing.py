@@ -48,11 +48,9 @@ CLEARANCE_RETRIES = 3
 TOLERANCE = 1e-9
 
 
-def polygonal(scenario) -> bool:
-    """Whether the scenario needs this module: an area given as a polygon, or a polygon
-    obstacle (a rectangle with discs keeps :func:`persistmon.tours.obstacle_distances`)."""
-    return (scenario.mission.boundary is not None
-            or any(o.polygon is not None for o in scenario.obstacles))
+#: whether the scenario needs this module (:func:`persistmon.geometry.polygonal`; a rectangle
+#: with discs keeps :func:`persistmon.tours.obstacle_distances`)
+polygonal = geometry.polygonal
 
 
 def disc_array(scenario) -> Array:
