@@ -496,6 +496,26 @@ BAD = {
     "overlapping holes": (("[3.0, 6.8], [2.0, 6.4]]]",
                            "[3.0, 6.8], [2.0, 6.4]], [[2.5, 5.5], [3.0, 5.5], [3.0, 6.0]]]"),
                           "mission.holes[1] overlaps mission.holes[0]"),
+    "hole along the boundary": (
+        ("[[2.0, 5.2], [3.2, 4.8], [3.8, 5.8], [3.0, 6.8], [2.0, 6.4]]",
+         "[[0.0, 5.0], [1.0, 5.0], [1.0, 6.0], [0.0, 6.0]]"),
+        "mission.holes[0] shares an edge with mission.boundary near (0, 5.5)"),
+    "holes along each other": (
+        ("[3.0, 6.8], [2.0, 6.4]]]",
+         "[3.0, 6.8], [2.0, 6.4]], [[1.0, 1.0], [2.0, 1.0], [2.0, 2.0], [1.0, 2.0]], "
+         "[[2.0, 1.0], [3.0, 1.0], [3.0, 2.0], [2.0, 2.0]]]"),
+        "mission.holes[2] shares an edge with mission.holes[1] near (2, 1.5)"),
+    "holes not an array": ((f"holes = [{list(map(list, HOLE))}]".replace("'", ""),
+                            'holes = "pond"'), "mission.holes must be an array of outlines"),
+    "huge coordinate": (("[6, 8], [0, 8]]", "[6, 8], [0, 1e120]]"),
+                        "mission.boundary[5] must have coordinates <= 1e+100"),
+    "x with polygon": (("[[obstacles]]\n", "[[obstacles]]\nx = 1.0\n"),
+                       "obstacles[0].x must not be given with polygon"),
+    "polygon not an array": ((f"polygon = {list(map(list, BUILDING))}", "polygon = 3"),
+                             "obstacles[0].polygon must be an array of at least 3 points"),
+    "grid outside the area": (("[[targets]]\nx = 1.0\ny = 1.0\n",
+                               "[target_grid]\nx = [8, 9]\ny = [6, 7]\nshape = [2, 2]\n"),
+                              "target_grid has no point inside mission.boundary"),
     "target outside": (("x = 1.0\ny = 1.0", "x = 8.0\ny = 7.0"),
                        "targets[0] must lie inside mission.boundary (not in a hole)"),
     "target in a hole": (("x = 1.0\ny = 1.0", "x = 3.0\ny = 5.8"),
@@ -576,3 +596,124 @@ def test_an_infeasible_plan_fails_plainly(tmp_path, capsys):
     outside = max(AREA_SHAPE.distance(Point(p)) for p in flat)
     assert outside > 0.5
     assert result["feasibility"]["max_outside"] == pytest.approx(outside)
+
+
+# -- on the outline itself ----------------------------------------------------------------------
+
+#: points exactly on an edge (not a vertex) of the area (boundary and hole) and of the
+#: building, with the outward normal there (where the signed distance is differentiable)
+ON_EDGES = [
+    ("area", (10.0, 2.5), (1.0, 0.0)),
+    ("area", (3.0, 0.0), (0.0, -1.0)),
+    ("area", (8.0, 5.0), (0.0, 1.0)),  # the L's inner edge
+    ("area", (2.0, 5.8), (1.0, 0.0)),  # the hole's left edge: outward is into the hole
+    ("building", (8.5, 2.0), (1.0, 0.0)),
+    ("building", (7.0, 3.5), (0.0, 1.0)),
+    ("building", (7.5, 3.0), (1.0, 0.0)),  # the edge at the L's concave corner
+]
+
+
+@pytest.mark.parametrize("which, p, normal", ON_EDGES)
+def test_gradient_on_an_edge_is_its_outward_normal(which, p, normal):
+    """On an edge the signed distance is differentiable (it crosses 0 linearly along the
+    normal): its gradient is the outward normal, as its central differences say, not 0."""
+    rings = {"area": [BOUNDARY, HOLE], "building": [BUILDING]}[which]
+    sh = pack([("polygon", rings)])
+    sd, gx, gy = shape_distance(p[0], p[1], 0, sh)
+    assert sd == 0.0
+    h = 1e-6
+    fx = (shape_distance(p[0] + h, p[1], 0, sh)[0]
+          - shape_distance(p[0] - h, p[1], 0, sh)[0]) / (2 * h)
+    fy = (shape_distance(p[0], p[1] + h, 0, sh)[0]
+          - shape_distance(p[0], p[1] - h, 0, sh)[0]) / (2 * h)
+    np.testing.assert_allclose([fx, fy], normal, atol=1e-9)
+    np.testing.assert_allclose([gx, gy], normal, atol=1e-12)
+
+
+def test_gradient_on_an_oblique_edge_is_its_normal():
+    """A point on an oblique edge (the shed's, the hole's) up to rounding: the gradient is
+    the edge's outward normal, not the direction of the rounding error."""
+    for rings, (a, b) in (([SHED], (SHED[0], SHED[1])), ([BOUNDARY, HOLE], (HOLE[0], HOLE[1])),
+                          ([BOUNDARY, HOLE], (HOLE[2], HOLE[3]))):
+        sh = pack([("polygon", rings)])
+        a, b = np.asarray(a), np.asarray(b)
+        e = b - a
+        n = np.array([e[1], -e[0]]) / np.hypot(*e)
+        probe = 0.5 * (a + b) + 1e-4 * n  # which side of the edge n points to
+        if Polygon(*([rings[0]] if len(rings) == 1 else [rings[0], rings[1:]])).contains(
+                Point(probe)):
+            n = -n
+        for t in np.linspace(0.05, 0.95, 19):
+            p = a + t * e
+            _, gx, gy = shape_distance(p[0], p[1], 0, sh)
+            np.testing.assert_allclose([gx, gy], n, atol=1e-9)
+
+
+def test_area_penalty_gradient_on_the_boundary():
+    """The area penalty with a margin at positions exactly on the boundary: its gradient
+    (through the signed distance's) matches central differences."""
+    prob = _fake_problem()
+    term = MissionBoundary(margin=0.4)
+    pos = np.array([[p for w, p, _ in ON_EDGES if w == "area"]], dtype=float)
+    value, G = term.evaluate(prob, pos, True)
+    h = 1e-6
+    fd = np.zeros_like(pos)
+    for idx in np.ndindex(pos.shape):
+        up, down = pos.copy(), pos.copy()
+        up[idx] += h
+        down[idx] -= h
+        fd[idx] = (term.evaluate(prob, up, False)[0]
+                   - term.evaluate(prob, down, False)[0]) / (2 * h)
+    assert np.abs(fd).min(axis=-1).max() < 1e-6 and np.abs(fd).max() > 0.05
+    np.testing.assert_allclose(G, fd, rtol=1e-6, atol=1e-9)
+
+
+# -- degenerate input -------------------------------------------------------------------------
+
+def test_signed_distance_on_degenerate_rings():
+    """Clockwise rings, a hole touching the outline at a vertex, and points level with the
+    vertices (the even-odd ray through them) or on them: the signed distance is shapely's."""
+    outer = ((0.0, 0.0), (10.0, 0.0), (10.0, 10.0), (0.0, 10.0))
+    hole = ((0.0, 5.0), (3.0, 4.0), (3.0, 6.0))  # touches the outline at (0, 5)
+    area = Polygon(outer, [hole])
+    assert area.is_valid
+    points = [(x, y) for y in (0.0, 4.0, 5.0, 6.0, 10.0) for x in np.linspace(-1, 11, 49)]
+    points += [(x, y) for x, y in np.random.default_rng(11).uniform(-1, 11, (500, 2))]
+    for rings in ([outer, hole], [outer[::-1], hole[::-1]], [outer[::-1], hole]):
+        sh = pack([("polygon", rings)])
+        for x, y in points:
+            d = area.boundary.distance(Point(x, y))
+            expect = -d if area.contains(Point(x, y)) else d
+            assert shape_distance(x, y, 0, sh)[0] == pytest.approx(expect, abs=1e-12), (x, y)
+
+
+def test_segment_blocked_through_vertices_and_along_edges():
+    """Segments that touch a polygon at a vertex, run along an edge, end on it or lie
+    inside it are blocked exactly when shapely says they meet it."""
+    square = ((0.0, 0.0), (4.0, 0.0), (4.0, 4.0), (0.0, 4.0))
+    sh = pack([("polygon", [square])])
+    cases = [((-1, -1), (5, 5)), ((-1, 1), (1, -1)), ((-1, 0), (5, 0)), ((0, -1), (0, 5)),
+             ((-1, -1), (0, 0)), ((-1, 5), (5, -1)), ((5, 5), (6, 6)), ((1, 1), (2, 2)),
+             ((-1, 4), (5, 4)), ((-2, 0), (-1, 0)), ((4, -1), (5, 0)), ((2, 2), (2, 2)),
+             ((5, 5), (5, 5)), ((4, 4), (4, 4)), ((-1, 2), (0, 2)), ((5, 2), (4.5, 6))]
+    for a, b in cases:
+        expect = LineString([a, b]).intersects(Polygon(square)) if a != b else \
+            Point(a).intersects(Polygon(square))
+        assert segment_blocked(*a, *b, sh) == expect, (a, b)
+
+
+def test_an_infeasible_baseline_fails_plainly(tmp_path, capsys):
+    """A wall across the area that no tour can route around (it joins the area's edges): the
+    TSP patrol goes through it, and ``baseline`` says so as ``optimize`` does: exit 1, one
+    line on stderr naming the violation (it used to print only "feasible NO")."""
+    text = EXAMPLE.read_text(encoding="utf-8").replace(
+        "polygon = [[1.5, 1.8], [3.0, 1.5], [3.4, 2.9], [2.0, 3.2]]",
+        "polygon = [[0, 3.7], [10, 3.7], [10, 3.8], [0, 3.8]]")
+    scenario = tmp_path / "wall.toml"
+    scenario.write_text(text, encoding="utf-8")
+    assert main(["baseline", str(scenario), "--kind", "tsp", "--out", str(tmp_path / "b")]) == 1
+    captured = capsys.readouterr()
+    err = captured.err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(
+        "persistmon: error: the tsp patrol is not feasible: violates obstacles"), err
+    assert "feasible    NO" in captured.out
