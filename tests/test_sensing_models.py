@@ -90,7 +90,7 @@ def test_model_attributes_and_keys():
 
 # -- the forms of each formula agree ------------------------------------------------------------
 
-@njit(cache=False)
+@njit(cache=True)
 def _compiled(kind, const, off, head):
     out = np.empty((off.shape[0], 6))
     model = sensor(kind, const, 0)
@@ -587,3 +587,19 @@ def test_every_method_descends_a_camera_team(camera_team, method):
     assert res.cost < res.initial_cost
     P = Problem(camera_team)
     assert res.cost == pytest.approx(P.cost(P.to_internal(res.parameters)), rel=1e-12)
+
+
+def test_a_model_named_without_its_parameters_is_one_line_naming_the_field(tmp_path):
+    """``sensing_model = "gaussian"`` (a model that needs parameters, named alone): the
+    problem refuses it in one line naming the file and the field."""
+    import persistmon as pm
+    from persistmon.errors import ScenarioError
+
+    text = open("examples/thesis-multi-agent.toml").read()
+    path = tmp_path / "bell.toml"
+    path.write_text(text.replace('trajectory = "fourier"', 'trajectory = "fourier"\n'
+                                 'sensing_model = "gaussian"', 1))
+    with pytest.raises(ScenarioError) as info:
+        Problem(pm.load_scenario(path))
+    assert str(info.value) == (f"{path}: agents[0].sensing_model: sigma must be given for "
+                               "the gaussian model")
