@@ -603,3 +603,26 @@ def test_a_model_named_without_its_parameters_is_one_line_naming_the_field(tmp_p
         Problem(pm.load_scenario(path))
     assert str(info.value) == (f"{path}: agents[0].sensing_model: sigma must be given for "
                                "the gaussian model")
+
+
+@pytest.mark.slow
+def test_simulate_with_a_camera_team():
+    """Closed loop with cameras: re-plans pin each curve to where its agent is (a
+    PinnedStart) and keep the agents' models; hidden targets are found by the camera's own
+    detection (ahead of it), and the realized J is the flown paths' (direction of travel)."""
+    import persistmon as pm
+    from persistmon.online import simulate
+
+    scn = pm.load_scenario("examples/hidden-world.toml")
+    cam = mk("camera", half_angle=60.0, range_model="quadratic")
+    agents = tuple(_SensingAgent(**{f.name: getattr(a, f.name) for f in dataclasses.fields(a)},
+                                 sensing=cam) for a in scn.agents)
+    scn = dataclasses.replace(scn, agents=agents,
+                              mission=dataclasses.replace(scn.mission, horizon=40.0))
+    sim = simulate(scn, seed=0, iterations=10, starts=1, replan_iterations=5, reference=False)
+    world = Problem(scn)
+    assert world.sensors == (cam,) * len(agents)
+    args, kw = world.sensing()
+    assert sim.cost == pytest.approx(unc.cost_from_positions(sim.positions, *args, **kw),
+                                     rel=1e-12)
+    assert sim.replans  # something was learned, and the re-plans ran with the cameras
