@@ -350,9 +350,10 @@ def test_grid_planner_sight_uses_the_polygons():
     sensors = pack_sensors(None, np.array([1.0]))[0]
     target = np.array([[7.0, 0.8]])
     behind, beside = np.array([[7.0, 1.7]]), np.array([[7.0, 0.2]])
-    assert _miss(behind, target, sensors, 0, wall)[0, 0] == 1.0  # hidden: never detected
-    assert _miss(beside, target, sensors, 0, wall)[0, 0] < 1.0
-    assert _miss(beside, target, sensors, 0, pack([("disc", wall.discs[0])]))[0, 0] == 1.0
+    east = np.array([[1.0, 0.0]])  # the heading (a camera's; the linear model ignores it)
+    assert _miss(behind, target, sensors, 0, wall, east)[0, 0] == 1.0  # hidden: never detected
+    assert _miss(beside, target, sensors, 0, wall, east)[0, 0] < 1.0
+    assert _miss(beside, target, sensors, 0, pack([("disc", wall.discs[0])]), east)[0, 0] == 1.0
 
 
 def test_online_detections_use_the_polygons():

@@ -34,13 +34,22 @@ from types import MappingProxyType
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from .costs import Coverage, feasibility
-from .polygons import Shapes, as_shapes, clearances, from_discs, obstacle_shapes, sight_mask
+from .polygons import (
+    Shapes,
+    as_shapes,
+    clearances,
+    from_discs,
+    obstacle_shapes,
+    shape_distance,
+    sight_mask,
+)
 from .problem import Problem
 from .results import Result
 from .scenario import Scenario, Target
-from .sensing import Team, pack, team
+from .sensing import Team, pack, team, travel_headings
 from .trajectories.pinned import shifted
 
 #: a growth rate counts as learned (a surprise worth a re-plan) when it differs from the
@@ -175,13 +184,15 @@ def belief_scenario(truth: Scenario, belief: Belief, step: int,
 
 
 def detections(positions: np.ndarray, points: np.ndarray, radius: np.ndarray,
-               sight=None, sensing: Team = None) -> np.ndarray:
+               sight=None, sensing: Team = None,
+               headings: np.ndarray | None = None) -> np.ndarray:
     """Whether any agent detects each point at each step: ``(S, P)`` bool for positions
     ``(N, S, 2)`` and points ``(P, 2)`` (or ``(S, P, 2)``, moving); ``sight`` obstacles
     block the view (disc rows ``(O, 3)`` or a :class:`~persistmon.polygons.Shapes` pack).
     Detected: a positive detection probability of the agent's ``sensing`` model
     (:mod:`persistmon.sensing`; None: the thesis' linear one) within its support, as the
-    uncertainty kernels count it."""
+    uncertainty kernels count it; a camera looks along ``headings`` ``(N, S, 2)`` (None: the
+    positions' direction of travel)."""
     pts = points[None] if points.ndim == 2 else points  # (1 or S, P, 2)
     d = positions[:, :, None, :] - pts[None]  # (N, S, P, 2)
     d2 = np.einsum("nspa,nspa->nsp", d, d)
@@ -189,8 +200,11 @@ def detections(positions: np.ndarray, points: np.ndarray, radius: np.ndarray,
     reach2 = pack(sensing, radius)[0][2]
     models = team(sensing, len(radius))
     seen = d2 < reach2[:, None, None]
+    if headings is None and any(m.uses_heading for m in models):
+        headings = travel_headings(positions)
     for n, model in enumerate(models):
-        seen[n] &= model.detection(np.sqrt(d2[n]), radius[n]) > 0.0
+        head = None if headings is None else headings[n][:, None, :]
+        seen[n] &= model.probability(-d[n], head, radius[n]) > 0.0
     shapes = as_shapes(sight)
     if shapes is not None and shapes.count:
         # the segment agent -> point meets an obstacle (disc or polygon): blocked; the same
@@ -201,13 +215,30 @@ def detections(positions: np.ndarray, points: np.ndarray, radius: np.ndarray,
     return seen.any(axis=0)
 
 
+@njit(cache=True, nogil=True)
+def _nearest(points, sh):
+    """Signed distance of every point ``(P, 2)`` to every shape and the unit direction from
+    the point to the shape's nearest edge point: ``(P, S, 3)``."""
+    out = np.empty((points.shape[0], sh.discs.shape[0], 3))
+    for i in range(points.shape[0]):
+        for s in range(sh.discs.shape[0]):
+            sd, gx, gy = shape_distance(points[i, 0], points[i, 1], s, sh)
+            # the gradient points away from the nearest point outside, towards it inside
+            sign = -1.0 if sd > 0.0 else 1.0
+            out[i, s, 0] = sd
+            out[i, s, 1] = sign * gx
+            out[i, s, 2] = sign * gy
+    return out
+
+
 def edge_detections(positions: np.ndarray, obstacles, radius: np.ndarray,
-                    sensing: Team = None) -> np.ndarray:
+                    sensing: Team = None, headings: np.ndarray | None = None) -> np.ndarray:
     """Whether an obstacle's edge is within an agent's sensing range (the support of its
-    ``sensing`` model): ``(S, O)`` bool. ``obstacles``: disc rows ``(O, 3)``,
-    :class:`~persistmon.scenario.Obstacle` s (discs and polygons) or a
-    :class:`~persistmon.polygons.Shapes` pack; the distance is the signed distance of
-    :mod:`persistmon.polygons` (negative inside)."""
+    ``sensing`` model; for a camera, its nearest edge point also in the sector about
+    ``headings``, None: the direction of travel; or the agent inside): ``(S, O)`` bool.
+    ``obstacles``: disc rows ``(O, 3)``, :class:`~persistmon.scenario.Obstacle` s (discs and
+    polygons) or a :class:`~persistmon.polygons.Shapes` pack; the distance is the signed
+    distance of :mod:`persistmon.polygons` (negative inside)."""
     if isinstance(obstacles, Shapes):
         shapes = obstacles
     elif len(obstacles) and hasattr(obstacles[0], "radius"):
@@ -216,9 +247,21 @@ def edge_detections(positions: np.ndarray, obstacles, radius: np.ndarray,
         shapes = from_discs(obstacles)
     N, S, _ = positions.shape
     flat = np.ascontiguousarray(np.reshape(positions, (-1, 2)), dtype=float)
-    c = clearances(flat, shapes, 1.0).reshape(N, S, shapes.count)
     reach = pack(sensing, radius)[1]
-    return (c < reach[:, None, None]).any(axis=0)
+    models = team(sensing, len(np.asarray(radius).reshape(-1)))
+    if not any(m.uses_heading for m in models):
+        c = clearances(flat, shapes, 1.0).reshape(N, S, shapes.count)
+        return (c < reach[:, None, None]).any(axis=0)
+    near = _nearest(flat, shapes).reshape(N, S, shapes.count, 3)
+    seen = near[..., 0] < reach[:, None, None]
+    if headings is None:
+        headings = travel_headings(positions)
+    for n, model in enumerate(models):
+        if model.uses_heading:
+            cos_b = np.sum(headings[n][:, None, :] * near[n, ..., 1:], axis=-1)
+            seen[n] &= (near[n, ..., 0] <= 0.0) | (
+                cos_b > np.cos(np.deg2rad(model.half_angle)))
+    return seen.any(axis=0)
 
 
 @dataclass
@@ -414,6 +457,15 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
         explore=explore)
 
 
+def _travel(path: np.ndarray, sensors) -> np.ndarray:
+    """The direction of travel of the paths ``(N, S, 2)`` where some model needs a heading,
+    else zeros (not read)."""
+    n = path.shape[0]
+    if sensors is None or not any(m.uses_heading for m in team(sensors, n)):
+        return np.zeros_like(path)
+    return travel_headings(path)
+
+
 def _first_news(truth, belief, seg, k, targets, obstacles, radius, sight,
                 sensors=None) -> tuple[int | None, int | None]:
     """The first step after ``k`` at which flying ``seg`` (steps k..) teaches the planner
@@ -427,14 +479,14 @@ def _first_news(truth, belief, seg, k, targets, obstacles, radius, sight,
     if surprise.any():
         # line of sight is blocked by every obstacle, known or not: the world decides
         hit = detections(seg[:, 1:], targets[k + 1:k + seg.shape[1], surprise], radius, sight,
-                         sensors)
+                         sensors, _travel(seg, sensors)[:, 1:])
         rows = np.flatnonzero(hit.any(axis=1))
         if rows.size:
             first = k + 1 + int(rows[0])
     hidden = ~belief.known_obstacles
     if hidden.any():
-        rows = np.flatnonzero(edge_detections(seg[:, 1:], obstacles[hidden], radius,
-                                              sensors).any(axis=1))
+        rows = np.flatnonzero(edge_detections(seg[:, 1:], obstacles[hidden], radius, sensors,
+                                              _travel(seg, sensors)[:, 1:]).any(axis=1))
         if rows.size:
             obstacle_at = k + 1 + int(rows[0])
             first = obstacle_at if first is None else min(first, obstacle_at)
@@ -452,7 +504,8 @@ def _update_belief(truth, belief, world, flown, k, stop, targets, obstacles, rad
     seg = flown[:, k + 1:stop + 1]
     if seg.shape[1] == 0:
         return news
-    hit = detections(seg, targets[k + 1:stop + 1], radius, sight, sensors)  # (S, M)
+    heads = _travel(flown[:, :stop + 1], sensors)[:, k + 1:stop + 1]  # the flown headings
+    hit = detections(seg, targets[k + 1:stop + 1], radius, sight, sensors, heads)  # (S, M)
     seen = hit.any(axis=0)
     if seen.any():
         args, kw = world.sensing()
@@ -478,10 +531,11 @@ def _update_belief(truth, belief, world, flown, k, stop, targets, obstacles, rad
             belief.last_seen[i] = after
             belief.observed[i] = Q[after, i]
     if len(belief.cells):
-        belief.explored |= detections(seg, belief.cells, radius, sensing=sensors).any(axis=0)
+        belief.explored |= detections(seg, belief.cells, radius, sensing=sensors,
+                                      headings=heads).any(axis=0)
     hidden = np.flatnonzero(~belief.known_obstacles)
     if hidden.size:
-        edge = edge_detections(seg, obstacles[hidden], radius, sensors)
+        edge = edge_detections(seg, obstacles[hidden], radius, sensors, heads)
         for j, o in enumerate(hidden):
             rows = np.flatnonzero(edge[:, j])
             if rows.size:
