@@ -149,7 +149,7 @@ def test_the_cache_stamp_is_salted_with_the_models_file():
     from persistmon import polygons
 
     digest = polygons.models_and_shapes_digest()
-    assert digest != sensing._DIGEST and digest != polygons.DIGEST
+    assert digest != sensing.DIGEST and digest != polygons.DIGEST
     for kernel in (unc._grid_pass, unc._forward, unc._simulate, unc._detect_row):
         assert kernel._cache._cache_file._source_stamp[1] == digest
 

@@ -37,9 +37,9 @@ from numba import njit
 
 from . import routing
 from .costs import feasibility
-from .polygons import EMPTY, cache_with_models_and_shapes
+from .polygons import EMPTY, cache_with_models_and_shapes, segment_blocked
 from .sensing import cache_with_models, general, miss_gradient, miss_slope, pack, sensor
-from .uncertainty import _visible, cost_from_positions
+from .uncertainty import cost_from_positions
 
 if TYPE_CHECKING:
     from .problem import Problem
@@ -182,8 +182,8 @@ def _miss(pos, targets, sensors, n, obs, head):
             dx = pos[k, 0] - targets[m, 0]
             dy = pos[k, 1] - targets[m, 1]
             d2 = dx * dx + dy * dy
-            if d2 < reach2[n] and _visible(pos[k, 0], pos[k, 1], targets[m, 0], targets[m, 1],
-                                           obs):
+            if d2 < reach2[n] and not segment_blocked(pos[k, 0], pos[k, 1], targets[m, 0],
+                                                      targets[m, 1], obs):
                 if head is None:
                     out[k, m] = miss_slope(model, np.sqrt(d2))[0]
                 else:
@@ -247,7 +247,8 @@ def _score(seqs, nbr, nodes, start, frac, others_miss, others_pos, q0, targets, 
                 dy = pos[k, 1] - targets[m, 1]
                 d2 = dx * dx + dy * dy
                 own = 1.0
-                if d2 < r2 and _visible(pos[k, 0], pos[k, 1], targets[m, 0], targets[m, 1], obs):
+                if d2 < r2 and not segment_blocked(pos[k, 0], pos[k, 1], targets[m, 0],
+                                                   targets[m, 1], obs):
                     if h0 is None:
                         own = miss_slope(model, np.sqrt(d2))[0]
                     else:
@@ -295,8 +296,8 @@ def _advance(q, pos_all, targets, growth, B, sensors, dl, obs, head):
                 dx = pos_all[n, k, 0] - targets[m, 0]
                 dy = pos_all[n, k, 1] - targets[m, 1]
                 d2 = dx * dx + dy * dy
-                if d2 < reach2[n] and _visible(pos_all[n, k, 0], pos_all[n, k, 1],
-                                               targets[m, 0], targets[m, 1], obs):
+                if d2 < reach2[n] and not segment_blocked(pos_all[n, k, 0], pos_all[n, k, 1],
+                                                          targets[m, 0], targets[m, 1], obs):
                     if head is None:
                         miss *= miss_slope(sensor(kind, const, n), np.sqrt(d2))[0]
                     else:
@@ -462,7 +463,7 @@ def grid_plan(problem: Problem, spacing: float | None = None, horizon_steps: int
 
 # the kernels inline sensing.miss_slope: their cache goes stale with sensing.py too
 cache_with_models(_miss, _score, _advance, _headings)
-# ... and with polygons.py's: they inline its line-of-sight kernel (through _visible)
+# ... and with polygons.py's: they inline its line-of-sight kernel (through segment_blocked)
 cache_with_models_and_shapes(_miss, _score, _advance)
 
 

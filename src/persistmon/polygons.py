@@ -39,9 +39,9 @@ DIGEST = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
 
 def models_and_shapes_digest() -> str:
     """The digest of sensing.py's and this file's digests together."""
-    from .sensing import _DIGEST
+    from . import sensing
 
-    return hashlib.sha256((_DIGEST + DIGEST).encode()).hexdigest()
+    return hashlib.sha256((sensing.DIGEST + DIGEST).encode()).hexdigest()
 
 
 def cache_with_models_and_shapes(*dispatchers) -> None:

@@ -761,7 +761,8 @@ def travel_headings_vjp(positions: ArrayLike, cotangent: ArrayLike) -> NDArray[n
 
 
 # -- numba's on-disk cache ----------------------------------------------------------------------
-_DIGEST = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
+#: this file's digest: kernels elsewhere that inline its formulas are salted with it
+DIGEST = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
 
 
 def salt_cache(dispatchers: Sequence[Any], digest: str) -> None:
@@ -779,7 +780,7 @@ def salt_cache(dispatchers: Sequence[Any], digest: str) -> None:
 
 def cache_with_models(*dispatchers: Any) -> None:
     """Salt the cache of kernels that inline :func:`miss_slope` with this file's digest."""
-    salt_cache(dispatchers, _DIGEST)
+    salt_cache(dispatchers, DIGEST)
 
 
 __all__ = ["COMPILED_KINDS", "LINEAR", "MODELS", "QUADRATIC", "RANGE_MODELS", "Camera", "Gaussian",
