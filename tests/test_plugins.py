@@ -372,7 +372,7 @@ def test_the_plugin_sensing_model_reaches_the_kernels(circles):
     assert [type(m).__name__ for m in Problem(circles).sensors] == ["Linear", "ShortLinear"]
     second = circles.agents[1]
     shorter = dataclasses.replace(circles, agents=(circles.agents[0], dataclasses.replace(
-        second, sensing_model="linear", sensing_radius=0.7 * second.sensing_radius)))
+        second, sensing=LINEAR, sensing_radius=0.7 * second.sensing_radius)))
     assert Problem(shorter).sensors == (LINEAR, LINEAR)
     for seed in (0, 3):
         x = pm.initial_parameters(circles, seed=seed)
@@ -382,7 +382,7 @@ def test_the_plugin_sensing_model_reaches_the_kernels(circles):
         np.testing.assert_allclose(g, g_ref, rtol=1e-10, atol=1e-12 * abs(J))
         assert J != pytest.approx(pm.cost(dataclasses.replace(
             circles, agents=(circles.agents[0], dataclasses.replace(
-                second, sensing_model="linear"))), x), rel=1e-6)
+                second, sensing=LINEAR))), x), rel=1e-6)
 
 
 def test_sensing_model_in_the_scenario(circles, tmp_path):

@@ -17,7 +17,7 @@ from .errors import ScenarioError
 from .motion import Motion, fly
 from .parallel import run_each
 from .scenario import Scenario
-from .sensing import SensingModel, make_model
+from .sensing import SensingModel
 from .trajectories import TrajectoryFamily, make_family
 from .trajectories.base import Array
 from .uncertainty import cost_and_position_gradient, cost_from_positions, uncertainty_history
@@ -77,8 +77,7 @@ class Problem:
         self.reduction = float(scenario.reduction_rate)
         self.radius = np.array([a.sensing_radius for a in scenario.agents], dtype=float)
         #: every agent's detection model (:mod:`persistmon.sensing`), with its radius
-        self.sensors: tuple[SensingModel, ...] = tuple(make_model(a.sensing_model)
-                                                       for a in scenario.agents)
+        self.sensors: tuple[SensingModel, ...] = tuple(a.sensing for a in scenario.agents)
         self.speed = np.array([a.speed for a in scenario.agents], dtype=float)
         self.obstacles = scenario.obstacle_array  # (O, 3) discs
         #: obstacles that block sensing (line of sight), or None

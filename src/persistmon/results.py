@@ -27,7 +27,8 @@ from typing import Any, NoReturn
 import numpy as np
 
 from .errors import ScenarioError
-from .scenario import Scenario
+from .scenario import Scenario, model_table
+from .sensing import LINEAR
 
 FORMAT = "persistmon-result/1"
 #: the scenario copy beside ``<stem>.json`` is ``<stem>.scenario.toml``
@@ -130,6 +131,8 @@ class Result:
         return _plain({
             "format": FORMAT,
             "scenario": info,
+            # each agent's detection model, as its scenario table writes it
+            "sensing": [model_table(a.sensing) for a in self.scenario.agents],
             "method": self.method,
             "seed": self.seed,
             "cost": self.cost,
@@ -321,8 +324,8 @@ def scenario_toml(scenario: Scenario) -> str:
         for key in ("max_acceleration", "start", "start_heading"):
             if getattr(a, key) is not None:
                 lines.append(f"{key} = {_toml_value(getattr(a, key))}")
-        if a.sensing_model != "linear":
-            lines.append(f"sensing_model = {_toml_value(a.sensing_model)}")
+        if a.sensing != LINEAR:
+            lines.append(f"sensing = {_toml_value(model_table(a.sensing))}")
     for o in scenario.obstacles:
         lines += ["", "[[obstacles]]", f"x = {_toml_value(o.x)}", f"y = {_toml_value(o.y)}",
                   f"radius = {_toml_value(o.radius)}", f"known = {_toml_value(o.known)}"]

@@ -27,7 +27,7 @@ import numpy as np
 
 from .errors import ScenarioError
 from .frame import IDENTITY, Frame
-from .sensing import MODELS
+from .sensing import LINEAR, MODELS, SensingModel, make_model
 from .trajectories import FAMILIES
 from .trajectories.fourier import fourier_layout
 
@@ -151,22 +151,40 @@ class Agent:
     #: with ``start`` and ``max_acceleration``: the direction of flight just before t = 0 in
     #: degrees; the first step then turns no faster than the limit allows
     start_heading: float | None = None
-    #: the detection model, a name of :data:`persistmon.sensing.MODELS` (a plug-in's too)
-    sensing_model: str = "linear"
+    #: the detection model (:mod:`persistmon.sensing`): ``[[agents]].sensing``, else the
+    #: team's ``[sensing]`` default, else the thesis' linear one
+    sensing: SensingModel = LINEAR
+
+    @property
+    def sensing_model(self) -> str:
+        """The name of :attr:`sensing` (what the deprecated key ``sensing_model`` gave)."""
+        return self.sensing.name
 
     def __reduce__(self):
         # MappingProxyType does not pickle; worker processes need scenarios
         return (_make_agent, (self.sensing_radius, self.speed, self.trajectory,
                               dict(self.options), dict(self.initial), self.max_acceleration,
-                              self.start, self.start_heading, self.sensing_model))
+                              self.start, self.start_heading, self.sensing))
 
 
 def _make_agent(sensing_radius, speed, trajectory, options, initial,
                 max_acceleration=None, start=None, start_heading=None,
-                sensing_model="linear") -> Agent:
+                sensing=LINEAR) -> Agent:
     return Agent(sensing_radius, speed, trajectory, MappingProxyType(options),
                  MappingProxyType(initial), max_acceleration, start, start_heading,
-                 sensing_model)
+                 sensing)
+
+
+def model_table(model: SensingModel) -> dict[str, Any]:
+    """The table ``{model = NAME, PARAMETER = VALUE, ...}`` that
+    :func:`~persistmon.sensing.make_model` builds ``model`` from (the inverse of the
+    ``sensing`` schema): a camera's ``half_angle``, ``range_model`` and its range model's
+    parameters, any other model's own parameters."""
+    range_model = getattr(model, "range_model", None)
+    if isinstance(range_model, SensingModel):
+        return {"model": model.name, "half_angle": float(model.half_angle),
+                "range_model": range_model.name, **dict(range_model.params)}
+    return {"model": model.name, **dict(model.params)}
 
 
 @dataclass(frozen=True)
@@ -246,13 +264,14 @@ class Scenario:
 TOP_KEYS = ("name", "description", "mission", "uncertainty", "sensing", "targets",
             "target_grid", "agents", "obstacles")
 MISSION_KEYS = ("width", "height", "horizon", "time_step", "min_separation")
-SENSING_KEYS = ("line_of_sight",)
+#: ``[sensing]``'s own keys; the team's default model's parameters sit beside them
+SENSING_KEYS = ("line_of_sight", "model")
 UNCERTAINTY_KEYS = ("growth_rate", "reduction_rate", "initial")
 TARGET_KEYS = ("x", "y", "growth_rate", "initial", "motion", "known", "believed_growth_rate")
 MOTION_KEYS = {"linear": ("kind", "velocity"), "circle": ("kind", "center", "period")}
 GRID_KEYS = ("x", "y", "shape")
 AGENT_KEYS = ("sensing_radius", "speed", "trajectory", "initial", "max_acceleration", "start",
-              "start_heading", "sensing_model")
+              "start_heading", "sensing", "sensing_model")
 OBSTACLE_KEYS = ("x", "y", "radius", "known")
 
 DEFAULT_SCENARIO = "thesis-multi-agent.toml"
@@ -501,7 +520,8 @@ def _parse(data: Mapping[str, Any], where: str, *, source: str | None,
             check.fail(f"targets[{i}].believed_growth_rate", "must be < uncertainty.reduction_rate",
                        _Raw(f"{target.believed_growth_rate!r} >= {reduction!r}"))
     _cost_in_range(check, mission, [t for t, _ in targets], initial, growth)
-    agents = tuple(_agent(check, table, f"agents[{i}]", mission)
+    team_model = _team_model(check, data)
+    agents = tuple(_agent(check, table, f"agents[{i}]", mission, team_model)
                    for i, table in enumerate(agent_tables))
     if not agents:
         check.fail("agents", "must have at least one agent ([[agents]])")
@@ -588,12 +608,87 @@ def _cost_in_range(check: _Checker, mission: Mission, targets: list[Target], ini
 def _sensing(check: _Checker, data: Mapping[str, Any]) -> bool:
     if "sensing" not in data:
         return False
-    table = check.table(data["sensing"], "sensing")
-    check.known(table, "sensing", SENSING_KEYS)
+    table = check.table(data["sensing"], "sensing")  # its other keys: _team_model
     value = table.get("line_of_sight", False)
     if not isinstance(value, bool):
         check.fail("sensing.line_of_sight", "must be true or false", value)
     return value
+
+
+def _team_model(check: _Checker, data: Mapping[str, Any]) -> SensingModel:
+    """The team's default detection model: ``[sensing] model = NAME`` and its parameters
+    beside it (``linear`` without one)."""
+    if "sensing" not in data:
+        return LINEAR
+    table = check.table(data["sensing"], "sensing")
+    spec = {k: v for k, v in table.items() if k != "line_of_sight"}
+    if not spec:
+        return LINEAR
+    return _model(check, spec, "sensing", SENSING_KEYS)
+
+
+#: the keys of a model's table whose value is a model's name, not a number
+_NAME_KEYS = ("model", "range_model")
+
+
+def _model(check: _Checker, table: Mapping[str, Any], path: str,
+           own: tuple[str, ...] = ("model",)) -> SensingModel:
+    """The detection model of a ``sensing`` table ``{model = NAME, PARAMETER = VALUE}``
+    (:func:`persistmon.sensing.make_model`); ``own``: the table's keys that are not the
+    model's parameters (named in the message about an unknown key)."""
+    if "model" not in table:
+        if own != ("model",):  # [sensing] without a model: only its own keys
+            check.known(table, path, own)
+        check.fail(_join(path, "model"), f"is required (one of: {', '.join(MODELS)})")
+    name = table["model"]
+    if not isinstance(name, str) or name not in MODELS:
+        check.fail(_join(path, "model"), f"must be one of: {', '.join(MODELS)}", name)
+    params: dict[str, Any] = {}
+    for key, value in table.items():
+        if key == "model" or key in own:
+            continue
+        if key in _NAME_KEYS:
+            if not isinstance(value, str):
+                check.fail(_join(path, key), "must be a string (a model's name)", value)
+            params[key] = value
+        elif isinstance(value, bool) or not isinstance(value, numbers.Real):
+            # a typo's value may be anything: say that the key is unknown, if it is
+            unknown = _model_error(name, {**params, key: 1.0}, key, path)
+            if unknown is not None:
+                _raise(f"{check.where}: {unknown}")
+            check.fail(_join(path, key), "must be a number", value)
+        else:
+            params[key] = check.as_number(value, _join(path, key))
+    try:
+        return make_model(name, **params)
+    except (ValueError, TypeError) as exc:
+        _raise(f"{check.where}: {_named(str(exc), params, path)}")
+
+
+def _model_error(name: str, params: Mapping[str, Any], key: str, path: str) -> str | None:
+    """make_model's message about ``key`` for ``params`` (:func:`_named`), or None if it
+    accepts ``key``."""
+    try:
+        make_model(name, **params)
+    except (ValueError, TypeError) as exc:
+        if key in _words(str(exc)):
+            return _named(str(exc), params, path)
+    return None
+
+
+def _words(message: str) -> set[str]:
+    return {w.strip("'\"(),:;.") for w in message.split()}
+
+
+def _named(message: str, params: Mapping[str, Any], path: str) -> str:
+    """make_model's ``message`` after the field it names: ``sigma must be > 0 (got -1)``
+    (it begins with the parameter) as ``<path>.sigma must be > 0 (got -1)``, one that names
+    one parameter elsewhere as ``<path>.sigma: <message>``, any other as ``<path>: <message>``."""
+    first = message.split(" ", 1)[0]
+    if first in params:
+        return f"{path}.{message}"
+    named = [k for k in params if k in _words(message)]
+    return f"{path}.{named[0]}: {message}" if len(named) == 1 else f"{path}: {message}"
 
 
 def _uncertainty(check: _Checker, data: Mapping[str, Any]) -> tuple[float, float, float]:
@@ -752,7 +847,8 @@ def _grid(check: _Checker, table: Mapping[str, Any], mission: Mission,
     return [(float(x), float(y)) for y in ys for x in xs]
 
 
-def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Mission) -> Agent:
+def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Mission,
+           team_model: SensingModel = LINEAR) -> Agent:
     kind = table.get("trajectory", "fourier")
     if not isinstance(kind, str) or kind not in FAMILIES:
         check.fail(f"{path}.trajectory", f"must be one of: {', '.join(FAMILIES)}", kind)
@@ -810,13 +906,22 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Missio
             # penalty); without a limit it would change nothing
             check.fail(f"{path}.start_heading", "needs max_acceleration (the heading only "
                        "limits the first step's turn to the agent's max_acceleration)")
-    model = table.get("sensing_model", "linear")
-    if not isinstance(model, str) or model not in MODELS:
-        check.fail(f"{path}.sensing_model", f"must be one of: {', '.join(MODELS)}", model)
+    model = team_model
+    if "sensing" in table:
+        if "sensing_model" in table:
+            check.fail(f"{path}.sensing_model", f"cannot be given with {path}.sensing (it is "
+                       "the deprecated form of sensing = { model = NAME })")
+        model = _model(check, check.table(table["sensing"], f"{path}.sensing"),
+                       f"{path}.sensing")
+    elif "sensing_model" in table:  # deprecated: sensing = { model = NAME }
+        name = table["sensing_model"]
+        if not isinstance(name, str) or name not in MODELS:
+            check.fail(f"{path}.sensing_model", f"must be one of: {', '.join(MODELS)}", name)
+        model = _model(check, {"model": name}, f"{path}.sensing_model")
     return Agent(sensing_radius=radius, speed=speed, trajectory=kind,
                  options=MappingProxyType(options), initial=MappingProxyType(initial),
                  max_acceleration=max_acc, start=start, start_heading=heading,
-                 sensing_model=model)
+                 sensing=model)
 
 
 def _flight_fits(check: _Checker, family, speed: float, path: str, mission: Mission) -> None:
