@@ -130,16 +130,34 @@ def _disc_handles(colour: Any = "0.35") -> list[Any]:
     return [start, along]
 
 
+def _sector_handles(alpha: float, colour: Any = "0.35") -> list[Any]:
+    """Legend entries for the cameras' footprints (a sector of half-angle ``alpha`` along the
+    direction of travel): solid at the start, dotted along the path."""
+    from matplotlib.patches import Wedge
+
+    start = Wedge((0, 0), 1.0, -alpha, alpha, facecolor=(0.5, 0.5, 0.5, 0.15),
+                  edgecolor=colour, lw=1.0, label="camera sector (start)")
+    along = Wedge((0, 0), 1.0, -alpha, alpha, facecolor=(0.5, 0.5, 0.5, 0.05),
+                  edgecolor=colour, lw=0.9, ls=":", label="camera sector (on the path)")
+    return [start, along]
+
+
 def _legend_map() -> dict[type, Any]:
-    """Draw a Circle legend entry as a circle, not as the default rectangle."""
+    """Draw a Circle legend entry as a circle and a Wedge as a sector (pointing right), not
+    as the default rectangle."""
     from matplotlib.legend_handler import HandlerPatch
-    from matplotlib.patches import Circle
+    from matplotlib.patches import Circle, Wedge
 
     def circle(legend, orig_handle, xdescent, ydescent, width, height, fontsize):
         r = 0.5 * min(width, 1.6 * height)
         return Circle((0.5 * width - xdescent, 0.5 * height - ydescent), r)
 
-    return {Circle: HandlerPatch(patch_func=circle)}
+    def sector(legend, orig_handle, xdescent, ydescent, width, height, fontsize):
+        r = min(width, 1.6 * height)
+        return Wedge((0.5 * (width - r) - xdescent, 0.5 * height - ydescent), r,
+                     orig_handle.theta1, orig_handle.theta2)
+
+    return {Circle: HandlerPatch(patch_func=circle), Wedge: HandlerPatch(patch_func=sector)}
 
 
 def _lighten(rgb: tuple[float, float, float], amount: float) -> tuple[float, float, float]:
@@ -158,6 +176,54 @@ def _footprint(problem: Problem, n: int) -> float:
     reach = problem.sensors[n].support(r)
     m = problem.scenario.mission
     return min(r if reach is None else float(reach), 2.0 * float(np.hypot(m.width, m.height)))
+
+
+def _sector(model: Any) -> float | None:
+    """A camera's half-angle alpha in degrees (its footprint is the sector of +-alpha about
+    its heading), or None for a model that sees all around (a disc)."""
+    alpha = getattr(model, "half_angle", None)
+    if not getattr(model, "uses_heading", False) or alpha is None or float(alpha) >= 180.0:
+        return None
+    return float(alpha)
+
+
+def _headings(path: np.ndarray) -> np.ndarray:
+    """The direction of travel at each point of ``path`` ``(k, 2)`` as an angle in degrees
+    (from +x, counter-clockwise): central differences, one-sided at the ends; where the
+    agent stands still, the last direction it had (0 before it ever moved)."""
+    path = np.asarray(path, dtype=float)
+    if len(path) < 2:
+        return np.zeros(len(path))
+    d = np.gradient(path, axis=0)
+    moving = np.hypot(d[:, 0], d[:, 1]) > 0
+    angle = np.degrees(np.arctan2(d[:, 1], d[:, 0]))
+    last = np.maximum.accumulate(np.where(moving, np.arange(len(path)), -1))
+    return np.where(last >= 0, angle[np.maximum(last, 0)], 0.0)
+
+
+def _footprint_patch(model: Any, centre: Any, heading: float, radius: float,
+                     **style: Any) -> Any:
+    """Agent's footprint: a disc of ``radius`` about ``centre``, or for a camera the sector
+    of its half-angle about ``heading`` (degrees)."""
+    from matplotlib.patches import Circle, Wedge
+
+    alpha = _sector(model)
+    if alpha is None:
+        return Circle(tuple(centre), radius, **style)
+    return Wedge(tuple(centre), radius, heading - alpha, heading + alpha, **style)
+
+
+def _aim(patch: Any, centre: Any, heading: float) -> None:
+    """Move a footprint of :func:`_footprint_patch` to ``centre``, a sector along ``heading``."""
+    from matplotlib.patches import Wedge
+
+    if isinstance(patch, Wedge):
+        alpha = 0.5 * (patch.theta2 - patch.theta1)
+        patch.set_center(tuple(centre))
+        patch.set_theta1(heading - alpha)
+        patch.set_theta2(heading + alpha)
+    else:
+        patch.center = tuple(centre)
 
 
 def _curves(problem: Problem, x: Any, tol: float = 3.0) -> list[np.ndarray] | None:
@@ -282,17 +348,28 @@ def plot_trajectories(result: Result, path: str | Path, every: int = 10) -> Path
                 transform=_in_lane(ax, lanes[n], lw), solid_capstyle="butt")
         r = radius[n] if n < len(radius) else None
         if r:
-            # a faint disc at a few points along the path, a clearer one at the start
-            for k in np.linspace(0, len(path_n) - 1, 4, endpoint=False).astype(int)[1:]:
-                ax.add_patch(Circle(tuple(path_n[k]), r, facecolor=(*c, 0.05),
-                                    edgecolor=(*c, 0.45), lw=0.7, ls=":", zorder=5))
-            ax.add_patch(Circle(tuple(path_n[0]), r, facecolor=(*c, 0.15),
-                                edgecolor=c, lw=1.0, zorder=5))
+            # a faint footprint at a few points along the path, a clearer one at the start;
+            # a camera's sector points the way the agent flies there
+            model = problem.sensors[n]
+            heading = _headings(path_n)
+            along = 6 if _sector(model) is not None else 4
+            for k in np.linspace(0, len(path_n) - 1, along, endpoint=False).astype(int)[1:]:
+                ax.add_patch(_footprint_patch(model, path_n[k], heading[k], r,
+                                              facecolor=(*c, 0.05), edgecolor=(*c, 0.45),
+                                              lw=0.7, ls=":", zorder=5))
+            ax.add_patch(_footprint_patch(model, path_n[0], heading[0], r,
+                                          facecolor=(*c, 0.15), edgecolor=c, lw=1.0,
+                                          zorder=5))
         ax.plot(*path_n[0], marker="o", ms=8, mfc=c, mec="black", mew=1.0, zorder=8)
         handles.append(Line2D([], [], lw=lw, color=c, marker="o", ms=6, mec="black",
                               label=f"{agent_label(n)} (start)"))
     if any(r for r in radius):
-        handles += _disc_handles()
+        cameras = [_sector(m) for m in problem.sensors]
+        if any(a is None for a in cameras):
+            handles += _disc_handles()
+        alphas = [a for a in cameras if a is not None]
+        if alphas:
+            handles += _sector_handles(alphas[0])
     if any(lanes):
         ax.text(0.01, 0.995, "agents on a shared path are drawn side by side",
                 transform=ax.transAxes, ha="left", va="top", fontsize=7, color="0.35")
@@ -570,14 +647,37 @@ TRAIL = 0.05
 
 def animate(result: Result, path: str | Path, frames: int = GIF_FRAMES,
             fps: int = GIF_FPS) -> Path:
-    """An animated GIF of the mission: agents with their sensing discs and a short trail,
+    """An animated GIF of the mission: agents with their footprints (a sensing disc, or a
+    camera's sector turning with the agent's direction of travel) and a short trail,
     targets coloured by their current uncertainty Q_m(t), hidden targets drawn open until
     found, hidden obstacles appearing when found. Written atomically."""
     from matplotlib.animation import PillowWriter
-    from matplotlib.patches import Circle
 
     if frames < 2:
         raise ValueError(f"frames must be >= 2 (got {frames})")
+    fig, steps, draw, _ = _mission_frames(result, frames)
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.{secrets.token_hex(4)}.tmp.gif")
+    try:
+        writer = PillowWriter(fps=fps)
+        with writer.saving(fig, str(tmp), dpi=80):
+            for k in steps:
+                draw(int(k))
+                writer.grab_frame()
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _mission_frames(result: Result, frames: int) -> tuple[Figure, np.ndarray, Any, list]:
+    """:func:`animate`'s figure, the steps it shows, ``draw(k)`` that sets the figure to step
+    ``k``, and each agent's footprint patch."""
+    from matplotlib.patches import Circle
+
     scn = result.scenario
     w, h = float(scn.mission.width), float(scn.mission.height)
     pos = np.asarray(result.positions, dtype=float)
@@ -609,10 +709,12 @@ def animate(result: Result, path: str | Path, frames: int = GIF_FRAMES,
                         linewidths=0.6, zorder=7.5)
     hidden = np.array([not t.known for t in scn.targets], dtype=bool)
     discs, trails, dots = [], [], []
+    headings = [_headings(pos[n]) for n in range(pos.shape[0])]
     for n in range(len(scn.agents)):
         c = _agent_colour(n)
-        disc = Circle(tuple(pos[n, 0]), _footprint(problem, n), facecolor=(*c, 0.12),
-                      edgecolor=c, lw=1.0, zorder=5)
+        disc = _footprint_patch(problem.sensors[n], pos[n, 0], headings[n][0],
+                                _footprint(problem, n), facecolor=(*c, 0.12), edgecolor=c,
+                                lw=1.0, zorder=5)
         ax.add_patch(disc)
         discs.append(disc)
         trails.append(ax.plot([], [], lw=1.2, color=c, zorder=6)[0])
@@ -621,7 +723,7 @@ def animate(result: Result, path: str | Path, frames: int = GIF_FRAMES,
 
     def draw(k: int) -> None:
         for n in range(pos.shape[0]):
-            discs[n].center = tuple(pos[n, k])
+            _aim(discs[n], pos[n, k], headings[n][k])
             seg = pos[n, max(0, k - trail):k + 1]
             trails[n].set_data(seg[:, 0], seg[:, 1])
             dots[n].set_data([pos[n, k, 0]], [pos[n, k, 1]])
@@ -639,17 +741,4 @@ def animate(result: Result, path: str | Path, frames: int = GIF_FRAMES,
                        + (f", {n_replans} re-plan(s)" if replan_steps else "")
                        + f"\nmean Q = {Q[k].mean():.3g}")
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{secrets.token_hex(4)}.tmp.gif")
-    try:
-        writer = PillowWriter(fps=fps)
-        with writer.saving(fig, str(tmp), dpi=80):
-            for k in steps:
-                draw(int(k))
-                writer.grab_frame()
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return fig, steps, draw, discs
