@@ -70,8 +70,8 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|")
     for label, res in runs.items():
         J_true = pm.cost(true, res.parameters)
-        print(f"| {label} | {'each agent its own model' if label == 'mixed' else 'every sensor linear'} "
-              f"| {J_true:.4g} | {J_true / T:.4g} | {res.cost:.4g} | "
+        how = "each agent its own model" if label == "mixed" else "every sensor linear"
+        print(f"| {label} | {how} | {J_true:.4g} | {J_true / T:.4g} | {res.cost:.4g} | "
               f"{'yes' if res.feasible else 'no'} | {res.extra['wall_seconds']:.1f} s |")
     J_mixed = pm.cost(true, runs["mixed"].parameters)
     J_lin = pm.cost(true, runs["all-linear"].parameters)

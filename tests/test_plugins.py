@@ -55,7 +55,7 @@ trajectory = "circle"
 [[agents]]
 sensing_radius = 1.0
 trajectory = "circle"
-sensing_model = "short-linear"
+sensing = { model = "short-linear" }  # or for the whole team: [sensing] model = "short-linear"
 """
 
 
@@ -398,7 +398,7 @@ def test_sensing_model_in_the_scenario(circles, tmp_path):
     bad.write_text(CIRCLES.replace('"short-linear"', '"cone"'))
     with pytest.raises(ScenarioError) as info:
         pm.load_scenario(bad)
-    assert str(info.value) == (f"{bad}: agents[1].sensing_model must be one of: linear, "
+    assert str(info.value) == (f"{bad}: agents[1].sensing.model must be one of: linear, "
                                "quadratic, short-linear (got 'cone')")
 
 
