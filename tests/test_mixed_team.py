@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import tomllib
 from pathlib import Path
 
@@ -173,3 +174,32 @@ def test_the_worked_example():
         assert a.max_acceleration is not None and 35.0 <= a.sensing.half_angle <= 45.0
         assert a.speed > scn.agents[0].speed
     assert scn.agents[3].speed < min(a.speed for a in scn.agents[:3])
+
+
+@pytest.mark.slow
+def test_the_comparison_script(small, tmp_path):
+    """examples/mixed_team_comparison.py: both plans' J under the true models, the pictures."""
+    import subprocess
+    import sys
+
+    from persistmon.optimize import optimize
+
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "mixed_team_comparison.py"), "--scenario",
+         str(small), "--method", "lbfgsb", "--iterations", "2", "--pictures", str(tmp_path)],
+        capture_output=True, text=True, env={**os.environ,
+                                             "PYTHONPATH": str(ROOT / "src")})
+    assert proc.returncode == 0, proc.stderr
+    rows = [line.split("|")[1:-1] for line in proc.stdout.splitlines()
+            if line.startswith("| mixed") or line.startswith("| all-linear")]
+    assert [r[0].strip() for r in rows] == ["mixed", "all-linear"]
+    true = pm.load_scenario(small)
+    linear = dataclasses.replace(true, agents=tuple(dataclasses.replace(a, sensing=LINEAR)
+                                                    for a in true.agents))
+    mixed = optimize(true, "lbfgsb", iterations=2, seed=0)
+    flat = optimize(linear, "lbfgsb", iterations=2, seed=0)
+    assert float(rows[0][2]) == pytest.approx(mixed.cost, rel=1e-3)
+    assert float(rows[1][2]) == pytest.approx(pm.cost(true, flat.parameters), rel=1e-3)
+    assert float(rows[1][4]) == pytest.approx(flat.cost, rel=1e-3)
+    for name in ("mixed-team.png", "mixed-team-linear.png"):
+        assert (tmp_path / name).read_bytes()[:4] == b"\x89PNG"
