@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import numbers
 import os
+import re
 import stat
 import tomllib
 from collections.abc import Mapping
@@ -684,10 +685,11 @@ def _named(message: str, params: Mapping[str, Any], path: str) -> str:
     """make_model's ``message`` after the field it names: ``sigma must be > 0 (got -1)``
     (it begins with the parameter) as ``<path>.sigma must be > 0 (got -1)``, one that names
     one parameter elsewhere as ``<path>.sigma: <message>``, any other as ``<path>: <message>``."""
-    first = message.split(" ", 1)[0]
-    if first in params:
+    first = re.match(r"([A-Za-z_]\w*) (must|is|cannot) ", message)
+    if first is not None and (first.group(1) in params or first.group(2) == "must"):
         return f"{path}.{message}"
-    named = [k for k in params if k in _words(message)]
+    quoted = [k for k in params if f"'{k}'" in message or f'"{k}"' in message]
+    named = quoted or [k for k in params if k in _words(message)]
     return f"{path}.{named[0]}: {message}" if len(named) == 1 else f"{path}: {message}"
 
 
