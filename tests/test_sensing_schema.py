@@ -231,38 +231,55 @@ BAD = {
 if HAS_GAUSSIAN:
     BAD.update({
         "sigma <= 0": (agent_sensing('sensing = { model = "gaussian", sigma = -1 }'),
-                       "agents[1].sensing.sigma"),
+                       "agents[1].sensing.sigma must be > 0 (got -1)"),
         "sigma zero in the team default": ('[sensing]\nmodel = "gaussian"\nsigma = 0\n' + BASE,
-                                           "sensing.sigma"),
+                                           "sensing.sigma must be > 0 (got 0)"),
         "sigma missing": (agent_sensing('sensing = { model = "gaussian" }'),
-                          "agents[1].sensing.sigma"),
+                          "agents[1].sensing.sigma must be given for the gaussian model"),
         "sigma not a number": (agent_sensing('sensing = { model = "gaussian", sigma = "a" }'),
                                "agents[1].sensing.sigma must be a number (got 'a')"),
         "sigma infinite": (agent_sensing('sensing = { model = "gaussian", sigma = inf }'),
                            "agents[1].sensing.sigma must be finite (got inf)"),
         "peak > 1": (agent_sensing('sensing = { model = "gaussian", sigma = 1, peak = 1.5 }'),
-                     "agents[1].sensing.peak"),
+                     "agents[1].sensing.peak must be in (0, 1] (got 1.5)"),
         "peak 0": (agent_sensing('sensing = { model = "gaussian", sigma = 1, peak = 0 }'),
-                   "agents[1].sensing.peak"),
+                   "agents[1].sensing.peak must be in (0, 1] (got 0)"),
+        "an unknown parameter": (
+            agent_sensing('sensing = { model = "gaussian", sigma = 1, zz = 2 }'),
+            "agents[1].sensing.zz: unknown parameter 'zz' of the gaussian model"),
+        "a range_model where there is none": (
+            agent_sensing('sensing = { model = "gaussian", sigma = 1, range_model = "linear" }'),
+            "agents[1].sensing.range_model: unknown parameter 'range_model' of the gaussian"),
     })
 if HAS_CAMERA:
+    RANGES = "agents[1].sensing.range_model must be one of linear, quadratic, gaussian"
     BAD.update({
         "half_angle 0": (agent_sensing('sensing = { model = "camera", half_angle = 0 }'),
-                         "agents[1].sensing.half_angle"),
+                         "agents[1].sensing.half_angle must be in (0, 180] (got 0)"),
         "half_angle > 180": (agent_sensing('sensing = { model = "camera", half_angle = 181 }'),
-                             "agents[1].sensing.half_angle"),
+                             "agents[1].sensing.half_angle must be in (0, 180] (got 181)"),
+        "half_angle missing": (agent_sensing('sensing = { model = "camera" }'),
+                               "agents[1].sensing.half_angle must be given for the camera"),
         "half_angle not a number": (
             agent_sensing('sensing = { model = "camera", half_angle = true }'),
             "agents[1].sensing.half_angle must be a number (got True)"),
         "range_model unknown": (
             agent_sensing('sensing = { model = "camera", half_angle = 30, range_model = "x" }'),
-            "agents[1].sensing.range_model"),
+            RANGES + " (got 'x')"),
         "range_model camera": (
             agent_sensing('sensing = { model = "camera", half_angle = 30, '
-                          'range_model = "camera" }'), "agents[1].sensing.range_model"),
+                          'range_model = "camera" }'), RANGES + " (got 'camera')"),
         "camera range parameter out of range": (
             agent_sensing('sensing = { model = "camera", half_angle = 30, '
-                          'range_model = "gaussian", sigma = -2 }'), "agents[1].sensing.sigma"),
+                          'range_model = "gaussian", sigma = -2 }'),
+            "agents[1].sensing.sigma must be > 0 (got -2)"),
+        "camera range parameter missing": (
+            agent_sensing('sensing = { model = "camera", half_angle = 30, '
+                          'range_model = "gaussian" }'),
+            "agents[1].sensing.sigma must be given for the gaussian model"),
+        "a range parameter without its range model": (
+            agent_sensing('sensing = { model = "camera", half_angle = 30, sigma = 1 }'),
+            "agents[1].sensing.sigma: unknown parameter 'sigma' of the camera model"),
     })
 
 
