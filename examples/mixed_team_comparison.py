@@ -81,12 +81,14 @@ def main() -> None:
     if args.pictures is not None:
         from persistmon.plotting import plot_trajectories
 
+        # the plans and their footprints, with the start curves (no iteration snapshots)
         lin = runs["all-linear"]
-        seen = dataclasses.replace(lin, scenario=true, cost=J_lin,
+        seen = dataclasses.replace(lin, scenario=true, cost=J_lin, snapshots=[],
                                    method=f"{lin.method}, planned as all-linear",
                                    initial_cost=pm.cost(true, lin.initial_parameters))
-        mixed = dataclasses.replace(runs["mixed"], method=f"{runs['mixed'].method}, "
-                                                          "planned with the true models")
+        mixed = dataclasses.replace(runs["mixed"], snapshots=[],
+                                    method=f"{runs['mixed'].method}, planned with the true "
+                                           "models")
         for res, name in ((mixed, "mixed-team.png"), (seen, "mixed-team-linear.png")):
             print("wrote", plot_trajectories(res, args.pictures / name))
 
