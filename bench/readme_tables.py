@@ -59,6 +59,8 @@ TABLES = (
                                 "--quiet", "--out", "{tmp}/sar"), 0,
           "every method on the search-and-rescue example"),
     Table("online", ("bench/online.py",), 0, "re-planning in a world the planner does not know"),
+    Table("mixed-team", ("examples/mixed_team_comparison.py", "--pictures", "docs"), 0,
+          "the mixed team planned with its own sensors against planned as all-linear"),
     Table("kernels", ("bench/cost_gradient.py",), 0, "time of J and its gradient"),
     Table("quality", ("bench/quality.py", "--no-cli"), 0,
           "the default against the thesis' rules and the TSP patrol on seven missions"),
