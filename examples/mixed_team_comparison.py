@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import time
 from pathlib import Path
 
@@ -51,7 +52,8 @@ def main() -> None:
     linear = dataclasses.replace(true, agents=tuple(dataclasses.replace(a, sensing=LINEAR)
                                                     for a in true.agents))
     print(f"{true.name}: {len(true.agents)} agents, {len(true.targets)} targets, "
-          f"T = {true.mission.horizon:g}, method {args.method}, seed {args.seed}")
+          f"T = {true.mission.horizon:g}, method {args.method}, seed {args.seed} "
+          f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at the start)")
     for n, a in enumerate(true.agents):
         acc = "" if a.max_acceleration is None else f", max_acceleration {a.max_acceleration:g}"
         print(f"  agent{n}: {describe(a.sensing)}, r = {a.sensing_radius:g}, "
