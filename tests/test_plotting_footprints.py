@@ -131,3 +131,25 @@ def test_animate_turns_the_sector_with_the_agent(result):
 def test_animate_writes_a_gif(result, tmp_path):
     path = animate(result, tmp_path / "m.gif", frames=3)
     assert path.read_bytes()[:6] in (b"GIF87a", b"GIF89a")
+
+
+@pytest.mark.parametrize("draw", ["plot_flown", "plot_comparison_trajectories"])
+def test_the_flown_and_comparison_plots_draw_the_start_footprint(result, tmp_path,
+                                                                  monkeypatch, draw):
+    from persistmon import plotting
+
+    figs = []
+    real = plotting.save_figure
+    monkeypatch.setattr(plotting, "save_figure", lambda fig, path: (figs.append(fig),
+                                                                     real(fig, path))[1])
+    arg = {"lbfgsb": result} if draw == "plot_comparison_trajectories" else result
+    getattr(plotting, draw)(arg, tmp_path / "p.png")
+    ax = figs[0].axes[0]
+    pos = result.positions
+    (disc,) = _patches(ax, "Circle", _agent_colour(0))
+    (sector,) = _patches(ax, "Wedge", _agent_colour(1))
+    assert np.allclose(disc.center, pos[0, 0]) and disc.radius == 1.2
+    assert np.allclose(sector.center, pos[1, 0]) and sector.r == 1.5
+    assert sector.theta2 - sector.theta1 == pytest.approx(2 * ALPHA)
+    d = pos[1, 1] - pos[1, 0]
+    assert _angle_gap(_mid(sector), np.degrees(np.arctan2(d[1], d[0]))) < 1e-6

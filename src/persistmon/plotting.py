@@ -527,9 +527,15 @@ def plot_comparison_trajectories(results: dict[str, Result], path: str | Path) -
         for ob in scn.obstacles:
             ax.add_patch(Circle((ob.x, ob.y), ob.radius, facecolor="0.55", edgecolor="0.3"))
         paths = [_first_lap(pos, tol=0.6) for pos in np.asarray(res.positions)]
+        problem = Problem(scn)
         for k, (path_k, lane) in enumerate(zip(paths, _lanes(paths, max(w, h)), strict=True)):
-            ax.plot(path_k[:, 0], path_k[:, 1], lw=1.2, color=_agent_colour(k),
+            c = _agent_colour(k)
+            ax.plot(path_k[:, 0], path_k[:, 1], lw=1.2, color=c,
                     transform=_in_lane(ax, lane, 1.2), solid_capstyle="butt")
+            if len(path_k) and k < len(problem.sensors):  # the footprint at the start
+                ax.add_patch(_footprint_patch(problem.sensors[k], path_k[0],
+                                              _headings(path_k)[0], _footprint(problem, k),
+                                              facecolor=(*c, 0.12), edgecolor=c, lw=0.6))
         tg = scn.target_positions
         _plot_target_paths(ax, scn, lw=0.4)
         ax.plot(tg[:, 0], tg[:, 1], ls="", marker="o", ms=2.5, color="black")
@@ -593,10 +599,16 @@ def plot_flown(result: Result, path: str | Path) -> Path:
             ax.annotate(f"found t={found_o[j] * dt:.3g}", (ob.x, ob.y + ob.radius), fontsize=7,
                         ha="center", va="bottom", color="0.25", zorder=9)
     lanes = _lanes(list(pos), max(w, h))
+    problem = Problem(scn)
     for n in range(pos.shape[0]):
         c = _agent_colour(n)
         ax.plot(pos[n, :, 0], pos[n, :, 1], lw=0.9, color=c, alpha=0.8, zorder=5,
                 transform=_in_lane(ax, lanes[n], 0.9))
+        if n < len(problem.sensors):  # the footprint at the start (a camera's along its way)
+            ax.add_patch(_footprint_patch(problem.sensors[n], pos[n, 0],
+                                          _headings(pos[n])[0], _footprint(problem, n),
+                                          facecolor=(*c, 0.12), edgecolor=c, lw=0.8,
+                                          zorder=4))
         ax.plot(*pos[n, 0], marker="o", ms=8, mfc=c, mec="black", mew=1.0, zorder=8)
         handles.append(Line2D([], [], lw=1.5, color=c, marker="o", ms=6, mec="black",
                               label=f"{agent_label(n)} flown (start)"))
