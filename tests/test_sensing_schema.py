@@ -244,6 +244,11 @@ if HAS_GAUSSIAN:
                      "agents[1].sensing.peak must be in (0, 1] (got 1.5)"),
         "peak 0": (agent_sensing('sensing = { model = "gaussian", sigma = 1, peak = 0 }'),
                    "agents[1].sensing.peak must be in (0, 1] (got 0)"),
+        "the deprecated key naming a model with parameters": (
+            agent_sensing('sensing_model = "gaussian"'),
+            'agents[1].sensing_model names a model that needs parameters: give sensing = '
+            '{ model = "gaussian", ... } instead (sigma must be given for the gaussian model) '
+            "(got 'gaussian')"),
         "an unknown parameter": (
             agent_sensing('sensing = { model = "gaussian", sigma = 1, zz = 2 }'),
             "agents[1].sensing.zz: unknown parameter 'zz' of the gaussian model"),

@@ -919,7 +919,11 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Missio
         name = table["sensing_model"]
         if not isinstance(name, str) or name not in MODELS:
             check.fail(f"{path}.sensing_model", f"must be one of: {', '.join(MODELS)}", name)
-        model = _model(check, {"model": name}, f"{path}.sensing_model")
+        try:
+            model = make_model(name)
+        except (ValueError, TypeError) as exc:
+            check.fail(f"{path}.sensing_model", f"names a model that needs parameters: give "
+                       f"sensing = {{ model = \"{name}\", ... }} instead ({exc})", name)
     return Agent(sensing_radius=radius, speed=speed, trajectory=kind,
                  options=MappingProxyType(options), initial=MappingProxyType(initial),
                  max_acceleration=max_acc, start=start, start_heading=heading,
