@@ -27,7 +27,15 @@ from typing import Any, NoReturn
 import numpy as np
 
 from .errors import ScenarioError
-from .frame import IDENTITY, Frame
+from .frame import (
+    IDENTITY,
+    Frame,
+    FrameError,
+    check_coordinate,
+    geographic_frame,
+    parse_crs,
+    shift_frame,
+)
 from .sensing import LINEAR, MODELS, SensingModel, make_model
 from .trajectories import FAMILIES
 from .trajectories.fourier import fourier_layout
@@ -35,7 +43,9 @@ from .trajectories.fourier import fourier_layout
 
 @dataclass(frozen=True)
 class Mission:
-    """The mission: the rectangle ``[0, width] x [0, height]``, horizon ``T`` and step ``dt``."""
+    """The mission: the rectangle ``[0, width] x [0, height]`` (or, with a ``boundary``, that
+    polygon less its ``holes``, the rectangle its bounding box), horizon ``T`` and step
+    ``dt``."""
 
     width: float
     height: float
@@ -264,7 +274,8 @@ class Scenario:
 #: the known keys of each table, in the order they are listed in messages
 TOP_KEYS = ("name", "description", "mission", "uncertainty", "sensing", "targets",
             "target_grid", "agents", "obstacles")
-MISSION_KEYS = ("width", "height", "horizon", "time_step", "min_separation")
+MISSION_KEYS = ("width", "height", "boundary", "holes", "horizon", "time_step", "min_separation",
+                "crs")
 #: ``[sensing]``'s own keys; the team's default model's parameters sit beside them
 SENSING_KEYS = ("line_of_sight", "model")
 UNCERTAINTY_KEYS = ("growth_rate", "reduction_rate", "initial")
@@ -273,7 +284,7 @@ MOTION_KEYS = {"linear": ("kind", "velocity"), "circle": ("kind", "center", "per
 GRID_KEYS = ("x", "y", "shape")
 AGENT_KEYS = ("sensing_radius", "speed", "trajectory", "initial", "max_acceleration", "start",
               "start_heading", "sensing", "sensing_model")
-OBSTACLE_KEYS = ("x", "y", "radius", "known")
+OBSTACLE_KEYS = ("x", "y", "radius", "polygon", "known")
 
 DEFAULT_SCENARIO = "thesis-multi-agent.toml"
 
@@ -404,6 +415,10 @@ class _Checker:
 
     def __init__(self, where: str):
         self.where = where
+        #: the scenario's frame and its pyproj CRS (None: not geographic), set by
+        #: :func:`_mission` before any coordinate is read (:func:`_local`)
+        self.frame: Frame = IDENTITY
+        self.crs: Any = None
 
     def fail(self, path: str, problem: str, value: Any = _NO_VALUE) -> NoReturn:
         got = "" if value is _NO_VALUE else f" (got {_show(value)})"
@@ -526,22 +541,27 @@ def _parse(data: Mapping[str, Any], where: str, *, source: str | None,
                    for i, table in enumerate(agent_tables))
     if not agents:
         check.fail("agents", "must have at least one agent ([[agents]])")
-    obstacles = tuple(_obstacle(check, table, f"obstacles[{i}]", mission) for i, table
-                      in enumerate(check.tables(data.get("obstacles", []), "obstacles")))
+    obstacles = tuple(_obstacle(check, table, f"obstacles[{i}]", mission, check.frame)
+                      for i, table in enumerate(check.tables(data.get("obstacles", []),
+                                                             "obstacles")))
+    kept = _in_area(check, mission, [t for t, _ in targets],
+                    len(data.get("targets", [])), agents, obstacles)
     for i, agent in enumerate(agents):
         if agent.start is None:
             continue
         for j, obstacle in enumerate(obstacles):
+            if obstacle.polygon is not None:
+                continue  # checked against its outline (_in_area)
             gap = math.hypot(agent.start[0] - obstacle.x, agent.start[1] - obstacle.y)
             if gap < obstacle.radius:
                 check.fail(f"agents[{i}].start", f"is inside obstacles[{j}] (centre "
                            f"{obstacle.x:g}, {obstacle.y:g}, radius {obstacle.radius:g}; the "
                            f"start is {gap:.3g} from its centre)", list(agent.start))
     line_of_sight = _sensing(check, data)
-    scenario = Scenario(mission=mission, targets=tuple(t for t, _ in targets), agents=agents,
+    scenario = Scenario(mission=mission, targets=tuple(kept), agents=agents,
                         reduction_rate=reduction, obstacles=obstacles,
                         line_of_sight=line_of_sight, name=name, description=description,
-                        source=source)
+                        source=source, frame=check.frame)
     _check_memory(check, memory_estimate(scenario))
     return scenario
 
@@ -555,11 +575,18 @@ class _Raw(str):
 
 def _mission(check: _Checker, data: Mapping[str, Any]) -> Mission:
     if "mission" not in data:
-        check.fail("mission", "is required (a [mission] table with width, height, horizon)")
+        check.fail("mission", "is required (a [mission] table with width, height (or boundary), "
+                   "horizon)")
     table = check.table(data["mission"], "mission")
     check.known(table, "mission", MISSION_KEYS)
-    width = check.positive(check.number(table, "mission", "width"), "mission.width")
-    height = check.positive(check.number(table, "mission", "height"), "mission.height")
+    frame = _frame(check, table)  # before any coordinate is read
+    boundary, holes = _area(check, table, frame)
+    if boundary is None:
+        width = check.positive(check.number(table, "mission", "width"), "mission.width")
+        height = check.positive(check.number(table, "mission", "height"), "mission.height")
+    else:  # the boundary's bounding box from the origin
+        width = max(x for x, _ in boundary)
+        height = max(y for _, y in boundary)
     for key, value in (("width", width), ("height", height)):
         check.length(value, f"mission.{key}")
     horizon = check.positive(check.number(table, "mission", "horizon"), "mission.horizon")
@@ -584,7 +611,209 @@ def _mission(check: _Checker, data: Mapping[str, Any]) -> Mission:
     if sep >= min(width, height):
         check.fail("mission.min_separation", "must be smaller than the mission", sep)
     return Mission(width=width, height=height, horizon=horizon, time_step=dt,
-                   min_separation=sep)  # K >= 1
+                   min_separation=sep, boundary=boundary, holes=holes)  # K >= 1
+
+
+def _area(check: _Checker, table: Mapping[str, Any], frame: Frame):
+    """``mission.boundary`` and ``mission.holes`` (planning frame), or ``(None, ())``."""
+    if "boundary" not in table:
+        if "holes" in table:
+            check.fail("mission.holes", "needs mission.boundary (holes are cut out of it)")
+        return None, ()
+    for key in ("width", "height"):
+        if key in table:
+            check.fail(f"mission.{key}", "must not be given with mission.boundary (the "
+                       "mission's width and height are the boundary's bounding box)")
+    boundary = _outline(check, table["boundary"], "mission.boundary", frame)
+    value = table.get("holes", [])
+    if not isinstance(value, list | tuple):
+        check.fail("mission.holes", "must be an array of outlines [[[x, y], ...], ...]", value)
+    holes = tuple(_outline(check, h, f"mission.holes[{i}]", frame) for i, h in enumerate(value))
+    from shapely.geometry import Polygon
+
+    shell = Polygon(boundary)
+    cut = [Polygon(h) for h in holes]
+    for i, hole in enumerate(cut):
+        if not shell.contains(hole):
+            check.fail(f"mission.holes[{i}]", "must lie inside mission.boundary (it crosses or "
+                       "leaves it)")
+        _shares_no_edge(check, hole, shell, f"mission.holes[{i}]", "mission.boundary")
+        for j in range(i):
+            if hole.intersects(cut[j]) and not hole.touches(cut[j]):
+                check.fail(f"mission.holes[{i}]", f"overlaps mission.holes[{j}]")
+            _shares_no_edge(check, hole, cut[j], f"mission.holes[{i}]", f"mission.holes[{j}]")
+    whole = Polygon(boundary, list(holes))
+    if not whole.is_valid:
+        check.fail("mission.holes", _validity(whole))
+    return boundary, holes
+
+
+def _shares_no_edge(check: _Checker, hole, other, path: str, other_path: str) -> None:
+    """Refuse a hole whose outline runs along ``other``'s (a hole may touch the boundary or
+    another hole at single points only: shapely's validity calls that a self-intersection)."""
+    shared = hole.exterior.intersection(other.exterior)
+    if shared.length > 0.0:
+        at = shared.interpolate(0.5, normalized=True) if shared.geom_type == "LineString" \
+            else shared.representative_point()
+        check.fail(path, f"shares an edge with {other_path} near ({at.x:g}, {at.y:g}) (holes "
+                   "may touch it at single points only)")
+
+
+def _validity(polygon) -> str:
+    """Shapely's reason a polygon is not valid, as a message: ``self-intersects near (x, y)``."""
+    import re
+
+    from shapely.validation import explain_validity
+
+    text = explain_validity(polygon)
+    found = re.match(r"\s*([^\[]*)\[\s*(\S+)\s+(\S+)\s*\]", text)
+    if not found:
+        return f"is not a valid polygon ({text})"
+    reason, x, y = found.group(1).strip(), float(found.group(2)), float(found.group(3))
+    words = {"Self-intersection": "self-intersects", "Ring Self-intersection": "self-intersects",
+             "Hole lies outside shell": "has a hole outside its outline",
+             "Interior is disconnected": "is cut in pieces by its holes",
+             "Nested holes": "has nested holes", "Too few points": "has too few points"}
+    return f"{words.get(reason, reason.lower())} near ({x:g}, {y:g})"
+
+
+def _outline(check: _Checker, value: Any, path: str, frame: Frame = IDENTITY
+             ) -> tuple[tuple[float, float], ...]:
+    """A simple polygon ``[[x, y], ...]`` (at least 3 distinct vertices, the closing vertex
+    optional), through ``frame.to_local``, checked with shapely: valid (no self-intersection),
+    of non-zero area, its coordinates >= 0 in the planning frame."""
+    raw = _raw_points(check, value, path)
+    local = frame.to_local(raw)
+    if not np.all(np.isfinite(local)):
+        check.fail(path, "has coordinates that are not finite in the planning frame")
+    pts = [(float(x), float(y)) for x, y in local]
+    if len(pts) > 1 and pts[0] == pts[-1]:
+        pts = pts[:-1]
+    for i, (x, y) in enumerate(pts):
+        if not (x >= 0.0 and y >= 0.0):
+            check.fail(f"{path}[{i}]", "must have coordinates >= 0 (the planning frame starts "
+                       "at the origin)", [x, y])
+        if not (x <= MAX_LENGTH and y <= MAX_LENGTH):
+            check.fail(f"{path}[{i}]", f"must have coordinates <= {MAX_LENGTH:g}", [x, y])
+    if len(set(pts)) < 3:
+        check.fail(path, "must have at least 3 distinct vertices", value)
+    from shapely.geometry import Polygon
+
+    xy = np.array(pts)
+    if np.linalg.matrix_rank(xy - xy.mean(axis=0)) < 2:
+        check.fail(path, "has zero area (its vertices are collinear)")
+    polygon = Polygon(pts)
+    if not polygon.is_valid:
+        check.fail(path, _validity(polygon))
+    if not polygon.area > 0.0:
+        check.fail(path, "has zero area")
+    dense = frame.densify(raw)  # a geographic outline's long edges follow its lon/lat lines
+    if len(dense) != len(raw):
+        pts = [(float(x), float(y)) for x, y in frame.to_local(dense)]
+        if len(pts) > 1 and pts[0] == pts[-1]:
+            pts = pts[:-1]
+    return tuple(pts)
+
+
+def _frame(check: _Checker, table: Mapping[str, Any]) -> Frame:
+    """The scenario's frame from ``[mission]`` ``crs`` and ``boundary``, also set on
+    ``check`` (and the pyproj CRS as ``check.crs``), before any coordinate is read:
+
+    * ``crs = "EPSG:4326"`` (or another 2D CRS pyproj knows): every coordinate is in that CRS;
+      the frame is :func:`persistmon.frame.geographic_frame` of the boundary, which is
+      required (its extent in metres is the mission's width and height);
+    * a boundary far from the origin (a coordinate < 0, or a margin to an axis larger than the
+      boundary's own extent, e.g. UTM eastings): a shift to its bounding box's lower-left
+      corner (:func:`persistmon.frame.shift_frame`);
+    * otherwise the identity.
+    """
+    if "crs" in table:
+        text = table["crs"]
+        if not isinstance(text, str):
+            check.fail("mission.crs", 'must be a string such as "EPSG:4326"', text)
+        try:
+            check.crs = parse_crs(text)
+        except FrameError as exc:
+            check.fail("mission.crs", str(exc))
+        if "boundary" not in table:
+            check.fail("mission.crs", "needs mission.boundary (a geographic area is given by "
+                       "its outline, [[longitude, latitude], ...] for EPSG:4326)")
+        for key in ("width", "height"):
+            if key in table:
+                check.fail(f"mission.{key}", "must not be given with mission.crs (the area is "
+                           "mission.boundary; its extent in the planning frame, in metres, is "
+                           "the mission's width and height)")
+    if "boundary" not in table:
+        return IDENTITY
+    raw = _raw_points(check, table["boundary"], "mission.boundary")
+    if check.crs is not None:
+        try:
+            check.frame = geographic_frame(table["crs"], raw)
+        except FrameError as exc:
+            check.fail("mission.boundary", str(exc))
+        return check.frame
+    points = np.array(raw, dtype=float)
+    low, extent = points.min(axis=0), np.ptp(points, axis=0)
+    if np.any(low < 0.0) or np.any(low > extent):
+        check.frame = shift_frame(raw)
+    return check.frame
+
+
+def _raw_points(check: _Checker, value: Any, path: str) -> list[tuple[float, float]]:
+    """An outline's points as read (the scenario's coordinates), each a place in its CRS."""
+    if not isinstance(value, list | tuple) or len(value) < 3:
+        check.fail(path, "must be an array of at least 3 points [[x, y], ...]", value)
+    raw = []
+    for i, point in enumerate(value):
+        if not isinstance(point, list | tuple) or len(point) != 2:
+            check.fail(f"{path}[{i}]", "must be two numbers [x, y]", point)
+        xy = tuple(check.as_number(v, f"{path}[{i}]") for v in point)
+        _place(check, xy, f"{path}[{i}]")
+        raw.append(xy)
+    return raw
+
+
+def _place(check: _Checker, xy: tuple[float, float], path: str,
+           axes: tuple[str, str] | None = None) -> None:
+    """Refuse a point that is no place in the scenario's CRS (a longitude beyond 180, ...);
+    ``axes`` name the fields of its two coordinates (default: ``path`` for both)."""
+    bad = check_coordinate(check.crs, xy)
+    if bad is not None:
+        axis, reason = bad
+        check.fail(path if axes is None else axes[axis], reason)
+
+
+def _local_points(check: _Checker, points: list[tuple[float, float]],
+                  path: str) -> tuple[tuple[float, float], ...]:
+    """Scenario points to planning coordinates (finite, or the error naming ``path``)."""
+    local = check.frame.to_local(np.array(points, dtype=float).reshape(-1, 2))
+    if not np.all(np.isfinite(local)):
+        i = int(np.flatnonzero(~np.all(np.isfinite(local), axis=-1))[0])
+        check.fail(f"{path}[{i}]", "cannot be projected to the planning frame", list(points[i]))
+    return tuple((float(x), float(y)) for x, y in local)
+
+
+def _local(check: _Checker, xy: tuple[float, float], path: str, mission: Mission,
+           axes: tuple[str, str] | None = None) -> tuple[float, float]:
+    """A point in the scenario's coordinates as planning coordinates, inside the mission's
+    rectangle; ``axes`` name the fields of its two coordinates (default: ``path``)."""
+    _place(check, xy, path, axes)
+    x, y = _local_points(check, [xy], path)[0]
+    if not (0.0 <= x <= mission.width and 0.0 <= y <= mission.height):
+        where = (f"[{x:.6g}, {y:.6g}] in the planning frame [0, {mission.width:.6g}] x "
+                 f"[0, {mission.height:.6g}]")
+        check.fail(path, f"must lie in the mission (it is at {where})", list(xy))
+    return x, y
+
+
+def _xy(check: _Checker, table: Mapping[str, Any], path: str,
+        mission: Mission) -> tuple[float, float]:
+    """A point given as ``x = ..., y = ...`` keys, in planning coordinates."""
+    x, y = check.number(table, path, "x"), check.number(table, path, "y")
+    if check.frame is IDENTITY:
+        return (check.inside(x, f"{path}.x", mission.width),
+                check.inside(y, f"{path}.y", mission.height))
+    return _local(check, (x, y), path, mission, axes=(f"{path}.x", f"{path}.y"))
 
 
 def _cost_in_range(check: _Checker, mission: Mission, targets: list[Target], initial: float,
@@ -719,8 +948,7 @@ def _targets(check: _Checker, data: Mapping[str, Any], mission: Mission, growth:
     for i, table in enumerate(check.tables(data.get("targets", []), "targets")):
         path = f"targets[{i}]"
         check.known(table, path, TARGET_KEYS)
-        x = check.inside(check.number(table, path, "x"), f"{path}.x", mission.width)
-        y = check.inside(check.number(table, path, "y"), f"{path}.y", mission.height)
+        x, y = _xy(check, table, path, mission)
         a = check.positive(check.number(table, path, "growth_rate", growth),
                            f"{path}.growth_rate")
         q0 = check.non_negative(check.number(table, path, "initial", initial), f"{path}.initial")
@@ -763,6 +991,9 @@ def _motion(check: _Checker, value: Any, path: str, x: float, y: float,
         return _simulable(check, TargetMotion(kind="linear", velocity=(vx, vy)),
                           f"{path}.velocity", x, y, mission)
     cx, cy = _pair(check, table, path, "center")
+    if check.frame is not IDENTITY:
+        _place(check, (cx, cy), f"{path}.center")
+        cx, cy = _local_points(check, [(cx, cy)], f"{path}.center")[0]
     period = check.number(table, path, "period")
     if period == 0.0:
         check.fail(f"{path}.period", "must not be 0 (> 0: counter-clockwise, < 0: clockwise)",
@@ -832,7 +1063,9 @@ def _grid_shape(check: _Checker, table: Mapping[str, Any]) -> tuple[int, int]:
 
 def _grid(check: _Checker, table: Mapping[str, Any], mission: Mission,
           shape: tuple[int, int]) -> list[tuple[float, float]]:
-    """Points of a uniform grid, y outer and x inner."""
+    """Points of a uniform grid, y outer and x inner, in planning coordinates (uniform in the
+    scenario's coordinates: for a geographic scenario, in longitude and latitude)."""
+    identity = check.frame is IDENTITY
     axes = []
     for key, count, upper in (("x", shape[0], mission.width), ("y", shape[1], mission.height)):
         path = f"target_grid.{key}"
@@ -841,12 +1074,25 @@ def _grid(check: _Checker, table: Mapping[str, Any], mission: Mission,
         ends = table[key]
         if not isinstance(ends, list | tuple) or len(ends) != 2:
             check.fail(path, "must be two numbers [first, last]", ends)
-        first, last = (check.inside(check.as_number(v, path), path, upper) for v in ends)
+        first, last = (check.as_number(v, path) for v in ends)
+        if identity:
+            first, last = (check.inside(v, path, upper) for v in (first, last))
         if count == 1 and first != last:
             check.fail(path, "must have first == last when its count in shape is 1", ends)
         axes.append(np.linspace(first, last, int(count)))
     xs, ys = axes
-    return [(float(x), float(y)) for y in ys for x in xs]
+    if identity:
+        return [(float(x), float(y)) for y in ys for x in xs]
+    for x in (xs[0], xs[-1]):  # a corner that is no place (a longitude of 200)
+        for y in (ys[0], ys[-1]):
+            _place(check, (float(x), float(y)), "target_grid",
+                   axes=("target_grid.x", "target_grid.y"))
+    points = [(float(x), float(y)) for y in ys for x in xs]
+    local = _local_points(check, points, "target_grid")
+    # a grid uniform in longitude and latitude is no rectangle in the planning frame: its
+    # points outside the mission's box are outside the boundary too, and left out like those
+    # (persistmon.scenario._in_area)
+    return [(x, y) for x, y in local if 0.0 <= x <= mission.width and 0.0 <= y <= mission.height]
 
 
 def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Mission,
@@ -895,7 +1141,9 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Missio
     start = None
     if "start" in table:
         start = _pair(check, table, path, "start")
-        if not (0.0 <= start[0] <= mission.width and 0.0 <= start[1] <= mission.height):
+        if check.frame is not IDENTITY:
+            start = _local(check, start, f"{path}.start", mission)
+        elif not (0.0 <= start[0] <= mission.width and 0.0 <= start[1] <= mission.height):
             check.fail(f"{path}.start", f"must lie in the mission [0, {mission.width:g}] x "
                                         f"[0, {mission.height:g}]", table["start"])
     heading = None
@@ -972,14 +1220,69 @@ def _flyable(check: _Checker, family, initial: Mapping[str, float], path: str,
 
 
 def _obstacle(check: _Checker, table: Mapping[str, Any], path: str,
-              mission: Mission) -> Obstacle:
+              mission: Mission, frame: Frame = IDENTITY) -> Obstacle:
     check.known(table, path, OBSTACLE_KEYS)
-    x = check.inside(check.number(table, path, "x"), f"{path}.x", mission.width)
-    y = check.inside(check.number(table, path, "y"), f"{path}.y", mission.height)
+    known = check.boolean(table, path, "known", True)
+    if "polygon" in table:
+        for key in ("x", "y", "radius"):
+            if key in table:
+                check.fail(f"{path}.{key}", "must not be given with polygon (a polygonal "
+                           "obstacle is its outline)")
+        outline = _outline(check, table["polygon"], f"{path}.polygon", frame)
+        for i, (x, y) in enumerate(outline):
+            if not (x <= mission.width and y <= mission.height):
+                check.fail(f"{path}.polygon[{i}]", f"must lie in the mission [0, "
+                           f"{mission.width:g}] x [0, {mission.height:g}]", [x, y])
+        from shapely.geometry import Polygon
+
+        c = Polygon(outline).centroid
+        radius = max(math.hypot(x - c.x, y - c.y) for x, y in outline)
+        return Obstacle(x=float(c.x), y=float(c.y), radius=float(radius), known=known,
+                        polygon=outline)
+    x, y = _xy(check, table, path, mission)
     radius = check.length(check.positive(check.number(table, path, "radius"), f"{path}.radius"),
                           f"{path}.radius")
-    known = check.boolean(table, path, "known", True)
     return Obstacle(x=x, y=y, radius=radius, known=known)
+
+
+def _in_area(check: _Checker, mission: Mission, targets: list[Target], explicit: int,
+             agents: tuple[Agent, ...], obstacles: tuple[Obstacle, ...]) -> list[Target]:
+    """With a ``mission.boundary``: refuse explicit targets and agent starts outside the area
+    (or in a hole) and moving targets (their motion bounces off the rectangle), and leave out
+    the ``[target_grid]``'s points outside the area. Agent starts inside a polygonal
+    obstacle are refused, with or without a boundary (as inside a disc)."""
+    from shapely import intersects_xy
+    from shapely.geometry import Polygon
+
+    for i, agent in enumerate(agents):
+        if agent.start is None:
+            continue
+        for j, obstacle in enumerate(obstacles):
+            if obstacle.polygon is not None and intersects_xy(Polygon(obstacle.polygon),
+                                                              *agent.start):
+                check.fail(f"agents[{i}].start", f"is inside obstacles[{j}] (a polygon)",
+                           list(agent.start))
+    if mission.boundary is None:
+        return targets
+    area = Polygon(mission.boundary, [list(h) for h in mission.holes])
+    xy = np.array([[t.x, t.y] for t in targets], dtype=float).reshape(-1, 2)
+    inside = intersects_xy(area, xy[:, 0], xy[:, 1])
+    for i in range(explicit):
+        if not inside[i]:
+            check.fail(f"targets[{i}]", "must lie inside mission.boundary (not in a hole)",
+                       [targets[i].x, targets[i].y])
+        if targets[i].motion is not None:
+            check.fail(f"targets[{i}].motion", "is not supported with mission.boundary yet (a "
+                       "moving target bounces off the bounding rectangle)")
+    for i, agent in enumerate(agents):
+        if agent.start is not None and not intersects_xy(area, *agent.start):
+            check.fail(f"agents[{i}].start", "must lie inside mission.boundary (not in a hole)",
+                       list(agent.start))
+    kept = targets[:explicit] + [t for t, ok in zip(targets[explicit:], inside[explicit:],
+                                                    strict=True) if ok]
+    if not kept:
+        check.fail("target_grid", "has no point inside mission.boundary")
+    return kept
 
 
 # -- memory ----------------------------------------------------------------------------------
