@@ -246,9 +246,7 @@ if HAS_GAUSSIAN:
                    "agents[1].sensing.peak must be in (0, 1] (got 0)"),
         "the deprecated key naming a model with parameters": (
             agent_sensing('sensing_model = "gaussian"'),
-            'agents[1].sensing_model names a model that needs parameters: give sensing = '
-            '{ model = "gaussian", ... } instead (sigma must be given for the gaussian model) '
-            "(got 'gaussian')"),
+            "agents[1].sensing_model: sigma must be given for the gaussian model"),
         "an unknown parameter": (
             agent_sensing('sensing = { model = "gaussian", sigma = 1, zz = 2 }'),
             "agents[1].sensing.zz: unknown parameter 'zz' of the gaussian model"),

@@ -1170,8 +1170,8 @@ def _agent(check: _Checker, table: Mapping[str, Any], path: str, mission: Missio
         try:
             model = make_model(name)
         except (ValueError, TypeError) as exc:
-            check.fail(f"{path}.sensing_model", f"names a model that needs parameters: give "
-                       f"sensing = {{ model = \"{name}\", ... }} instead ({exc})", name)
+            # a model that needs parameters (they go in sensing = { model = NAME, ... })
+            _raise(f"{check.where}: {path}.sensing_model: {exc}")
     return Agent(sensing_radius=radius, speed=speed, trajectory=kind,
                  options=MappingProxyType(options), initial=MappingProxyType(initial),
                  max_acceleration=max_acc, start=start, start_heading=heading,
