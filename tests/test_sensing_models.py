@@ -546,21 +546,12 @@ def test_online_detection_uses_the_heading():
 
 # -- every optimizer ---------------------------------------------------------------------------
 
-@dataclasses.dataclass(frozen=True)
-class _SensingAgent(Agent):
-    """An agent with its own model object (``Agent.sensing``, which the scenario schema
-    fills from ``[[agents]].sensing``): what :func:`persistmon.problem.agent_model` reads."""
-
-    sensing: object = None
-
-
 @pytest.fixture(scope="module")
 def camera_team():
     import persistmon as pm
 
     scn = pm.load_scenario("examples/thesis-multi-agent.toml")
-    agents = tuple(_SensingAgent(**{f.name: getattr(a, f.name) for f in dataclasses.fields(a)},
-                                 sensing=m)
+    agents = tuple(dataclasses.replace(a, sensing=m)  # Agent.sensing: the agent's own model
                    for a, m in zip(scn.agents, (MODELS["camera-gaussian"], MODELS["gaussian"]),
                                    strict=True))
     return dataclasses.replace(scn, agents=agents, mission=dataclasses.replace(
@@ -615,8 +606,7 @@ def test_simulate_with_a_camera_team():
 
     scn = pm.load_scenario("examples/hidden-world.toml")
     cam = mk("camera", half_angle=60.0, range_model="quadratic")
-    agents = tuple(_SensingAgent(**{f.name: getattr(a, f.name) for f in dataclasses.fields(a)},
-                                 sensing=cam) for a in scn.agents)
+    agents = tuple(dataclasses.replace(a, sensing=cam) for a in scn.agents)
     scn = dataclasses.replace(scn, agents=agents,
                               mission=dataclasses.replace(scn.mission, horizon=40.0))
     sim = simulate(scn, seed=0, iterations=10, starts=1, replan_iterations=5, reference=False)
