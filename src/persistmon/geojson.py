@@ -334,7 +334,7 @@ def scenario_text(collection: Collection, source: str, options: Options,
                   template: Mapping[str, Any] | None = None,
                   template_name: str | None = None) -> str:
     """The TOML text of the scenario (see the module's docstring)."""
-    from .results import _toml_key, _toml_string, _toml_value
+    from .toml_writer import toml_key, toml_string, toml_value
 
     c = collection
     t_mission = dict(template.get("mission", {})) if template is not None else {}
@@ -356,39 +356,39 @@ def scenario_text(collection: Collection, source: str, options: Options,
              f"# The area is features[{c.area_index}]; coordinates are [longitude, latitude] "
              "(WGS 84);",
              "# distances, speeds and radii are metres.",
-             f"name = {_toml_string(name)}"]
+             f"name = {toml_string(name)}"]
     description = c.description or (template or {}).get("description")
     if isinstance(description, str):
-        lines.append(f"description = {_toml_string(description)}")
-    lines += ["", "[mission]", f"crs = {_toml_string(CRS)}",
-              f"boundary = {_toml_value(c.area[0])}"]
+        lines.append(f"description = {toml_string(description)}")
+    lines += ["", "[mission]", f"crs = {toml_string(CRS)}",
+              f"boundary = {toml_value(c.area[0])}"]
     holes = c.area[1:] + [ring for _, ring in c.holes]
     if holes:
-        lines.append(f"holes = {_toml_value(holes)}")
-    lines.append(f"horizon = {_toml_value(float(horizon))}")
+        lines.append(f"holes = {toml_value(holes)}")
+    lines.append(f"horizon = {toml_value(float(horizon))}")
     if time_step is not None:
-        lines.append(f"time_step = {_toml_value(float(time_step))}")
+        lines.append(f"time_step = {toml_value(float(time_step))}")
     if "min_separation" in t_mission:
-        lines.append(f"min_separation = {_toml_value(t_mission['min_separation'])}")
+        lines.append(f"min_separation = {toml_value(t_mission['min_separation'])}")
     lines += ["", "[uncertainty]"]
-    lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in uncertainty.items()]
+    lines += [f"{toml_key(k)} = {toml_value(v)}" for k, v in uncertainty.items()]
     if template is not None and "sensing" in template:
         lines += ["", "[sensing]"]
-        lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in template["sensing"].items()]
+        lines += [f"{toml_key(k)} = {toml_value(v)}" for k, v in template["sensing"].items()]
     for a in _agents(options, template):
-        lines += ["", "[[agents]]"] + [f"{_toml_key(k)} = {_toml_value(v)}"
+        lines += ["", "[[agents]]"] + [f"{toml_key(k)} = {toml_value(v)}"
                                        for k, v in a.items()]
     for i, outline, props in c.obstacles:
-        lines += ["", f"[[obstacles]]  # features[{i}]", f"polygon = {_toml_value(outline)}"]
+        lines += ["", f"[[obstacles]]  # features[{i}]", f"polygon = {toml_value(outline)}"]
         if "known" in props:
-            lines.append(f"known = {_toml_value(props['known'])}")
+            lines.append(f"known = {toml_value(props['known'])}")
     for i, (lon, lat), props in c.targets:
-        lines += ["", f"[[targets]]  # features[{i}]", f"x = {_toml_value(lon)}",
-                  f"y = {_toml_value(lat)}"]
+        lines += ["", f"[[targets]]  # features[{i}]", f"x = {toml_value(lon)}",
+                  f"y = {toml_value(lat)}"]
         for key in TARGET_PROPERTIES:
             if props.get(key) is not None:
                 value = props[key] if key == "known" else float(props[key])
-                lines.append(f"{key} = {_toml_value(value)}")
+                lines.append(f"{key} = {toml_value(value)}")
     return "\n".join(lines) + "\n"
 
 

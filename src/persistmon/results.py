@@ -18,7 +18,6 @@ import numbers
 import os
 import re
 import tempfile
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,9 +25,11 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from .errors import ScenarioError
 from .scenario import Scenario, model_table
-from .sensing import LINEAR
+
+# writing a scenario back is toml_writer's; scenario_toml is re-exported, as callers import it here
+from .toml_writer import parse_scenario_bytes, same_scenario, scenario_bytes
+from .toml_writer import scenario_toml as scenario_toml
 
 FORMAT = "persistmon-result/1"
 #: the scenario copy beside ``<stem>.json`` is ``<stem>.scenario.toml``
@@ -272,148 +273,6 @@ def write_atomic(path: str | Path, data: bytes) -> Path:
     return path
 
 
-# -- the scenario beside a result --------------------------------------------------------------
-
-def _same_scenario(a: Scenario, b: Scenario) -> bool:
-    """Whether two scenarios describe the same mission (their name and source aside)."""
-    return (dataclasses.replace(a, name="", source=None)
-            == dataclasses.replace(b, name="", source=None))
-
-
-def _parse_bytes(raw: bytes, source: str) -> Scenario | None:
-    from .scenario import parse_scenario
-
-    try:
-        return parse_scenario(tomllib.loads(raw.decode("utf-8")), source)
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError, ScenarioError):
-        return None
-
-
-def scenario_bytes(scenario: Scenario) -> bytes:
-    """The scenario as a TOML file: its source file's exact bytes when they still describe
-    this scenario, else :func:`scenario_toml`."""
-    if scenario.source:
-        try:
-            raw = Path(scenario.source).read_bytes()
-        except OSError:
-            raw = None
-        if raw is not None:
-            parsed = _parse_bytes(raw, scenario.source)
-            if parsed is not None and _same_scenario(parsed, scenario):
-                return raw
-    return scenario_toml(scenario).encode("utf-8")
-
-
-_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
-
-
-def _toml_string(text: str) -> str:
-    # JSON's escapes are TOML's (ensure_ascii=False: no surrogate pairs); DEL must be escaped
-    return json.dumps(text, ensure_ascii=False).replace("\x7f", "\\u007F")
-
-
-def _toml_key(key: str) -> str:
-    return key if _BARE_KEY.match(key) else _toml_string(key)
-
-
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool | np.bool_):
-        return "true" if value else "false"
-    if isinstance(value, numbers.Integral):
-        return str(int(value))
-    if isinstance(value, numbers.Real):
-        v = float(value)
-        return repr(v) if math.isfinite(v) else ("nan" if v != v else ("inf" if v > 0 else "-inf"))
-    if isinstance(value, str):
-        return _toml_string(value)
-    if isinstance(value, Mapping):
-        return "{ " + ", ".join(f"{_toml_key(str(k))} = {_toml_value(v)}"
-                                for k, v in value.items()) + " }" if value else "{}"
-    if isinstance(value, list | tuple | np.ndarray):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    raise TypeError(f"cannot write {type(value).__name__} as TOML")
-
-
-def scenario_toml(scenario: Scenario) -> str:
-    """A TOML file that :func:`~persistmon.scenario.load_scenario` reads back as
-    ``scenario`` (every target written out, with its own growth rate and initial value).
-
-    Coordinates are written in the scenario's own (``scenario.frame.to_scenario``: longitude
-    and latitude for ``crs = "EPSG:4326"``), so the file reloads to the same planning problem
-    (a point that is no short decimal in degrees to within a few nanometres: the last bit of
-    a latitude is about 1 nm)."""
-    from .frame import to_scenario_short
-
-    m = scenario.mission
-    frame = scenario.frame
-    identity = frame.describe().get("kind") == "identity"
-
-    def outline(points) -> list[list[float]]:
-        if identity:
-            return [[float(x), float(y)] for x, y in points]
-        return [[float(x), float(y)] for x, y in to_scenario_short(frame, points)]
-
-    def point(xy) -> list[float]:
-        return outline([xy])[0]
-
-    lines = [f"name = {_toml_string(scenario.name)}"]
-    if scenario.description:
-        lines.append(f"description = {_toml_string(scenario.description)}")
-    lines += ["", "[mission]"]
-    if frame.geographic:
-        lines.append(f"crs = {_toml_string(frame.crs)}")
-    if m.boundary is None:
-        lines += [f"width = {_toml_value(m.width)}", f"height = {_toml_value(m.height)}"]
-    else:  # the mission is the boundary's bounding box
-        lines.append(f"boundary = {_toml_value(outline(m.boundary))}")
-        if m.holes:
-            lines.append(f"holes = {_toml_value([outline(h) for h in m.holes])}")
-    lines += [f"horizon = {_toml_value(m.horizon)}",
-              f"time_step = {_toml_value(m.time_step)}",
-              f"min_separation = {_toml_value(m.min_separation)}"]
-    default_growth = (scenario.targets[0].growth_rate if scenario.targets
-                      else scenario.reduction_rate / 2)
-    lines += ["", "[uncertainty]", f"growth_rate = {_toml_value(default_growth)}",
-              f"reduction_rate = {_toml_value(scenario.reduction_rate)}"]
-    lines += ["", "[sensing]", f"line_of_sight = {_toml_value(scenario.line_of_sight)}"]
-    for t in scenario.targets:
-        x, y = point((t.x, t.y))
-        lines += ["", "[[targets]]", f"x = {_toml_value(x)}", f"y = {_toml_value(y)}",
-                  f"growth_rate = {_toml_value(t.growth_rate)}",
-                  f"initial = {_toml_value(t.initial)}", f"known = {_toml_value(t.known)}"]
-        if t.believed_growth_rate is not None:
-            lines.append(f"believed_growth_rate = {_toml_value(t.believed_growth_rate)}")
-        if t.motion is not None:
-            mo = t.motion
-            motion: dict[str, Any] = {"kind": mo.kind}
-            if mo.kind == "linear":
-                motion["velocity"] = mo.velocity
-            else:
-                motion.update(center=point(mo.center), period=mo.period)
-            lines.append(f"motion = {_toml_value(motion)}")
-    for a in scenario.agents:
-        lines += ["", "[[agents]]", f"sensing_radius = {_toml_value(a.sensing_radius)}",
-                  f"speed = {_toml_value(a.speed)}", f"trajectory = {_toml_value(a.trajectory)}"]
-        lines += [f"{_toml_key(str(k))} = {_toml_value(v)}" for k, v in a.options.items()]
-        if a.initial:
-            lines.append(f"initial = {_toml_value(dict(a.initial))}")
-        for key in ("max_acceleration", "start", "start_heading"):
-            if getattr(a, key) is not None:
-                value = point(a.start) if key == "start" else getattr(a, key)
-                lines.append(f"{key} = {_toml_value(value)}")
-        if a.sensing != LINEAR:
-            lines.append(f"sensing = {_toml_value(model_table(a.sensing))}")
-    for o in scenario.obstacles:
-        if o.polygon is not None:
-            lines += ["", "[[obstacles]]", f"polygon = {_toml_value(outline(o.polygon))}",
-                      f"known = {_toml_value(o.known)}"]
-            continue
-        x, y = point((o.x, o.y))
-        lines += ["", "[[obstacles]]", f"x = {_toml_value(x)}", f"y = {_toml_value(y)}",
-                  f"radius = {_toml_value(o.radius)}", f"known = {_toml_value(o.known)}"]
-    return "\n".join(lines) + "\n"
-
-
 # -- reading a result back ---------------------------------------------------------------------
 
 class ResultFileError(ValueError):
@@ -602,10 +461,10 @@ def _check_match(path: Path, info: Mapping[str, Any], scenario: Scenario) -> Non
     if stored:
         copy = path.parent / (info.get("copy") or path.stem + SCENARIO_SUFFIX)
         try:
-            recorded = _parse_bytes(copy.read_bytes(), str(copy))
+            recorded = parse_scenario_bytes(copy.read_bytes(), str(copy))
         except OSError:
             recorded = None
-        if recorded is not None and _same_scenario(recorded, scenario):
+        if recorded is not None and same_scenario(recorded, scenario):
             return  # the same mission written differently
         theirs += f", sha256 {stored[:12]}..."
     elif info.get("name") == scenario.name:
