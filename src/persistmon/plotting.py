@@ -471,7 +471,8 @@ def write_run_plots(result: Result, out_dir: str | Path) -> dict[str, Path]:
     }
 
 
-__all__ = ["agent_label", "plot_cost", "plot_trajectories", "plot_uncertainty", "save_figure",
+__all__ = ["agent_label", "plot_cost", "plot_trajectories", "plot_uncertainty", "plot_waypoints",
+           "save_figure",
            "write_run_plots"]
 
 
@@ -793,3 +794,67 @@ def _mission_frames(result: Result, frames: int) -> tuple[Figure, np.ndarray, An
                        + f"\nmean Q = {Q[k].mean():.3g}")
 
     return fig, steps, draw, discs
+
+
+def plot_waypoints(result: Result, plan: Any, path: str | Path) -> Path:
+    """The exported waypoints (:func:`persistmon.export.plan_from_result`'s ``plan``) over the
+    plan they were decimated from, on the map: in longitude and latitude for a geographic
+    scenario (or one placed with an origin), else in the planning frame's metres. The area,
+    its holes, the obstacles and the targets are drawn in the same coordinates, so what a
+    drone will fly can be checked against the map."""
+    from matplotlib.patches import Circle, Polygon
+
+    scn = result.scenario
+    frame = plan.frame
+    lonlat = frame.to_lonlat(np.zeros((1, 2))) is not None
+
+    def xy(points):
+        pts = np.asarray(points, dtype=float).reshape(-1, 2)
+        return frame.to_lonlat(pts) if lonlat else pts
+
+    fig, ax = _new_figure((7.0, 6.0))
+    m = scn.mission
+    outline = (m.boundary if m.boundary is not None
+               else [(0, 0), (m.width, 0), (m.width, m.height), (0, m.height)])
+    ax.add_patch(Polygon(xy(outline), closed=True, fill=False, edgecolor="black", lw=1.0))
+    for hole in m.holes:
+        ax.add_patch(Polygon(xy(hole), closed=True, facecolor=(0.72, 0.82, 0.92),
+                             edgecolor="black", lw=0.8, hatch="//"))
+    for ob in scn.obstacles:
+        style = {"facecolor": "0.55", "edgecolor": "0.3", "alpha": 1.0 if ob.known else 0.4}
+        if ob.polygon is not None:
+            ax.add_patch(Polygon(xy(ob.polygon), closed=True, **style))
+        else:  # a disc drawn through its outline, so that it maps like the rest
+            th = np.linspace(0.0, 2.0 * np.pi, 65)
+            ring = np.column_stack([ob.x + ob.radius * np.cos(th), ob.y + ob.radius * np.sin(th)])
+            if lonlat:
+                ax.add_patch(Polygon(xy(ring), closed=True, **style))
+            else:
+                ax.add_patch(Circle((ob.x, ob.y), ob.radius, **style))
+    targets = xy(scn.target_positions)
+    ax.plot(targets[:, 0], targets[:, 1], "k.", ms=5, label="target", zorder=3)
+    for agent in plan.agents:
+        c = _agent_colour(agent.agent)
+        fine = xy(agent.samples)
+        ax.plot(fine[:, 0], fine[:, 1], color=_lighten(c, 0.45), lw=3.0, zorder=2,
+                solid_capstyle="round")
+        way = xy(agent.xy)
+        loop = "loop" if agent.closed else "open"
+        ax.plot(way[:, 0], way[:, 1], "-o", color=c, lw=0.9, ms=3.0, zorder=4,
+                label=f"{agent_label(agent.agent)}: {len(way)} waypoints ({loop})")
+    if lonlat:
+        lat = float(np.mean(targets[:, 1])) if len(targets) else 0.0
+        ax.set_aspect(1.0 / np.cos(np.radians(lat)))  # metres east and north alike
+        ax.set_xlabel("longitude [deg]")
+        ax.set_ylabel("latitude [deg]")
+        ax.ticklabel_format(useOffset=False, style="plain")
+    else:
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+    ax.autoscale_view()
+    ax.set_title(f"{plan.name}: waypoints within {plan.tolerance:g} m of the plan "
+                 "(pale: the plan)", fontsize=10)
+    ax.legend(fontsize="x-small", loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2,
+              frameon=False)
+    return save_figure(fig, path)
