@@ -49,6 +49,9 @@ class Table:
 #: the thesis reproduction (its figures into docs/ too); three tables of one run
 THESIS = ("examples/reproduce_thesis.py", "{tmp}/thesis", "--docs", "docs")
 
+#: the geographic search-and-rescue mission end to end (its pictures into docs/ too)
+GEO = ("examples/search_and_rescue_geo.py", "{tmp}/geo", "--docs", "docs")
+
 #: the README's measured tables, in the order they appear there
 TABLES = (
     Table("thesis", THESIS, 0,
@@ -56,8 +59,12 @@ TABLES = (
     Table("thesis-5.1-methods", THESIS, 1, "every method on 5.1 (the same run as 'thesis')"),
     Table("thesis-5.3-methods", THESIS, 2, "every method on 5.3 (the same run as 'thesis')"),
     Table("search-and-rescue", ("-m", "persistmon", "compare", "examples/search-and-rescue.toml",
-                                "--quiet", "--out", "{tmp}/sar"), 0,
+                                "--quiet", "--out", "{tmp}/sar", "--methods",
+                                "tsp,tsp-partitioned,lawnmower,grid-planner,gd-normalized,"
+                                "lbfgsb,cmaes,default"), 0,
           "every method on the search-and-rescue example"),
+    Table("search-and-rescue-geo", GEO, 0, "the mission on a map: the default's J"),
+    Table("search-and-rescue-geo-drones", GEO, 1, "the mission on a map: what each drone flies"),
     Table("online", ("bench/online.py",), 0, "re-planning in a world the planner does not know"),
     Table("mixed-team", ("examples/mixed_team_comparison.py", "--pictures", "docs"), 0,
           "the mixed team planned with its own sensors against planned as all-linear"),
