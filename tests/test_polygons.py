@@ -443,15 +443,16 @@ def test_polygon_obstacles_can_be_hidden():
 def test_outlines_go_through_the_frame():
     """Every coordinate of an outline passes through the scenario's frame (``to_local``)."""
     from persistmon.frame import Shift
-    from persistmon.scenario import _Checker, _outline
+    from persistmon.scenario.area import read_outline
+    from persistmon.scenario.checker import Checker
 
     shift = Shift(origin=(100.0, 200.0))
-    out = _outline(_Checker("s.toml"), [[100, 200], [104, 200], [104, 203]], "mission.boundary",
-                   shift)
+    out = read_outline(Checker("s.toml"), [[100, 200], [104, 200], [104, 203]],
+                       "mission.boundary", shift)
     assert out == ((0.0, 0.0), (4.0, 0.0), (4.0, 3.0))
     with pytest.raises(ScenarioError, match=r"mission.boundary\[0\] must have coordinates >= 0"):
-        _outline(_Checker("s.toml"), [[99, 200], [104, 200], [104, 203]], "mission.boundary",
-                 shift)
+        read_outline(Checker("s.toml"), [[99, 200], [104, 200], [104, 203]],
+                     "mission.boundary", shift)
 
 
 def test_grid_points_outside_the_area_are_left_out():

@@ -509,15 +509,16 @@ def test_a_pipe_is_read(tmp_path):
 
 def test_a_file_larger_than_memory_allows_is_refused(tmp_path, monkeypatch):
     import persistmon.scenario as sc
+    import persistmon.scenario.memory as mem
 
     path = write(tmp_path, BASE)
-    monkeypatch.setattr(sc, "available_memory", lambda: sc.TOML_BYTES_PER_BYTE * 100)
+    monkeypatch.setattr(mem, "available_memory", lambda: sc.TOML_BYTES_PER_BYTE * 100)
     assert sc.max_file_bytes() == 100 < path.stat().st_size
     with pytest.raises(ScenarioError) as info:
         load_scenario(path)
     assert str(info.value) == (f"{path}: cannot read scenario file (larger than 100 bytes: its "
                                "parsed form would not fit in the 3.2 kB of memory available)")
-    monkeypatch.setattr(sc, "available_memory", lambda: sc.TOML_BYTES_PER_BYTE * 10**6)
+    monkeypatch.setattr(mem, "available_memory", lambda: sc.TOML_BYTES_PER_BYTE * 10**6)
     assert load_scenario(path).mission.width == 6.0
 
 
@@ -533,6 +534,7 @@ def test_available_memory_reads_the_system_and_falls_back(monkeypatch):
     import builtins
 
     import persistmon.scenario as sc
+    import persistmon.scenario.memory as mem
 
     found = sc.available_memory()
     assert isinstance(found, int) and found > 0
@@ -544,21 +546,21 @@ def test_available_memory_reads_the_system_and_falls_back(monkeypatch):
         return real_open(path, *args, **kwargs)
 
     monkeypatch.setattr(builtins, "open", no_proc)
-    monkeypatch.setattr(sc.os, "sysconf", lambda name: 1000)
+    monkeypatch.setattr(mem.os, "sysconf", lambda name: 1000)
     assert sc.available_memory() == 1000 * 1000
 
     def no_sysconf(name):
         raise ValueError(name)
 
-    monkeypatch.setattr(sc.os, "sysconf", no_sysconf)
+    monkeypatch.setattr(mem.os, "sysconf", no_sysconf)
     assert sc.available_memory() == sc.FALLBACK_MEMORY
 
 
 def test_memory_estimate_grows_with_each_size(monkeypatch):
-    import persistmon.scenario as sc
+    import persistmon.scenario.memory as mem
     from persistmon.scenario import memory_estimate
 
-    monkeypatch.setattr(sc, "available_memory", lambda: 10**30)  # load them all
+    monkeypatch.setattr(mem, "available_memory", lambda: 10**30)  # load them all
 
     def estimate(old, new):
         return memory_estimate(parse_scenario(_parsed(replace(old, new))))
@@ -600,9 +602,10 @@ def test_memory_estimate_grows_with_each_size(monkeypatch):
 def test_a_size_beyond_available_memory_is_refused_naming_its_field(tmp_path, monkeypatch, old,
                                                                     new, field_, what):
     import persistmon.scenario as sc
+    import persistmon.scenario.memory as mem
 
     path = write(tmp_path, replace(old, new))
-    monkeypatch.setattr(sc, "available_memory", lambda: 2 * 10**9)  # 2 GB
+    monkeypatch.setattr(mem, "available_memory", lambda: 2 * 10**9)  # 2 GB
     with pytest.raises(ScenarioError) as info:
         load_scenario(path)
     message = str(info.value)
@@ -610,19 +613,20 @@ def test_a_size_beyond_available_memory_is_refused_naming_its_field(tmp_path, mo
                               "about "), message
     assert f"({what}" in message and message.endswith("), 2 GB available"), message
     if "target_grid" not in new:  # with the memory it needs, it loads
-        monkeypatch.setattr(sc, "available_memory", lambda: 10**30)
+        monkeypatch.setattr(mem, "available_memory", lambda: 10**30)
         need = sc.memory_estimate(sc.parse_scenario(_parsed(replace(old, new)))).total
         assert need > 2 * 10**9
-        monkeypatch.setattr(sc, "available_memory", lambda: need)
+        monkeypatch.setattr(mem, "available_memory", lambda: need)
         assert load_scenario(path).agents
 
 
 def test_check_memory_counts_copies(monkeypatch):
     import persistmon.scenario as sc
+    import persistmon.scenario.memory as mem
 
     s = parse_scenario(_parsed(BASE))
     need = sc.memory_estimate(s).total
-    monkeypatch.setattr(sc, "available_memory", lambda: 3 * need)
+    monkeypatch.setattr(mem, "available_memory", lambda: 3 * need)
     assert sc.check_memory(s, copies=3).total == need
     with pytest.raises(ScenarioError, match=r"^<scenario>: .* for 4 evaluations at once \("):
         sc.check_memory(s, copies=4)
