@@ -290,8 +290,8 @@ def reference_args(P: persistmon.Problem, z: np.ndarray):
 
 def make_plain(P, z):
     Z, G, h = reference_args(P, z)
-    args = (Z, G, P.speed, P.time_step, P.steps, h, motion.NODES, motion.WEIGHTS, motion._LAM,
-            P.targets, P.growth, P.reduction, P.initial_q, P.radius)
+    args = (Z, G, P.speed, P.time_step, P.steps, h, motion.NODES, motion.WEIGHTS,
+            motion.ANTIDERIVATIVES, P.targets, P.growth, P.reduction, P.initial_q, P.radius)
     return lambda: plain_cost(*args)
 
 
@@ -334,7 +334,7 @@ def make_jax(jax, P: persistmon.Problem, z: np.ndarray, newton: int = 8):
     K, dt = P.steps, P.time_step
     nodes_rho = jnp.asarray((np.arange(n_panels)[:, None] + motion.NODES[None, :]) * h)
     W = jnp.asarray(motion.WEIGHTS)
-    LAM = jnp.asarray(motion._LAM)  # (9, 8)
+    LAM = jnp.asarray(motion.ANTIDERIVATIVES)  # (9, 8)
     g = jnp.arange(1, G + 1, dtype=jnp.float64)
     steps = jnp.arange(K + 1, dtype=jnp.float64)
     tgt = jnp.asarray(P.targets)

@@ -123,7 +123,7 @@ def test_degenerate_error_from_fly():
 
 
 def outputs(n):
-    """The arrays :func:`persistmon.motion._invert` fills."""
+    """The arrays :func:`persistmon.motion.invert` fills."""
     return np.empty(n, dtype=np.int64), np.empty(n), np.empty(n), np.empty(n)
 
 
@@ -172,12 +172,12 @@ def check_roots(cum, coef, rem, h, panel, local, rate, rho, offset):
 @pytest.mark.parametrize("n", [1, 2, 3, 5, 17, 64, 1001])
 def test_inversion_roots_for_any_number_of_steps(n):
     """The steps are solved in interleaved runs: every count of steps, laps included."""
-    from persistmon.motion import _invert
+    from persistmon.motion import invert as _invert
 
     motion = fly(make_family("ellipse"), np.array([3.0, 3.0, 2.0, -1.0, 0.3, 0.2]), 1.0, 0.01, 10)
     sp = motion.node_speed
     cum = np.concatenate([[0.0], np.cumsum(motion.h * sp @ pm.motion.WEIGHTS)])
-    coef = motion.h * sp @ pm.motion._LAM.T
+    coef = motion.h * sp @ pm.motion.ANTIDERIVATIVES.T
     s = np.linspace(0.0, 2.5 * cum[-1], n)  # two and a half laps
     lap = np.floor(s / cum[-1])
     rem = s - lap * cum[-1]
@@ -188,7 +188,7 @@ def test_inversion_roots_for_any_number_of_steps(n):
 def test_inversion_where_the_speed_vanishes():
     """F'(-1) = 0 (a cusp at a panel's start): the guess is not finite, the safeguarded
     solver takes over."""
-    from persistmon.motion import _invert
+    from persistmon.motion import invert as _invert
 
     coef = np.array([[1.0, 3.0, 3.0, 1.0], [1.0, 3.0, 3.0, 1.0]])  # (v + 1)^3 on both panels
     cum = np.array([0.0, 8.0, 16.0])
@@ -206,7 +206,7 @@ def test_inversion_roots_on_slow_stretches():
     prob = Problem(scn)
     for motion in prob.fly(prob.initial(seed=0)):
         cum = np.concatenate([[0.0], np.cumsum(motion.h * motion.node_speed @ pm.motion.WEIGHTS)])
-        coef = motion.h * motion.node_speed @ pm.motion._LAM.T
+        coef = motion.h * motion.node_speed @ pm.motion.ANTIDERIVATIVES.T
         s = motion.rho.size
         rem = scn.agents[0].speed * scn.mission.time_step * np.arange(s)
         j, v = motion.panel, motion.local

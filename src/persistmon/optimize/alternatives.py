@@ -140,7 +140,7 @@ def _build_jax(config: tuple):
     agents, K, kinds, sight, sensors = config
     nodes = jnp.asarray(motion.NODES)
     W8 = jnp.asarray(motion.WEIGHTS)
-    LAM = jnp.asarray(motion._LAM)  # (9, 8)
+    LAM = jnp.asarray(motion.ANTIDERIVATIVES)  # (9, 8)
     steps = jnp.arange(K + 1, dtype=jnp.float64)
     two_pi = 2.0 * np.pi
 
