@@ -4,7 +4,7 @@
 ``rho_k`` solves ``L(rho_k) = v t_k`` to machine precision: one Chebyshev step from a
 third-order inverse Taylor guess off the previous step, accepted where its error bound is
 below round-off, else Halley steps safeguarded by bisection. :func:`invert` is the kernel;
-the rest are its pieces.
+the rest are its pieces (the evaluation of a polynomial, one step, the safeguarded solve).
 """
 
 from __future__ import annotations
@@ -148,7 +148,7 @@ def _repair(cum, coef, j, v, target, guess):
 LANES = 4
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _pad_cubic(coef):
     """``coef`` with at least 4 columns (zeros appended): :func:`_eval_lanes` takes the first
     three coefficients' steps out of its loop."""
@@ -162,7 +162,7 @@ def _pad_cubic(coef):
     return padded
 
 
-@njit(cache=True, nogil=True, error_model="numpy")  # F'(-1) = 0 gives an inf guess
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")  # F'(-1) = 0: inf
 def _start_lanes(cum, coef, rem, size, js, gs, tg):
     """Each run's first step (``rem[lane * size]``): its panel, the guess off the panel's start
     and the target ``F_j(v)``, into ``js``, ``gs`` and ``tg``."""
@@ -176,7 +176,7 @@ def _start_lanes(cum, coef, rem, size, js, gs, tg):
         tg[lane] = r - cum[j]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _eval_lanes(coef, js, gs, ev):
     """:func:`_horner3` of the four runs' panels at their guesses, into ``ev`` (``F``, ``F'``,
     ``F''/2``, ``F'''/6`` by run), ``coef`` with at least 4 columns.
@@ -249,42 +249,6 @@ def _eval_lanes(coef, js, gs, ev):
     ev[3, 3] = qd3
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def _settle(cum, coef, j, x, target, val, t1, t2, t3):
-    """The root of ``F_j = target`` from the guess ``x`` where ``F`` and its Taylor
-    coefficients are ``val``, ``t1``, ``t2``, ``t3``: :func:`_one_step`, else
-    :func:`_repair`. Returns the root, ``F'`` there, and the point, ``F - target``,
-    ``1 / F'``, ``F''/2`` and ``F'''/6`` the next guess is taken off."""
-    val -= target
-    root, a1, inv, ok = _one_step(x, val, t1, t2, t3)
-    if not ok:
-        return _repair(cum, coef, j, root, target, x)
-    return root, a1, x, val, inv, t2, t3
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _next_guess(cum, coef, rem, k, j, x, val, inv, t2, t3):
-    """Step ``k + 1``'s panel, guess and target ``F_j(v)``, off step ``k``'s point ``x`` in
-    panel ``j`` (where ``F = rem[k] + val``): continued into the next panel when the step
-    crosses one (the panels' polynomials join smoothly), off its panel's start on a new lap."""
-    n = rem.shape[0]
-    r = rem[min(k + 1, n - 1)]
-    dr = r - rem[min(k, n - 1)] - val
-    if r < cum[j]:  # a new lap: off the start of its panel
-        j = _bisect(cum, r)
-        val, t1, t2, t3 = _horner3(coef, j, -1.0)
-        x = -1.0
-        inv = 1.0 / t1
-        dr = r - cum[j] - val
-    else:
-        jn = j
-        while jn < coef.shape[0] - 1 and cum[jn + 1] <= r:
-            jn += 1
-        x -= 2.0 * (jn - j)  # into the new panel's coordinate
-        j = jn
-    return j, _guess(x, dr, inv, t2, t3), r - cum[j]
-
-
 # a zero F' gives inf / nan guesses, caught by _one_step's test and _safe_root
 @njit(cache=True, nogil=True, error_model="numpy")
 def invert(cum, coef, rem, h, offset, panel, local, rate, rho):
@@ -293,17 +257,25 @@ def invert(cum, coef, rem, h, offset, panel, local, rate, rho):
     ``dL/drho = (2/h) F_j'(v)`` at the root and ``rho = offset + (j + (v + 1) / 2) h``, into
     ``panel``, ``local``, ``rate`` and ``rho``.
 
-    Each step takes one evaluation of ``F`` and its first three derivatives, at the guess
-    (:func:`_next_guess`: the third-order inverse Taylor step off the previous step's guess,
-    where the same were evaluated). From it one Chebyshev step gives the root, accepted if its
-    error bound is below round-off, else the step is solved again (:func:`_settle`). ``F'`` at
-    the root is the guess' moved along the Taylor expansion, exact to round-off.
+    Each step takes one evaluation of ``F`` and its first three derivatives, at the guess:
+    the third-order inverse Taylor step off the previous step's guess (where the same were
+    evaluated), continued into the next panel when the step crosses one (the panels'
+    polynomials join smoothly; a new lap starts off the panel's start). From it one
+    Chebyshev step (:func:`_one_step`) gives the root, accepted if its error bound is below
+    round-off; otherwise :func:`_repair` solves the step. ``F'`` at the root is the guess'
+    moved along the Taylor expansion, exact to round-off.
 
     The steps are cut into ``LANES`` contiguous runs solved side by side: each step depends
     on the one before (the guess), a chain of dependent arithmetic, and the runs' chains
     overlap where their evaluations are written out together (:func:`_eval_lanes`).
+
+    A step's accept-or-repair and its next guess stay written into the loop: moved into
+    functions (numba ``inline="always"``), the accept-or-repair alone made this kernel 2.2x
+    slower (best of 300: 652 us against 302 us for thesis-multi-agent's two flights of 10001
+    steps, /tmp microbenchmark of ``invert`` in one process per tree, 2026-12-17).
     """
     coef = _pad_cubic(coef)
+    n_panels, deg = coef.shape
     n = rem.shape[0]
     if n == 0:
         return panel, local, rate, rho
@@ -318,14 +290,36 @@ def invert(cum, coef, rem, h, offset, panel, local, rate, rho):
         _eval_lanes(coef, js, gs, ev)
         for lane in range(LANES):
             j = js[lane]
-            root, a1, x, val, inv, t2, t3 = _settle(cum, coef, j, gs[lane], tg[lane],
-                                                    ev[0, lane], ev[1, lane], ev[2, lane],
-                                                    ev[3, lane])
+            x = gs[lane]
+            target = tg[lane]
+            val = ev[0, lane] - target
+            t2 = ev[2, lane]
+            t3 = ev[3, lane]
+            root, a1, inv, ok = _one_step(x, val, ev[1, lane], t2, t3)
+            if not ok:
+                root, a1, x, val, inv, t2, t3 = _repair(cum, coef, j, root, target, x)
             k = lane * size + i
             if k < n:
                 panel[k] = j
                 local[k] = root
                 rate[k] = a1 * two_h
                 rho[k] = offset[k] + (j + (root + 1.0) / 2.0) * h
-            js[lane], gs[lane], tg[lane] = _next_guess(cum, coef, rem, k, j, x, val, inv, t2, t3)
+            # the next step: its panel, and the guess off x (where F = rem[k] + val)
+            r = rem[min(k + 1, n - 1)]
+            dr = r - rem[min(k, n - 1)] - val
+            if r < cum[j]:  # a new lap: off the start of its panel
+                j = _bisect(cum, r)
+                val, t1, t2, t3 = _horner3(coef, j, -1.0)
+                x = -1.0
+                inv = 1.0 / t1
+                dr = r - cum[j] - val
+            else:
+                jn = j
+                while jn < n_panels - 1 and cum[jn + 1] <= r:
+                    jn += 1
+                x -= 2.0 * (jn - j)  # into the new panel's coordinate
+                j = jn
+            js[lane] = j
+            gs[lane] = _guess(x, dr, inv, t2, t3)
+            tg[lane] = r - cum[j]
     return panel, local, rate, rho
