@@ -69,7 +69,10 @@ def _moments(G, extra, steps, active, mom):
 
     The moments of the panel the steps are in are summed in registers and added to the table
     when the panel changes (the steps come in order of time, so a panel's steps are
-    consecutive but for laps); the nine are written out, as the table is ``(P, 9)``."""
+    consecutive but for laps); the nine are written out, as the table is ``(P, 9)``. Kept
+    written out for speed: as a loop over ``q`` into a 9-array, a whole sensitivity pullback
+    (thesis-multi-agent's two agents at ``P.initial(0)``, family vjp included) took 374-386 us
+    against 354-361 us (best of 300, one process per variant, 2026-12-17)."""
     velocity, rate, panel, local, lap = (steps.velocity, steps.rate, steps.panel, steps.local,
                                          steps.lap)
     periodic = steps.periodic
