@@ -199,6 +199,19 @@ def test_inversion_where_the_speed_vanishes():
     check_roots(cum, coef, rem, h, panel, local, rate, rho, np.zeros_like(rem))
 
 
+def test_inversion_of_low_degree_panels():
+    """Panel polynomials of fewer than four terms (the kernel pads them with zeros):
+    ``F = (v + 1)^2`` on both panels, every root to round-off."""
+    from persistmon.motion import invert
+
+    coef = np.array([[1.0, 2.0, 1.0], [1.0, 2.0, 1.0]])
+    cum = np.array([0.0, 4.0, 8.0])
+    rem = np.concatenate([np.linspace(0.1, 7.9, 23), [0.5, 4.5]])
+    h = 0.25
+    panel, local, rate, rho = invert(cum, coef, rem, h, np.zeros_like(rem), *outputs(rem.size))
+    check_roots(cum, coef, rem, h, panel, local, rate, rho, np.zeros_like(rem))
+
+
 def test_inversion_roots_on_slow_stretches():
     """Fourier curves that nearly stop (thesis-multi-agent's starts): the one-step solve is
     declined where the guess is poor and the step is solved again; every root to round-off."""
