@@ -369,22 +369,13 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
     every = None if replan_every is None else max(1, int(round(replan_every / dt)))
     gap = max(1, int(round((0.01 * m.horizon if min_interval is None else min_interval) / dt)))
     world = Problem(full_knowledge(truth))
-    radius = world.radius
-    sight_all = world.sight_shapes  # every obstacle, known or not (None: no line of sight)
-    # target positions at every step (K+1, M, 2), moving or not
-    targets = (world.target_track if world.target_track is not None
-               else np.broadcast_to(world.targets, (K + 1, *world.targets.shape)))
-    obstacles = np.empty(len(truth.obstacles), dtype=object)  # indexable by masks
-    obstacles[:] = truth.obstacles
+    env = _world_env(truth, world)
 
     explore = exploration_rate(truth, explore)
     belief = initial_belief(truth, explore)
     plan_scn, _ = belief_scenario(truth, belief, 0)
     first = optimize(plan_scn, seed=seed, workers=workers, iterations=iterations, starts=starts)
-    plan_problem = Problem(plan_scn)
-    plan_z = plan_problem.to_internal(first.parameters)
-    plan_pos = first.positions  # (N, K+1, 2) from step 0
-    plan_step = 0
+    plan = _plan_of(plan_scn, first, 0)
     first_cost = Coverage().evaluate(world, first.positions, False)[0]
 
     flown = np.empty((len(truth.agents), K + 1, 2))
@@ -392,55 +383,25 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
     discoveries: list[dict[str, Any]] = []
     k = 0
     last_replan = 0
-    flown[:, 0] = plan_pos[:, 0]
+    flown[:, 0] = plan.positions[:, 0]
     while k < K:
         # fly the plan to the next event: something learned, the period, or the end
-        seg = plan_pos[:, k - plan_step:]  # steps k .. K
-        stop = K
-        if every is not None:
-            stop = min(stop, last_replan + every)
-        learned_at, obstacle_at = _first_news(truth, belief, seg, k, targets, obstacles,
-                                              radius, sight_all, world.sensors)
-        if learned_at is not None and learned_at < stop:
-            # act on it, but not sooner than min_interval after the last re-plan ...
-            stop = min(K, max(learned_at, last_replan + gap))
-        if obstacle_at is not None and obstacle_at < stop:
-            stop = obstacle_at  # ... except on an obstacle ahead: at once
-        flown[:, k:stop + 1] = plan_pos[:, k - plan_step:stop - plan_step + 1]
-        news = _update_belief(truth, belief, world, flown[:, :stop + 1], k, stop, targets,
-                              obstacles, radius, sight_all, world.sensors)
-        for item in news:
-            discoveries.append(item)
+        stop = _next_stop(truth, belief, plan, k, K, every, gap, last_replan, env)
+        flown[:, k:stop + 1] = plan.positions[:, k - plan.step:stop - plan.step + 1]
+        news = _update_belief(truth, belief, world, flown[:, :stop + 1], k, stop, *env)
+        discoveries.extend(news)
         k = stop
         if k >= K:
             break
         # re-plan from here, warm-started from the current plan
         tr = time.perf_counter()
-        warm = _warm_parameters(plan_problem, plan_z, k - plan_step)
-        last = flown[:, k] - flown[:, k - 1]
-        headings = np.degrees(np.arctan2(last[:, 1], last[:, 0]))
-        plan_scn, _ = belief_scenario(truth, belief, k, flown[:, k], warm, headings)
-        res = optimize(plan_scn, "continuation", starts=1, seed=seed + len(replans) + 1,
-                       iterations=replan_iterations)
-        if not res.feasible:
-            # the warm start could not be made feasible (an obstacle just found ahead, say):
-            # the default's multi-start, the warm start first, then tours around obstacles
-            retry = optimize(plan_scn, starts=4, seed=seed + len(replans) + 1,
-                             iterations=max(150, 3 * replan_iterations), workers=workers)
-            if retry.feasible:
-                res = retry
+        plan_scn, res = _replan(truth, belief, plan, flown, k, seed + len(replans) + 1,
+                                replan_iterations, workers)
         seconds = time.perf_counter() - tr
-        plan_problem = Problem(plan_scn)
-        plan_z = plan_problem.to_internal(res.parameters)
-        plan_pos = res.positions  # steps k .. K
-        plan_step = k
+        plan = _plan_of(plan_scn, res, k)
         last_replan = k
         what = ", ".join(f"{d['kind']} {d['index']}" for d in news) or "period"
-        replans.append({"time": k * dt, "step": k, "reason": what, "seconds": seconds,
-                        "belief_cost": res.cost, "warm_start_cost": res.initial_cost,
-                        "evaluations": res.evaluations, "feasible": res.feasible,
-                        "known_targets": int(belief.known_targets.sum()),
-                        "known_obstacles": int(belief.known_obstacles.sum())})
+        replans.append(_replan_record(res, belief, k, dt, what, seconds))
         if callback is not None:
             callback(f"t = {k * dt:g}: re-planned ({what}) in {seconds:.1f} s")
     cost = Coverage().evaluate(world, flown, False)[0]
@@ -451,10 +412,85 @@ def simulate(scenario: Scenario, *, replan_every: float | None = None,
     return Simulation(
         scenario=truth, positions=flown, cost=float(cost), first_plan=first,
         first_plan_cost=float(first_cost), full_knowledge=full, replans=replans,
-        discoveries=discoveries, final_parameters=plan_problem.to_public(plan_z),
-        parameter_names=plan_problem.public_names, seconds=time.perf_counter() - t0,
+        discoveries=discoveries, final_parameters=plan.problem.to_public(plan.z),
+        parameter_names=plan.problem.public_names, seconds=time.perf_counter() - t0,
         seed=seed, replan_every=replan_every, feasibility=feasibility(world, flown),
         explore=explore)
+
+
+@dataclass
+class _Plan:
+    """The plan being flown: its problem, internal parameters, and positions from ``step``."""
+
+    problem: Problem
+    z: np.ndarray
+    positions: np.ndarray  # (N, K+1-step, 2): steps step .. K
+    step: int
+
+
+def _plan_of(plan_scn: Scenario, res: Result, step: int) -> _Plan:
+    """The plan ``res`` made on ``plan_scn`` at ``step``, ready to fly and to warm-start."""
+    problem = Problem(plan_scn)
+    return _Plan(problem, problem.to_internal(res.parameters), res.positions, step)
+
+
+def _world_env(truth: Scenario, world: Problem) -> tuple:
+    """What the true world shows the agents: target positions at every step ``(K+1, M, 2)``
+    (moving or not), the obstacles (an object array, indexable by masks), the sensing radii,
+    every obstacle's sight shapes, known or not (None: no line of sight), and the sensors."""
+    K = truth.mission.steps
+    targets = (world.target_track if world.target_track is not None
+               else np.broadcast_to(world.targets, (K + 1, *world.targets.shape)))
+    obstacles = np.empty(len(truth.obstacles), dtype=object)
+    obstacles[:] = truth.obstacles
+    return targets, obstacles, world.radius, world.sight_shapes, world.sensors
+
+
+def _next_stop(truth, belief, plan: _Plan, k, K, every, gap, last_replan, env) -> int:
+    """The step to fly ``plan`` to from ``k``: the first one something is learned at (not
+    sooner than ``gap`` steps after the last re-plan, but at once on an obstacle ahead), the
+    re-planning period, or the end."""
+    seg = plan.positions[:, k - plan.step:]  # steps k .. K
+    stop = K
+    if every is not None:
+        stop = min(stop, last_replan + every)
+    learned_at, obstacle_at = _first_news(truth, belief, seg, k, *env)
+    if learned_at is not None and learned_at < stop:
+        # act on it, but not sooner than min_interval after the last re-plan ...
+        stop = min(K, max(learned_at, last_replan + gap))
+    if obstacle_at is not None and obstacle_at < stop:
+        stop = obstacle_at  # ... except on an obstacle ahead: at once
+    return stop
+
+
+def _replan(truth, belief, plan: _Plan, flown, k, seed, replan_iterations, workers):
+    """Re-plan at step ``k`` on the belief, warm-started from the current plan and continuing
+    the flown heading; returns the belief scenario and the optimizer's result."""
+    from .optimize import optimize
+
+    warm = _warm_parameters(plan.problem, plan.z, k - plan.step)
+    last = flown[:, k] - flown[:, k - 1]
+    headings = np.degrees(np.arctan2(last[:, 1], last[:, 0]))
+    plan_scn, _ = belief_scenario(truth, belief, k, flown[:, k], warm, headings)
+    res = optimize(plan_scn, "continuation", starts=1, seed=seed, iterations=replan_iterations)
+    if not res.feasible:
+        # the warm start could not be made feasible (an obstacle just found ahead, say):
+        # the default's multi-start, the warm start first, then tours around obstacles
+        retry = optimize(plan_scn, starts=4, seed=seed,
+                         iterations=max(150, 3 * replan_iterations), workers=workers)
+        if retry.feasible:
+            res = retry
+    return plan_scn, res
+
+
+def _replan_record(res: Result, belief: Belief, k: int, dt: float, what: str,
+                   seconds: float) -> dict[str, Any]:
+    """One re-plan as :attr:`Simulation.replans` lists it."""
+    return {"time": k * dt, "step": k, "reason": what, "seconds": seconds,
+            "belief_cost": res.cost, "warm_start_cost": res.initial_cost,
+            "evaluations": res.evaluations, "feasible": res.feasible,
+            "known_targets": int(belief.known_targets.sum()),
+            "known_obstacles": int(belief.known_obstacles.sum())}
 
 
 def _travel(path: np.ndarray, sensors) -> np.ndarray:
