@@ -29,6 +29,7 @@ with the targets moving).
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -177,13 +178,14 @@ def _miss(pos, targets, sensors, n, obs, head):
     out = np.ones((L1, M))
     kind, const, reach2 = sensors
     model = sensor(kind, const, n)
+    shaded = obs.discs.shape[0] > 0  # no shape: skip the call (passing the pack costs more)
     for k in range(L1):
         for m in range(M):
             dx = pos[k, 0] - targets[m, 0]
             dy = pos[k, 1] - targets[m, 1]
             d2 = dx * dx + dy * dy
-            if d2 < reach2[n] and not segment_blocked(pos[k, 0], pos[k, 1], targets[m, 0],
-                                                      targets[m, 1], obs):
+            if d2 < reach2[n] and not (shaded and segment_blocked(
+                    pos[k, 0], pos[k, 1], targets[m, 0], targets[m, 1], obs)):
                 if head is None:
                     out[k, m] = miss_slope(model, np.sqrt(d2))[0]
                 else:
@@ -207,6 +209,7 @@ def _score(seqs, nbr, nodes, start, frac, others_miss, others_pos, q0, targets, 
     model = sensor(kind, const, n)
     r2 = reach2[n]
     sep2 = separation * separation
+    shaded = obs.discs.shape[0] > 0  # no shape: skip the call (passing the pack costs more)
     n_others = others_pos.shape[0]
     scores = np.empty(S)
     path = np.empty((H + 1, 2))
@@ -247,8 +250,8 @@ def _score(seqs, nbr, nodes, start, frac, others_miss, others_pos, q0, targets, 
                 dy = pos[k, 1] - targets[m, 1]
                 d2 = dx * dx + dy * dy
                 own = 1.0
-                if d2 < r2 and not segment_blocked(pos[k, 0], pos[k, 1], targets[m, 0],
-                                                   targets[m, 1], obs):
+                if d2 < r2 and not (shaded and segment_blocked(
+                        pos[k, 0], pos[k, 1], targets[m, 0], targets[m, 1], obs)):
                     if h0 is None:
                         own = miss_slope(model, np.sqrt(d2))[0]
                     else:
@@ -287,6 +290,7 @@ def _advance(q, pos_all, targets, growth, B, sensors, dl, obs, head):
     N, L1, _ = pos_all.shape
     M = targets.shape[0]
     kind, const, reach2 = sensors
+    shaded = obs.discs.shape[0] > 0  # no shape: skip the call (passing the pack costs more)
     q = q.copy()
     p_prev = np.empty(M)
     for k in range(L1):
@@ -296,8 +300,8 @@ def _advance(q, pos_all, targets, growth, B, sensors, dl, obs, head):
                 dx = pos_all[n, k, 0] - targets[m, 0]
                 dy = pos_all[n, k, 1] - targets[m, 1]
                 d2 = dx * dx + dy * dy
-                if d2 < reach2[n] and not segment_blocked(pos_all[n, k, 0], pos_all[n, k, 1],
-                                                          targets[m, 0], targets[m, 1], obs):
+                if d2 < reach2[n] and not (shaded and segment_blocked(
+                        pos_all[n, k, 0], pos_all[n, k, 1], targets[m, 0], targets[m, 1], obs)):
                     if head is None:
                         miss *= miss_slope(sensor(kind, const, n), np.sqrt(d2))[0]
                     else:
@@ -354,7 +358,6 @@ def grid_plan(problem: Problem, spacing: float | None = None, horizon_steps: int
     p = problem
     N = len(p.families)
     radius = np.asarray(p.radius, dtype=float)
-    speed = np.asarray(p.speed, dtype=float)
     spacing = 0.5 * float(radius.min()) if spacing is None else float(spacing)
     H = int(horizon_steps)
     if H < 1:
@@ -363,85 +366,28 @@ def grid_plan(problem: Problem, spacing: float | None = None, horizon_steps: int
     if len(nodes) == 0:
         raise ValueError("no grid node is free of obstacles: use a smaller spacing")
     edge = spacing * (np.sqrt(2.0) if neighbours == 8 else 1.0)
-    plan_dt = edge / float(speed.min())
+    plan_dt = edge / float(np.asarray(p.speed, dtype=float).min())
     T = float(p.times[-1])
     n_plan = max(1, int(np.ceil(T / plan_dt - 1e-9)))
     sub = int(substeps) if substeps is not None else int(
         min(10, max(1, round(plan_dt / p.time_step))))
-    frac = np.arange(1, sub + 1) / sub
-    dl = plan_dt / sub
     length = (0.25 * np.hypot(p.width, p.height) if length_scale is None
               else float(length_scale))
-    terminal = float(terminal_weight) * H * plan_dt
-    # what blocks the view: the exact shapes, discs and polygons (docs/model.md#line-of-sight)
-    obs = p.sight_shapes if p.sight_shapes is not None else EMPTY
-    targets = np.ascontiguousarray(p.targets, dtype=float)
-    growth = np.ascontiguousarray(p.growth, dtype=float)
-    B = float(p.reduction)
-    sep = float(p.min_separation)
-    sensors = pack(p.sensors, radius)[0]
+    search = _Search(
+        nodes=nodes, nbr=nbr, frac=np.arange(1, sub + 1) / sub, dl=plan_dt / sub,
+        # what blocks the view: the exact shapes, discs and polygons
+        # (docs/model.md#line-of-sight)
+        obs=p.sight_shapes if p.sight_shapes is not None else EMPTY,
+        growth=np.ascontiguousarray(p.growth, dtype=float), B=float(p.reduction),
+        sensors=pack(p.sensors, radius)[0], terminal=float(terminal_weight) * H * plan_dt,
+        length=length, sep=float(p.min_separation),
+        seqs=_sequences(nbr.shape[1], H))
 
     # starts: the nearest free node to each agent's given or seeded start
     if start is None:
         start = p.positions(p.initial(seed))[:, 0] if N else np.zeros((0, 2))
-    start = np.asarray(start, dtype=float).reshape(N, 2)
-    chosen: list[int] = []
-    for s0 in start:  # the nearest node at least min_separation from the agents before
-        order = np.argsort(np.sum((nodes - s0) ** 2, 1), kind="stable")
-        pick = next((int(v) for v in order
-                     if all(np.hypot(*(nodes[v] - nodes[c])) >= sep for c in chosen)),
-                    int(order[0]))
-        chosen.append(pick)
-    cur = np.array(chosen, dtype=np.int64)
-    # every agent's heading (its direction of travel; before its first move, east), for the
-    # general path (a gaussian or a camera in the team), else not followed
-    slow = general(p.sensors, N)
-    heading = np.tile([1.0, 0.0], (N, 1))
-
-    D = nbr.shape[1]
-    seqs = np.ascontiguousarray(
-        np.stack(np.meshgrid(*[np.arange(D)] * H, indexing="ij"), -1).reshape(-1, H))
-    plans = np.repeat(cur[:, None], H + 1, axis=1)  # node paths, (N, H+1)
-    visited = [cur.copy()]
-    q = np.ascontiguousarray(p.initial_q, dtype=float).copy()
-    L = H * sub
-    moving = getattr(p, "target_track", None) is not None
-    for step_index in range(n_plan):
-        if moving:  # the targets where they are now, held still over the look-ahead
-            targets = np.ascontiguousarray(
-                p.scenario.target_positions_at([step_index * plan_dt])[0])
-        plans[:, 0] = cur
-        samples = np.stack([_sample_path(nodes[plans[n]], frac) for n in range(N)])
-        heads = (np.stack([_headings(samples[n], heading[n]) for n in range(N)]) if slow
-                 else None)
-        misses = np.stack([_miss(samples[n], targets, sensors, n, obs,
-                                 None if heads is None else heads[n]) for n in range(N)])
-        for n in range(N):
-            others = [i for i in range(N) if i != n]
-            om = (np.prod(misses[others], axis=0) if others else np.ones((L + 1, len(targets))))
-            opos = samples[others] if others else np.zeros((0, L + 1, 2))
-            scores = _score(seqs, nbr, nodes, int(cur[n]), frac, np.ascontiguousarray(om),
-                            np.ascontiguousarray(opos), q, targets, growth, B, sensors, n, dl,
-                            obs, terminal, length, sep, heading[n] if slow else None)
-            best = int(np.argmin(scores))
-            path = [int(cur[n])]
-            for d in seqs[best]:
-                path.append(int(nbr[path[-1], d]))
-            plans[n] = path
-            samples[n] = _sample_path(nodes[plans[n]], frac)
-            if heads is not None:
-                heads[n] = _headings(samples[n], heading[n])
-            misses[n] = _miss(samples[n], targets, sensors, n, obs,
-                              None if heads is None else heads[n])
-        # every agent makes its first move; Q follows at the look-ahead resolution
-        step = np.ascontiguousarray(samples[:, : sub + 1])
-        q = _advance(q, step, targets, growth, B, sensors, dl, obs,
-                     None if heads is None else np.ascontiguousarray(heads[:, : sub + 1]))
-        if heads is not None:
-            heading = heads[:, sub].copy()
-        cur = plans[:, 1].copy()
-        visited.append(cur.copy())
-        plans = np.concatenate([plans[:, 1:], plans[:, -1:]], axis=1)  # shift, then stay
+    cur = _start_nodes(nodes, np.asarray(start, dtype=float).reshape(N, 2), search.sep)
+    visited = _receding_horizon(p, search, cur, H, sub, n_plan, plan_dt)
 
     paths_xy = nodes[np.stack(visited, axis=1)]  # (N, n_plan+1, 2)
     times = np.asarray(p.times, dtype=float)
@@ -452,13 +398,116 @@ def grid_plan(problem: Problem, spacing: float | None = None, horizon_steps: int
         "cost": float(J), "mean_uncertainty": float(J / T) if T > 0 else float("nan"),
         "spacing": spacing, "neighbours": neighbours, "grid_shape": shape,
         "nodes": int(len(nodes)), "plan_dt": plan_dt, "horizon_steps": H,
-        "sequences_per_agent": int(len(seqs)), "substeps": sub, "decisions": n_plan,
+        "sequences_per_agent": int(len(search.seqs)), "substeps": sub, "decisions": n_plan,
         "terminal_weight": float(terminal_weight), "length_scale": length,
         "start_nodes": nodes[np.stack(visited, axis=1)[:, 0]],
         "node_paths": paths_xy, "feasibility": feasibility(p, positions),
         "seconds": time.perf_counter() - t0,
     }
     return positions, info
+
+
+@dataclass(frozen=True)
+class _Search:
+    """What every look-ahead of :func:`grid_plan` shares: the grid graph, the samples per
+    move (``frac``, ``dl`` apart), what blocks the view, the targets' rates, the team's
+    sensors, the tie-breaking term, the separation and every move sequence."""
+
+    nodes: np.ndarray
+    nbr: np.ndarray
+    frac: np.ndarray
+    dl: float
+    obs: Any
+    growth: np.ndarray
+    B: float
+    sensors: Any
+    terminal: float
+    length: float
+    sep: float
+    seqs: np.ndarray
+
+
+def _sequences(D: int, H: int) -> np.ndarray:
+    """Every sequence of ``H`` moves out of ``D`` (column indices of the neighbour table),
+    ``(D**H, H)``."""
+    return np.ascontiguousarray(
+        np.stack(np.meshgrid(*[np.arange(D)] * H, indexing="ij"), -1).reshape(-1, H))
+
+
+def _start_nodes(nodes: np.ndarray, start: np.ndarray, sep: float) -> np.ndarray:
+    """Each agent's start node: the nearest to its ``start`` at least ``sep`` from the
+    agents' before (the nearest, if none is)."""
+    chosen: list[int] = []
+    for s0 in start:
+        order = np.argsort(np.sum((nodes - s0) ** 2, 1), kind="stable")
+        pick = next((int(v) for v in order
+                     if all(np.hypot(*(nodes[v] - nodes[c])) >= sep for c in chosen)),
+                    int(order[0]))
+        chosen.append(pick)
+    return np.array(chosen, dtype=np.int64)
+
+
+def _receding_horizon(p: Problem, sr: _Search, cur: np.ndarray, H: int, sub: int,
+                      n_plan: int, plan_dt: float) -> list[np.ndarray]:
+    """The nodes the agents visit from ``cur``, one per decision: at each, every agent in
+    turn keeps its best look-ahead, then all make its first move and Q follows."""
+    N = len(cur)
+    nodes, frac = sr.nodes, sr.frac
+    targets = np.ascontiguousarray(p.targets, dtype=float)
+    # every agent's heading (its direction of travel; before its first move, east), for the
+    # general path (a gaussian or a camera in the team), else not followed
+    slow = general(p.sensors, N)
+    heading = np.tile([1.0, 0.0], (N, 1))
+    plans = np.repeat(cur[:, None], H + 1, axis=1)  # node paths, (N, H+1)
+    visited = [cur.copy()]
+    q = np.ascontiguousarray(p.initial_q, dtype=float).copy()
+    moving = getattr(p, "target_track", None) is not None
+    for step_index in range(n_plan):
+        if moving:  # the targets where they are now, held still over the look-ahead
+            targets = np.ascontiguousarray(
+                p.scenario.target_positions_at([step_index * plan_dt])[0])
+        plans[:, 0] = cur
+        samples = np.stack([_sample_path(nodes[plans[n]], frac) for n in range(N)])
+        heads = (np.stack([_headings(samples[n], heading[n]) for n in range(N)]) if slow
+                 else None)
+        misses = np.stack([_miss(samples[n], targets, sr.sensors, n, sr.obs,
+                                 None if heads is None else heads[n]) for n in range(N)])
+        for n in range(N):
+            _choose(sr, n, cur, plans, samples, heads, misses, q, targets,
+                    heading[n] if slow else None)
+        # every agent makes its first move; Q follows at the look-ahead resolution
+        step = np.ascontiguousarray(samples[:, : sub + 1])
+        q = _advance(q, step, targets, sr.growth, sr.B, sr.sensors, sr.dl, sr.obs,
+                     None if heads is None else np.ascontiguousarray(heads[:, : sub + 1]))
+        if heads is not None:
+            heading = heads[:, sub].copy()
+        cur = plans[:, 1].copy()
+        visited.append(cur.copy())
+        plans = np.concatenate([plans[:, 1:], plans[:, -1:]], axis=1)  # shift, then stay
+    return visited
+
+
+def _choose(sr: _Search, n: int, cur, plans, samples, heads, misses, q, targets, h0) -> None:
+    """Agent ``n``'s best move sequence, the other agents' plans as they stand: updates its
+    row of ``plans``, ``samples``, ``heads`` (None: not followed) and ``misses`` in place."""
+    N = len(cur)
+    L1 = samples.shape[1]
+    others = [i for i in range(N) if i != n]
+    om = (np.prod(misses[others], axis=0) if others else np.ones((L1, len(targets))))
+    opos = samples[others] if others else np.zeros((0, L1, 2))
+    scores = _score(sr.seqs, sr.nbr, sr.nodes, int(cur[n]), sr.frac, np.ascontiguousarray(om),
+                    np.ascontiguousarray(opos), q, targets, sr.growth, sr.B, sr.sensors, n,
+                    sr.dl, sr.obs, sr.terminal, sr.length, sr.sep, h0)
+    best = int(np.argmin(scores))
+    path = [int(cur[n])]
+    for d in sr.seqs[best]:
+        path.append(int(sr.nbr[path[-1], d]))
+    plans[n] = path
+    samples[n] = _sample_path(sr.nodes[plans[n]], sr.frac)
+    if heads is not None:
+        heads[n] = _headings(samples[n], h0)
+    misses[n] = _miss(samples[n], targets, sr.sensors, n, sr.obs,
+                      None if heads is None else heads[n])
 
 
 # the kernels inline sensing.miss_slope: their cache goes stale with sensing.py too
