@@ -121,7 +121,7 @@ def _figure_of(monkeypatch, draw, *args):
         seen.append(fig)
         return real(fig, path)
 
-    monkeypatch.setattr(plotting, "save_figure", keep)
+    monkeypatch.setattr(plotting.figures, "save_figure", keep)
     draw(*args)
     assert len(seen) == 1
     return seen[0]

@@ -87,7 +87,7 @@ def test_the_plan_draws_a_disc_and_a_sector(result, tmp_path, monkeypatch):
 
     figs = []
     real = plotting.save_figure
-    monkeypatch.setattr(plotting, "save_figure", lambda fig, path: (figs.append(fig),
+    monkeypatch.setattr(plotting.figures, "save_figure", lambda fig, path: (figs.append(fig),
                                                                      real(fig, path))[1])
     plot_trajectories(result, tmp_path / "t.png")
     ax = figs[0].axes[0]
@@ -140,7 +140,7 @@ def test_the_flown_and_comparison_plots_draw_the_start_footprint(result, tmp_pat
 
     figs = []
     real = plotting.save_figure
-    monkeypatch.setattr(plotting, "save_figure", lambda fig, path: (figs.append(fig),
+    monkeypatch.setattr(plotting.figures, "save_figure", lambda fig, path: (figs.append(fig),
                                                                      real(fig, path))[1])
     arg = {"lbfgsb": result} if draw == "plot_comparison_trajectories" else result
     getattr(plotting, draw)(arg, tmp_path / "p.png")

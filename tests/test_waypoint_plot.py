@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def _figure(result, plan, tmp_path, monkeypatch):
     figs = []
     real = plotting.save_figure
-    monkeypatch.setattr(plotting, "save_figure",
+    monkeypatch.setattr(plotting.figures, "save_figure",
                         lambda fig, path: (figs.append(fig), real(fig, path))[1])
     path = plotting.plot_waypoints(result, plan, tmp_path / "w.png")
     assert path.exists() and path.stat().st_size > 0
