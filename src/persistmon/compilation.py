@@ -23,9 +23,11 @@ from pathlib import Path
 #: the kernels an evaluation of J and its gradient compiles (the callers; their callees
 #: compile with them) and the CPU seconds each took on a first run (numba 0.68, 2 cores)
 KERNELS = {
-    "persistmon.trajectories.fourier": {"_eval": 9.0, "_eval_pair": 0.5, "_tangent_panels": 1.0,
-                                        "_vjp": 3.0},
-    "persistmon.motion": {"_table": 0.8, "_invert": 3.0, "_pullback_steps": 1.3},
+    "persistmon.trajectories.fourier_kernels": {"eval_curve": 6.0, "eval_pair": 0.5,
+                                                "tangent_panels": 1.0, "vjp_sums": 3.0},
+    "persistmon.panels": {"_table": 0.8},
+    "persistmon.inversion": {"invert": 3.0},
+    "persistmon.pullback": {"pullback_steps": 1.3},
     "persistmon.uncertainty": {"_grid_pass": 6.0, "_reverse": 0.5},
 }
 #: about what a first run spends compiling (the quick start's kernels)
