@@ -53,41 +53,25 @@ def obstacle_array(obstacles: object) -> Array:
     return np.array(rows, dtype=float).reshape(-1, 3)
 
 
-class ObstaclePaths:
-    """Shortest obstacle-avoiding paths between the points given to :func:`obstacle_distances`.
-
-    ``paths[i][j]`` (or ``paths[i, j]``): the path from point ``i`` to point ``j`` as a
-    polyline ``(V, 2)``, both ends included (a straight segment for an unreachable pair).
-    ``paths[j][i]`` is ``paths[i][j]`` reversed. Attributes: ``distances`` ``(M, M)``,
-    ``obstacles`` ``(O, 3)``, ``clearance``, ``width``, ``height``.
-    """
+class PathTable:
+    """Shortest paths between ``points`` from a graph's Dijkstra predecessors: ``paths[i][j]``
+    (or ``paths[i, j]``, :meth:`path`) the polyline ``(V, 2)`` from point ``i`` to point
+    ``j``, both ends included, ``paths[j][i]`` its reverse; a pair not ``routed`` (in sight,
+    or unreachable) is the straight segment. ``pred[i]`` are the predecessors from point
+    ``i``'s graph node ``source[i]`` among ``nodes``. :class:`ObstaclePaths` (discs) and
+    :class:`persistmon.routing.FreePaths` (polygons) are built on it."""
 
     def __init__(self, points: Array, nodes: Array, pred: NDArray[np.int64],
-                 source: NDArray[np.int64], routed: NDArray[np.bool_], distances: Array,
-                 obstacles: Array, clearance: float, width: float, height: float):
+                 source: NDArray[np.int64], routed: NDArray[np.bool_], distances: Array):
         self.points = points
-        self.nodes = nodes  # graph nodes: points, polygon vertices, copies of trapped points
-        self._pred = pred  # Dijkstra predecessors, from each point's source node
+        self.nodes = nodes
+        self._pred = pred
         self._source = source
-        self._routed = routed  # pairs joined through the graph (not in sight, reachable)
+        self._routed = routed
         self.distances = distances
-        self.obstacles = obstacles
-        self.clearance = float(clearance)
-        self.width = float(width)
-        self.height = float(height)
 
     def __len__(self) -> int:
         return len(self.points)
-
-    def enters(self, positions: ArrayLike) -> bool:
-        """Whether any of the positions ``(..., 2)`` is inside an obstacle disc."""
-        return obstacle_gap(positions, self.obstacles) < 0.0
-
-    def clear_loop(self, centre: ArrayLike, radius: float) -> Array:
-        """A lone target's loop about ``centre`` (:func:`circle_loop`), shrunk to keep the
-        clearance from the obstacles."""
-        return _clear_circle(np.asarray(centre, dtype=float), radius, self.width, self.height,
-                             self)
 
     def __getitem__(self, key: int | tuple[int, int]) -> Array | _PathRow:
         if isinstance(key, tuple):
@@ -110,8 +94,39 @@ class ObstaclePaths:
         return self.nodes[chain[::-1]].copy()
 
 
+class ObstaclePaths(PathTable):
+    """Shortest obstacle-avoiding paths between the points given to :func:`obstacle_distances`.
+
+    ``paths[i][j]`` (or ``paths[i, j]``): the path from point ``i`` to point ``j`` as a
+    polyline ``(V, 2)``, both ends included (a straight segment for an unreachable pair).
+    ``paths[j][i]`` is ``paths[i][j]`` reversed. Attributes: ``distances`` ``(M, M)``,
+    ``obstacles`` ``(O, 3)``, ``clearance``, ``width``, ``height``.
+    """
+
+    def __init__(self, points: Array, nodes: Array, pred: NDArray[np.int64],
+                 source: NDArray[np.int64], routed: NDArray[np.bool_], distances: Array,
+                 obstacles: Array, clearance: float, width: float, height: float):
+        # nodes: points, polygon vertices, copies of trapped points; pred: Dijkstra's from
+        # each point's source node; routed: pairs joined through the graph
+        super().__init__(points, nodes, pred, source, routed, distances)
+        self.obstacles = obstacles
+        self.clearance = float(clearance)
+        self.width = float(width)
+        self.height = float(height)
+
+    def enters(self, positions: ArrayLike) -> bool:
+        """Whether any of the positions ``(..., 2)`` is inside an obstacle disc."""
+        return obstacle_gap(positions, self.obstacles) < 0.0
+
+    def clear_loop(self, centre: ArrayLike, radius: float) -> Array:
+        """A lone target's loop about ``centre`` (:func:`circle_loop`), shrunk to keep the
+        clearance from the obstacles."""
+        return _clear_circle(np.asarray(centre, dtype=float), radius, self.width, self.height,
+                             self)
+
+
 class _PathRow:
-    def __init__(self, owner: ObstaclePaths, i: int):
+    def __init__(self, owner: PathTable, i: int):
         self._owner, self._i = owner, i
 
     def __getitem__(self, j: int) -> Array:

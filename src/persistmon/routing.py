@@ -38,6 +38,7 @@ from shapely.geometry.polygon import orient
 from shapely.ops import substring
 
 from . import geometry
+from .obstacle_paths import PathTable
 from .tours import POLYGON_SIDES, UNREACHABLE_FACTOR, default_clearance
 
 Array = NDArray[np.float64]
@@ -146,7 +147,7 @@ def _segments_in(space, a: Array, b: Array) -> NDArray[np.bool_]:
     return np.asarray(shapely.covers(space, lines), dtype=bool)
 
 
-class FreePaths:
+class FreePaths(PathTable):
     """Shortest free paths between the points given to :func:`free_paths`, with the interface
     of :class:`~persistmon.tours.ObstaclePaths`: ``path(i, j)`` (or ``paths[i][j]``) the
     polyline ``(V, 2)`` from point ``i`` to point ``j``, both ends included (``path(j, i)``
@@ -157,11 +158,8 @@ class FreePaths:
     def __init__(self, points: Array, nodes: Array, pred: NDArray[np.int64],
                  routed: NDArray[np.bool_], distances: Array, scenario, clearance: float,
                  region, free):
-        self.points = points
-        self.nodes = nodes
-        self._pred = pred
-        self._routed = routed
-        self.distances = distances
+        # the graph's nodes begin with the points: point i's source node is i
+        super().__init__(points, nodes, pred, np.arange(len(points)), routed, distances)
         self.scenario = scenario
         self.obstacles = disc_array(scenario)
         self.clearance = float(clearance)
@@ -173,29 +171,6 @@ class FreePaths:
         self._polys = [Polygon(o.polygon) for o in scenario.obstacles if o.polygon is not None]
         for g in (self._area, *self._polys):
             shapely.prepare(g)
-
-    def __len__(self) -> int:
-        return len(self.points)
-
-    def __getitem__(self, key):
-        if isinstance(key, tuple):
-            return self.path(*key)
-        return _Row(self, int(key))
-
-    def path(self, i: int, j: int) -> Array:
-        i, j = int(i), int(j)
-        if i == j:
-            return self.points[[i]].copy()
-        if i > j:
-            return self.path(j, i)[::-1].copy()
-        if not self._routed[i, j]:
-            return self.points[[i, j]].copy()
-        chain = [j]
-        node = j
-        while node != i:
-            node = int(self._pred[i, node])
-            chain.append(node)
-        return self.nodes[chain[::-1]].copy()
 
     def enters(self, positions: ArrayLike) -> bool:
         """Whether any of the positions ``(..., 2)`` is outside the area or inside an
@@ -231,17 +206,6 @@ class FreePaths:
         r = max(r, 1e-6 * _scale(self.scenario))
         th = 2.0 * np.pi * np.arange(count) / count
         return c + r * np.column_stack([np.cos(th), np.sin(th)])
-
-
-class _Row:
-    def __init__(self, owner: FreePaths, i: int):
-        self._owner, self._i = owner, i
-
-    def __getitem__(self, j: int) -> Array:
-        return self._owner.path(self._i, j)
-
-    def __len__(self) -> int:
-        return len(self._owner)
 
 
 def _graph_paths(pts: Array, scenario, c: float, sides: int):
