@@ -227,7 +227,8 @@ def _grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, pair
     a = dt * growth
     cut = 0.5 * reduction * dt
     if history:
-        Q[0] = q
+        for m in range(M):
+            Q[0, m] = q[m]
     for k in range(n_points):
         if pairs:
             start[k] = count
@@ -396,7 +397,8 @@ def _grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, pair
             p_now[m] = 1.0 - miss[m]
         # the targets detected at k or at k - 1: the only ones that can clip into k
         n_touched = n_hits
-        touched[:n_hits] = hits[:n_hits]
+        for i in range(n_hits):  # (a slice copy compiles numba's str formatting in)
+            touched[i] = hits[i]
         for i in range(n_prev):
             m = prev_hits[i]
             if stamp[m] != k:
@@ -411,7 +413,8 @@ def _grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, pair
                 q[m] = nq
                 part[m] += w * nq
             if history:
-                Q[k] = q
+                for m in range(M):
+                    Q[k, m] = q[m]
             if clips:
                 # the new-run block is written out here, below and in _forward: as an inlined
                 # helper taking the arrays it made the pass ~2x slower (numba 0.68)
@@ -535,7 +538,8 @@ def _simulate(pos, targets, stride, growth, reduction, q0, sensors, dt, history,
     q = q0.copy()
     Q = np.empty((n_points if history else 0, M))
     if history:
-        Q[0] = q
+        for m in range(M):
+            Q[0, m] = q[m]
     p_now = np.empty(M)
     p_next = np.empty(M)
     _detect_row(pos, 0, targets, stride, sensors, p_now, obs, heading)
@@ -546,7 +550,8 @@ def _simulate(pos, targets, stride, growth, reduction, q0, sensors, dt, history,
             nq = q[m] + dt * (growth[m] - 0.5 * reduction * (p_now[m] + p_next[m]))
             q[m] = nq if nq > 0.0 else 0.0
         if history:
-            Q[k + 1] = q
+            for m in range(M):
+                Q[k + 1, m] = q[m]
         w = 0.5 if k + 1 == K else 1.0
         total += w * q.sum()
         p_now, p_next = p_next, p_now
