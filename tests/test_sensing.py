@@ -146,12 +146,14 @@ def test_the_cache_stamp_is_salted_with_the_models_file():
     """numba would reload a kernel compiled with an older model formula (it checks only the
     kernel's own file); the kernels that inline the models carry sensing.py's digest (with
     polygons.py's, whose line-of-sight kernel they inline too)."""
-    from persistmon import polygons
+    from persistmon import kernels, polygons
+    from persistmon.kernels import grid, reference, reverse
 
     digest = polygons.models_and_shapes_digest()
     assert digest != sensing.DIGEST and digest != polygons.DIGEST
-    for kernel in (unc._grid_pass, unc._forward, unc._simulate, unc._detect_row):
-        assert kernel._cache._cache_file._source_stamp[1] == digest
+    for kernel in (grid.grid_pass, reference.forward, reference.simulate, reference.detect_row,
+                   reverse.reverse):
+        assert kernel._cache._cache_file._source_stamp[1] == kernels.digest()
 
 
 def test_salting_makes_a_stale_cache_miss(tmp_path, monkeypatch):
