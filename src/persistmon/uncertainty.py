@@ -42,7 +42,8 @@ from __future__ import annotations
 import numpy as np
 
 from . import parallel, workspace
-from .kernels.grid import grid_pass
+from .kernels import Records
+from .kernels.grid import Mode, grid_pass
 from .kernels.reference import forward, simulate
 from .kernels.reverse import reverse
 from .polygons import as_shapes
@@ -210,7 +211,10 @@ def _grid_for(tgt, growth, reduction, q0, sen, dt):
     return _grid(*tgt, sen[1]) if _lazy_ok(growth, reduction, q0, dt) else None
 
 
-_NO_RUNS = np.empty((0, 3), dtype=np.int64)
+#: empty records (:func:`_run_simulate` makes none)
+_NO_RECORDS = Records(np.empty(0, dtype=np.int32), np.empty(0, dtype=np.int32), np.empty((0, 2)),
+                      None, np.empty(0, dtype=np.int64), np.empty((0, 3), dtype=np.int64),
+                      np.empty(0, dtype=np.int64))
 
 
 def _run_simulate(pos, tgt, growth, reduction, q0, sen, dt, history, obs, head=None):
@@ -218,11 +222,9 @@ def _run_simulate(pos, tgt, growth, reduction, q0, sen, dt, history, obs, head=N
     if grid is None:
         return simulate(pos, *tgt, growth, reduction, q0, sen[0], dt, history, _sight(obs),
                          head)
-    none = np.empty(0, dtype=np.int32)
-    no_steps = np.empty(0, dtype=np.int64)
-    J, _, _, _, _, Q = grid_pass(pos, tgt[0], growth, reduction, q0, sen[0], dt, grid,
-                                  _sight(obs), False, False, none, none, np.empty((0, 2)),
-                                  _NO_RUNS, no_steps, history, _dense(q0), head, None)
+    res = grid_pass(pos, tgt[0], growth, reduction, q0, sen[0], dt, grid, _sight(obs), head,
+                    Mode(False, False, history, _dense(q0)), _NO_RECORDS)
+    J, Q = res.J, res.Q
     return J, Q
 
 
@@ -280,42 +282,37 @@ def _forward_records(pos, tgt, growth, reduction, q0, sen, dt, obs, head=None,
     split = grid is not None and parallel.threads() > 1
     sight = _sight(obs)
     while True:
-        pm = work.take("pm", cap, np.int32)
-        pn = work.take("pn", cap, np.int32)
-        pg = work.take("pg", (cap, 2))
-        ph = work.take("ph", (cap, 2)) if want_h else None
-        runs = work.take("runs", (run_cap, 3), np.int64)
+        rec = Records(work.take("pm", cap, np.int32), work.take("pn", cap, np.int32),
+                      work.take("pg", (cap, 2)), work.take("ph", (cap, 2)) if want_h else None,
+                      start, work.take("runs", (run_cap, 3), np.int64),
+                      work.take("head", tgt[0].shape[1], np.int64))
         if grid is None:
-            J, count, n_run, head_runs, start = forward(pos, *tgt, growth, reduction, q0,
-                                                         sensors, dt, pm, pn, pg, runs, start,
-                                                         sight, head, ph)
+            J, count, n_run, _ = forward(pos, *tgt, growth, reduction, q0, sensors, dt, sight,
+                                         head, rec)
         elif split:
-            args = (pos, tgt[0], growth, reduction, q0, sensors, dt, grid, sight)
-            flags = ((False, True), (True, False))  # (pairs, clips): Q and clips, then pairs
-            (J, _, n_run, head_runs, _, _), (_, count, _, _, _, _) = parallel.run_each(
-                grid_pass, [(*args, p, c, pm, pn, pg, runs, start, False, _dense(q0), head,
-                              ph) for p, c in flags])
+            args = (pos, tgt[0], growth, reduction, q0, sensors, dt, grid, sight, head)
+            dense = _dense(q0)
+            modes = (Mode(False, True, False, dense), Mode(True, False, False, dense))  # Q, pairs
+            steps, found = parallel.run_each(grid_pass, [(*args, mode, rec) for mode in modes])
+            J, n_run, count = steps.J, steps.n_run, found.count
         else:
-            J, count, n_run, head_runs, start, _ = grid_pass(
-                pos, tgt[0], growth, reduction, q0, sensors, dt, grid, sight, True, True, pm, pn,
-                pg, runs, start, False, _dense(q0), head, ph)
+            J, count, n_run, _ = grid_pass(pos, tgt[0], growth, reduction, q0, sensors, dt, grid,
+                                           sight, head, Mode(True, True, False, _dense(q0)), rec)
         if count <= cap and n_run <= run_cap:
             break
         cap = max(cap, int(count * 1.25))
         run_cap = max(run_cap, int(n_run * 1.25))
     hint = _capacity_hint.get(key, (0, 0))
     _capacity_hint[key] = (max(hint[0], int(count * 1.25)), max(hint[1], int(n_run * 1.25)))
-    return J, (runs, head_runs, start, pm, pn, pg, ph)
+    return J, rec
 
 
 def _gradient(pos, reduction, dt, rec, weights, grad, grad_h=None):
     """:func:`~persistmon.kernels.reverse.reverse` over all steps, the steps shared out over
     two threads if there are (the same numbers); ``dJ/dh`` into ``grad_h`` where the records have
     heading terms."""
-    n_agents, n_points, _ = pos.shape
-    runs, head_runs, start, pm, pn, pg, ph = rec
-    args = (n_agents, n_points, reduction, dt, runs, head_runs, start, pm, pn, pg, ph, weights,
-            grad, grad_h if ph is not None else None)
+    n_points = pos.shape[1]
+    args = (rec, reduction, dt, weights, grad, grad_h if rec.ph is not None else None)
     if parallel.threads() > 1 and n_points >= 1024:
         mid = n_points // 2
         parallel.run_each(reverse, [(*args, mid, n_points), (*args, 0, mid)])

@@ -3,50 +3,126 @@ steps only where a target is detected (in closed form in between).
 
 It finds the pairs and clips of :func:`persistmon.kernels.reference.forward` (the
 specification) and agrees with it to rounding; :mod:`persistmon.uncertainty` builds the grid.
+A step of :func:`grid_pass` is pair finding (the targets each agent detects, from its
+neighbour list, remade by :func:`relist`; their miss products; the step's pairs and their
+``dP_m/ds_n`` into the records, :func:`fix_rare` where an agent's factor is 0), then Q
+stepping (every target with ``dense``, else the detected ones) and the clips. Pair finding
+does not depend on Q: with ``pairs`` alone it does not step Q, so that another thread can
+step Q and find the clips meanwhile.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from ..sensing import miss_gradient, miss_slope, sensor
-from . import salt
+from . import Pass, salt
 from .reference import close_runs, visible
 
 
+class Mode(NamedTuple):
+    """What :func:`grid_pass` computes: the records' pairs, the clips, Q at every step, and
+    whether every target steps at every step (``dense``, else only the detected ones)."""
+
+    pairs: bool
+    clips: bool
+    history: bool
+    dense: bool
+
+
 @njit(cache=True, nogil=True)
-def grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, pairs, clips, pm, pn,
-               pg, runs, start, history, dense, heading, ph):
-    """J (and, if ``pairs``, the in-range pairs as :func:`forward`, if ``clips`` its clips; if
-    ``history``, Q at every step as :func:`simulate`) for static targets through the grid,
-    stepping Q only where the detection is not zero. The pairs do not depend on Q: with
-    ``pairs`` alone it does not step Q (and J is nan), so that another thread can step Q
-    and find the clips meanwhile.
+def relist(n, ax, ay, targets, grid, listed2, home, size, near, near_x, near_y):
+    """Remake agent ``n``'s list at ``(ax, ay)``: the targets within ``sqrt(listed2)`` (reach +
+    skin) from the 3 x 3 cells around it. Called once the agent has moved ``skin`` away (every
+    ~25 steps at speed 1, dt 0.01, r 1): not inlined, a call costs nothing here."""
+    order, cell_start, params = grid
+    x0, y0, inv = params[0], params[1], params[2]
+    nx = int(params[3])
+    ny = int(params[4])
+    home[n, 0] = ax
+    home[n, 1] = ay
+    c = 0
+    u = (ax - x0) * inv
+    v = (ay - y0) * inv
+    # more than a cell outside the targets' box (or nan): none within reach
+    if u > -1.0 and u < nx + 1.0 and v > -1.0 and v < ny + 1.0:
+        cx = int(np.floor(u))
+        cy = int(np.floor(v))
+        x_lo = max(cx - 1, 0)
+        x_hi = min(cx + 1, nx - 1)
+        for jy in range(max(cy - 1, 0), min(cy + 1, ny - 1) + 1):
+            base = jy * nx
+            for e in range(cell_start[base + x_lo], cell_start[base + x_hi + 1]):
+                m = order[e]
+                tx = targets[0, m, 0]
+                ty = targets[0, m, 1]
+                dx = ax - tx
+                dy = ay - ty
+                if dx * dx + dy * dy < listed2:
+                    near[n, c] = m
+                    near_x[n, c] = tx
+                    near_y[n, c] = ty
+                    c += 1
+    size[n] = c
 
-    Each agent keeps a neighbour list: the targets within ``reach + skin`` of where it was
-    when the list was made (from the 3 x 3 cells around it), remade once it has moved
-    ``skin`` away; until then every target within its support ``reach`` is on the list, so
-    only those are tested (a few, where the cells hold many more).
 
-    A target undetected at ``t_{k-1}`` and ``t_k`` grows by ``a = dt A_m`` over the step and
-    cannot clip (``Q >= 0`` and ``a > 0``, which the caller ensures:
-    :func:`persistmon.uncertainty._lazy_ok`), so only the detected targets can clip. With ``dense``
-    every target steps at every step (a
-    loop that vectorizes: the cheaper way for a few dozen targets); otherwise Q steps only
-    where the target is detected at ``k - 1`` or ``k``, and over a run of ``n`` undetected
-    steps from ``Q_j`` it is ``Q_j + i a`` with part ``n Q_j + a n (n + 1) / 2`` of J, in
-    closed form, so J and its records cost O(K N + pairs), not O(K M).
+@njit(cache=True, nogil=True)
+def fix_rare(k, n_pairs, pair_m, pair_n, pair_dx, pair_dy, sensors, heading, pg, ph, first):
+    """The records of the step's pairs whose ``(1 - p_n) D_n`` is (nearly) 0, with the other
+    agents' product formed as such (rare: as a branch in the main loop it cost 10%)."""
+    kind, const, _ = sensors
+    cap = pg.shape[0]
+    for e in range(min(n_pairs, cap - first)):
+        ne = pair_n[e]
+        dx = pair_dx[e]
+        dy = pair_dy[e]
+        d = np.sqrt(dx * dx + dy * dy)
+        if heading is not None:
+            _, f, gx, gy, qx, qy = miss_gradient(sensor(kind, const, ne), dx, dy, d,
+                                                 heading[ne, k, 0], heading[ne, k, 1])
+            if f > 1e-200:
+                continue
+        else:
+            f, slope = miss_slope(sensor(kind, const, ne), d)
+            if f * d > 1e-200 or not d > 0.0:
+                continue
+        others = 1.0
+        for j in range(n_pairs):
+            if pair_m[j] == pair_m[e] and j != e:
+                nj = pair_n[j]
+                ex = pair_dx[j]
+                ey = pair_dy[j]
+                ej = np.sqrt(ex * ex + ey * ey)
+                if heading is not None:
+                    others *= miss_gradient(sensor(kind, const, nj), ex, ey, ej,
+                                            heading[nj, k, 0], heading[nj, k, 1])[1]
+                else:
+                    others *= miss_slope(sensor(kind, const, nj), ej)[0]
+        if heading is not None:
+            pg[first + e, 0] = others * gx
+            pg[first + e, 1] = others * gy
+            if ph is not None:
+                ph[first + e, 0] = others * qx
+                ph[first + e, 1] = others * qy
+        else:
+            c = others * slope / d
+            pg[first + e, 0] = c * dx
+            pg[first + e, 1] = c * dy
 
-    The pairs and the clips are the plain loop's (a clip could differ only where Q lands
-    within rounding of 0); J, Q and the records agree with it to rounding, not bit for bit
-    (sums grouped otherwise; the other agents' miss product is the whole product over the
-    agent's factor, or, where that factor is 0 or nearly, their factors' product).
 
-    ``heading`` ``(N, K+1, 2)`` (the agents' unit headings) is None on the fast path (every
-    model of :data:`~persistmon.sensing.FAST_KINDS`), whose loop then has no code of the
-    general one; else the models go through :func:`~persistmon.sensing.miss_gradient`, and
-    with ``ph`` (a model with heading: a camera) the records also hold ``dP/dh``."""
+@njit(cache=True, nogil=True)
+def _pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, pairs, clips, pm, pn, pg,
+          runs, start, history, dense, heading, ph, head):
+    """:func:`grid_pass` with its mode and records as arguments (``heading is None`` and
+    ``ph is None`` are compiled away: numba prunes a branch on an argument, not on a field).
+
+    Monolithic for speed: split into per-step functions (pair finding, records, Q stepping)
+    that take the per-target state as named tuples, J+grad on thesis-multi-agent took
+    1.96x as long (bench/ab_cost_gradient.py, 4 rounds, median 12.5 -> 24.7 ms), inlined or
+    not; the rare blocks (:func:`relist`, :func:`fix_rare`) are calls of their own."""
     n_agents, n_points, _ = pos.shape
     K = n_points - 1
     M = targets.shape[1]
@@ -55,18 +131,13 @@ def grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, pairs
     # start (if pairs): K + 2 entries, all written. The clip runs (if clips): see close_runs
     n_run = 0
     run_cap = runs.shape[0]
-    head = np.full(M, -1, dtype=np.int64)
+    for m in range(M if clips else 0):  # (the pairs-only thread leaves it to the other)
+        head[m] = -1
     clip_at = np.full(M, -2, dtype=np.int64)
     Q = np.empty((n_points if history else 0, M))
     count = 0
     cap = pm.shape[0]
-    order, cell_start, params = grid
-    x0 = params[0]
-    y0 = params[1]
-    inv = params[2]
-    nx = int(params[3])
-    ny = int(params[4])
-    skin = params[5]
+    skin = grid[2][5]
     moved2 = (0.99 * skin) ** 2  # remake the list past this (squared) displacement
     listed2 = (np.sqrt(reach2) + skin) ** 2
     # per agent: where its list was made (nan: not yet), the list, and its coordinates
@@ -119,31 +190,8 @@ def grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, pairs
             hx = ax - home[n, 0]
             hy = ay - home[n, 1]
             if not hx * hx + hy * hy < moved2:  # moved away (or nan): a new list
-                home[n, 0] = ax
-                home[n, 1] = ay
-                c = 0
-                u = (ax - x0) * inv
-                v = (ay - y0) * inv
-                # more than a cell outside the targets' box (or nan): none within reach
-                if u > -1.0 and u < nx + 1.0 and v > -1.0 and v < ny + 1.0:
-                    cx = int(np.floor(u))
-                    cy = int(np.floor(v))
-                    x_lo = max(cx - 1, 0)
-                    x_hi = min(cx + 1, nx - 1)
-                    for jy in range(max(cy - 1, 0), min(cy + 1, ny - 1) + 1):
-                        base = jy * nx
-                        for e in range(cell_start[base + x_lo], cell_start[base + x_hi + 1]):
-                            m = order[e]
-                            tx = targets[0, m, 0]
-                            ty = targets[0, m, 1]
-                            dx = ax - tx
-                            dy = ay - ty
-                            if dx * dx + dy * dy < listed2[n]:
-                                near[n, c] = m
-                                near_x[n, c] = tx
-                                near_y[n, c] = ty
-                                c += 1
-                n_near[n] = c
+                relist(n, ax, ay, targets, grid, listed2[n], home, n_near, near, near_x,
+                       near_y)
             model = sensor(kind, const, n)  # in registers through the loop
             if heading is not None:
                 h0 = heading[n, k, 0]
@@ -225,50 +273,9 @@ def grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, pairs
                             ph[count, 1] = c * pair_hy[e]
                 count += 1
             if rare:
-                if heading is not None:  # (compiled away without headings)
-                    rare = False
-                    for e in range(min(n_pairs, cap - first)):
-                        ne = pair_n[e]
-                        dx = pair_dx[e]
-                        dy = pair_dy[e]
-                        d = np.sqrt(dx * dx + dy * dy)
-                        _, f, gx, gy, qx, qy = miss_gradient(sensor(kind, const, ne), dx, dy, d,
-                                                             heading[ne, k, 0], heading[ne, k, 1])
-                        if f > 1e-200:
-                            continue
-                        others = 1.0
-                        for j in range(n_pairs):
-                            if pair_m[j] == pair_m[e] and j != e:
-                                nj = pair_n[j]
-                                ex = pair_dx[j]
-                                ey = pair_dy[j]
-                                ej = np.sqrt(ex * ex + ey * ey)
-                                others *= miss_gradient(sensor(kind, const, nj), ex, ey, ej,
-                                                        heading[nj, k, 0], heading[nj, k, 1])[1]
-                        pg[first + e, 0] = others * gx
-                        pg[first + e, 1] = others * gy
-                        if ph is not None:
-                            ph[first + e, 0] = others * qx
-                            ph[first + e, 1] = others * qy
-            if rare:
+                fix_rare(k, n_pairs, pair_m, pair_n, pair_dx, pair_dy, sensors, heading, pg, ph,
+                         first)
                 rare = False
-                for e in range(min(n_pairs, cap - first)):
-                    dx = pair_dx[e]
-                    dy = pair_dy[e]
-                    d = np.sqrt(dx * dx + dy * dy)
-                    f, slope = miss_slope(sensor(kind, const, pair_n[e]), d)
-                    if f * d > 1e-200 or not d > 0.0:
-                        continue
-                    others = 1.0
-                    for j in range(n_pairs):
-                        if pair_m[j] == pair_m[e] and j != e:
-                            ex = pair_dx[j]
-                            ey = pair_dy[j]
-                            others *= miss_slope(sensor(kind, const, pair_n[j]),
-                                                 np.sqrt(ex * ex + ey * ey))[0]
-                    c = others * slope / d
-                    pg[first + e, 0] = c * dx
-                    pg[first + e, 1] = c * dy
         if not stepping:
             continue
         for i in range(n_hits):
@@ -363,7 +370,49 @@ def grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, pairs
         start[n_points] = count
     if clips:
         close_runs(runs, head, clip_at)
-    return dt * total if stepping else np.nan, count, n_run, head, start, Q
+    return Pass(dt * total if stepping else np.nan, count, n_run, Q)
 
 
-salt(grid_pass)
+@njit(cache=True, nogil=True)
+def grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, heading, mode, rec):
+    """J (and, if ``pairs``, the in-range pairs as :func:`~persistmon.kernels.reference.forward`,
+    if ``clips`` its clips; if
+    ``history``, Q at every step as :func:`~persistmon.kernels.reference.simulate`) for static
+    targets through the grid,
+    stepping Q only where the detection is not zero. The pairs do not depend on Q: with
+    ``pairs`` alone it does not step Q (and J is nan), so that another thread can step Q
+    and find the clips meanwhile.
+
+    Each agent keeps a neighbour list: the targets within ``reach + skin`` of where it was
+    when the list was made (from the 3 x 3 cells around it), remade once it has moved
+    ``skin`` away; until then every target within its support ``reach`` is on the list, so
+    only those are tested (a few, where the cells hold many more).
+
+    A target undetected at ``t_{k-1}`` and ``t_k`` grows by ``a = dt A_m`` over the step and
+    cannot clip (``Q >= 0`` and ``a > 0``, which the caller ensures:
+    :func:`persistmon.uncertainty._lazy_ok`), so only the detected targets can clip. With ``dense``
+    every target steps at every step (a
+    loop that vectorizes: the cheaper way for a few dozen targets); otherwise Q steps only
+    where the target is detected at ``k - 1`` or ``k``, and over a run of ``n`` undetected
+    steps from ``Q_j`` it is ``Q_j + i a`` with part ``n Q_j + a n (n + 1) / 2`` of J, in
+    closed form, so J and its records cost O(K N + pairs), not O(K M).
+
+    The pairs and the clips are the plain loop's (a clip could differ only where Q lands
+    within rounding of 0); J, Q and the records agree with it to rounding, not bit for bit
+    (sums grouped otherwise; the other agents' miss product is the whole product over the
+    agent's factor, or, where that factor is 0 or nearly, their factors' product).
+
+    ``mode`` (:class:`Mode`) says what to compute, ``rec``
+    (:class:`~persistmon.kernels.Records`) the buffers the records go to; returns a
+    :class:`~persistmon.kernels.Pass`.
+
+    ``heading`` ``(N, K+1, 2)`` (the agents' unit headings) is None on the fast path (every
+    model of :data:`~persistmon.sensing.FAST_KINDS`), whose loop then has no code of the
+    general one; else the models go through :func:`~persistmon.sensing.miss_gradient`, and
+    with ``ph`` (a model with heading: a camera) the records also hold ``dP/dh``."""
+    return _pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, mode.pairs,
+                 mode.clips, rec.pm, rec.pn, rec.pg, rec.runs, rec.start, mode.history,
+                 mode.dense, heading, rec.ph, rec.head)
+
+
+salt(grid_pass, _pass, relist, fix_rare)

@@ -14,7 +14,7 @@ from numba import njit
 
 from ..polygons import segment_blocked
 from ..sensing import miss_gradient, miss_slope, sensor
-from . import salt
+from . import Pass, salt
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -180,17 +180,25 @@ def record(pos, k, m, tx, ty, sensors, pm, pn, pg, count, obs, heading, ph):
 
 
 @njit(cache=True, nogil=True)
-def forward(pos, targets, stride, growth, reduction, q0, sensors, dt, pm, pn, pg, runs, start,
-             obs, heading, ph):
-    """J, the in-range pairs (offsets ``start`` by step) and the clip runs (``runs[:n_run]``
-    and ``head``, as :func:`close_runs` tells)."""
+def forward(pos, targets, stride, growth, reduction, q0, sensors, dt, obs, heading, rec):
+    """J, the in-range pairs and the clip runs into ``rec``
+    (:class:`~persistmon.kernels.Records`): a :class:`~persistmon.kernels.Pass` (Q empty)."""
+    return _forward(pos, targets, stride, growth, reduction, q0, sensors, dt, rec.pm, rec.pn,
+                    rec.pg, rec.runs, rec.start, obs, heading, rec.ph, rec.head)
+
+
+@njit(cache=True, nogil=True)
+def _forward(pos, targets, stride, growth, reduction, q0, sensors, dt, pm, pn, pg, runs, start,
+             obs, heading, ph, head):
+    """:func:`forward` with the records as arrays (``ph`` None is compiled away)."""
     n_agents, n_points, _ = pos.shape
     K = n_points - 1
     M = targets.shape[1]
     kind, const, reach2 = sensors
     n_run = 0  # start: K + 2 entries, all written
     run_cap = runs.shape[0]
-    head = np.full(M, -1, dtype=np.int64)
+    for m in range(M):
+        head[m] = -1
     clip_at = np.full(M, -2, dtype=np.int64)
     count = 0
     prev = np.empty(M)
@@ -246,7 +254,7 @@ def forward(pos, targets, stride, growth, reduction, q0, sensors, dt, pm, pn, pg
             total += (0.5 if k == K else 1.0) * q.sum()
     start[n_points] = count
     close_runs(runs, head, clip_at)
-    return dt * total, count, n_run, head, start
+    return Pass(dt * total, count, n_run, np.empty((0, M)))
 
 
-salt(simulate, forward, detect_row, close_runs)
+salt(simulate, forward, _forward, detect_row, close_runs)

@@ -9,7 +9,16 @@ from . import salt
 
 
 @njit(cache=True, nogil=True)
-def reverse(n_agents, n_points, reduction, dt, runs, head, start, pm, pn, pg, ph, weights, grad,
+def reverse(rec, reduction, dt, weights, grad, grad_h, lo, hi):
+    """d(sum_m weights_m J_m)/ds at the steps ``lo .. hi - 1`` into ``grad`` ``(N, K+1, 2)``
+    (and d/dh into ``grad_h`` where ``rec.ph`` is not None) from the forward pass' records
+    ``rec`` (:class:`~persistmon.kernels.Records`), as :func:`_reverse` tells."""
+    return _reverse(grad.shape[0], grad.shape[1], reduction, dt, rec.runs, rec.head, rec.start,
+                    rec.pm, rec.pn, rec.pg, rec.ph, weights, grad, grad_h, lo, hi)
+
+
+@njit(cache=True, nogil=True)
+def _reverse(n_agents, n_points, reduction, dt, runs, head, start, pm, pn, pg, ph, weights, grad,
              grad_h, lo, hi):
     """d(sum_m weights_m J_m)/ds at the steps ``lo .. hi - 1`` into ``grad`` ``(N, K+1, 2)``
     from the forward pass' records: lam_k = dJ/dQ_k = dt w_k weights_m + mu_{k+1},
@@ -65,4 +74,4 @@ def reverse(n_agents, n_points, reduction, dt, runs, head, start, pm, pn, pg, ph
     return grad
 
 
-salt(reverse)
+salt(reverse, _reverse)
