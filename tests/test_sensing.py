@@ -151,8 +151,8 @@ def test_the_cache_stamp_is_salted_with_the_models_file():
 
     digest = polygons.models_and_shapes_digest()
     assert digest != sensing.DIGEST and digest != polygons.DIGEST
-    for kernel in (grid.grid_pass, reference.forward, reference.simulate, reference.detect_row,
-                   reverse.reverse):
+    for kernel in (grid._pass, grid.relist, grid.fix_rare, reference._forward, reference.simulate,
+                   reference.detect_row, reverse._reverse):
         assert kernel._cache._cache_file._source_stamp[1] == kernels.digest()
 
 

@@ -373,7 +373,6 @@ def _pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, pairs, cl
     return Pass(dt * total if stepping else np.nan, count, n_run, Q)
 
 
-@njit(cache=True, nogil=True)
 def grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, heading, mode, rec):
     """J (and, if ``pairs``, the in-range pairs as :func:`~persistmon.kernels.reference.forward`,
     if ``clips`` its clips; if
@@ -415,4 +414,4 @@ def grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, headi
                  mode.dense, heading, rec.ph, rec.head)
 
 
-salt(grid_pass, _pass, relist, fix_rare)
+salt(_pass, relist, fix_rare)

@@ -179,7 +179,6 @@ def record(pos, k, m, tx, ty, sensors, pm, pn, pg, count, obs, heading, ph):
     return count
 
 
-@njit(cache=True, nogil=True)
 def forward(pos, targets, stride, growth, reduction, q0, sensors, dt, obs, heading, rec):
     """J, the in-range pairs and the clip runs into ``rec``
     (:class:`~persistmon.kernels.Records`): a :class:`~persistmon.kernels.Pass` (Q empty)."""
@@ -257,4 +256,4 @@ def _forward(pos, targets, stride, growth, reduction, q0, sensors, dt, pm, pn, p
     return Pass(dt * total, count, n_run, np.empty((0, M)))
 
 
-salt(simulate, forward, _forward, detect_row, close_runs)
+salt(simulate, _forward, detect_row, close_runs)

@@ -8,7 +8,6 @@ from numba import njit
 from . import salt
 
 
-@njit(cache=True, nogil=True)
 def reverse(rec, reduction, dt, weights, grad, grad_h, lo, hi):
     """d(sum_m weights_m J_m)/ds at the steps ``lo .. hi - 1`` into ``grad`` ``(N, K+1, 2)``
     (and d/dh into ``grad_h`` where ``rec.ph`` is not None) from the forward pass' records
@@ -74,4 +73,4 @@ def _reverse(n_agents, n_points, reduction, dt, runs, head, start, pm, pn, pg, p
     return grad
 
 
-salt(reverse, _reverse)
+salt(_reverse)
