@@ -17,12 +17,12 @@ into ``k`` and ``k+1``: ``dJ/dP_{m,k} = -B dt/2 (mu_{m,k} + mu_{m,k+1})`` with
 ``mu_{m,j} = lam_{m,j} [not clipped at j]`` (0 outside ``1..K``). The loop only needs the
 (target, agent) pairs within sensing range, which the forward pass records, and the clips, as
 runs of consecutive steps (:func:`~persistmon.kernels.reference.close_runs`): between two
-clips ``mu`` has a closed form (a sum of ``dt w_k``), so the reverse pass costs O(records + runs +
-K), not O(K M). The pairs
-do not depend on Q: on two threads, one finds them while the other steps Q, and the reverse
-pass shares its steps out (:mod:`persistmon.parallel`; the same numbers). The result is
-``dJ/ds`` for every agent and step, which :mod:`persistmon.motion` pulls back to the
-trajectory parameters: ``grad J = sum_k dJ/ds_k . ds_k/dz`` (eq. 3.44 in discrete form).
+clips ``mu`` has a closed form (a sum of ``dt w_k``), so the reverse pass costs
+O(records + runs + K), not O(K M). The pairs do not depend on Q: on two threads, one finds them
+while the other steps Q, and the reverse pass shares its steps out (:mod:`persistmon.parallel`;
+the same numbers). The result is ``dJ/ds`` for every agent and step, which
+:mod:`persistmon.motion` pulls back to the trajectory parameters: ``grad J = sum_k dJ/ds_k .
+ds_k/dz`` (eq. 3.44 in discrete form).
 
 Targets are ``(M, 2)`` (static) or ``(K+1, M, 2)`` (moving: ``w_m(t_k)`` at every step). The
 kernels see both as ``(S, M, 2)`` and read step ``k``'s row ``k * stride`` (stride 0 or 1), so

@@ -121,8 +121,10 @@ def _pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, pairs, cl
 
     Monolithic for speed: split into per-step functions (pair finding, records, Q stepping)
     that take the per-target state as named tuples, J+grad on thesis-multi-agent took
-    1.96x as long (bench/ab_cost_gradient.py, 4 rounds, median 12.5 -> 24.7 ms), inlined or
-    not; the rare blocks (:func:`relist`, :func:`fix_rare`) are calls of their own."""
+    1.96x as long (bench/ab_cost_gradient.py, 4 rounds on a loaded machine, median of the
+    processes' medians 12.5 -> 24.7 ms; 1.6-2.0x in three runs), inlined or not. Kept whole,
+    with only the rare blocks (:func:`relist`, :func:`fix_rare`) as calls of their own, it
+    is 0.95x main's (6 rounds: J+grad median 2.95 -> 2.80 ms)."""
     n_agents, n_points, _ = pos.shape
     K = n_points - 1
     M = targets.shape[1]
@@ -389,12 +391,12 @@ def grid_pass(pos, targets, growth, reduction, q0, sensors, dt, grid, obs, headi
 
     A target undetected at ``t_{k-1}`` and ``t_k`` grows by ``a = dt A_m`` over the step and
     cannot clip (``Q >= 0`` and ``a > 0``, which the caller ensures:
-    :func:`persistmon.uncertainty._lazy_ok`), so only the detected targets can clip. With ``dense``
-    every target steps at every step (a
-    loop that vectorizes: the cheaper way for a few dozen targets); otherwise Q steps only
-    where the target is detected at ``k - 1`` or ``k``, and over a run of ``n`` undetected
-    steps from ``Q_j`` it is ``Q_j + i a`` with part ``n Q_j + a n (n + 1) / 2`` of J, in
-    closed form, so J and its records cost O(K N + pairs), not O(K M).
+    :func:`persistmon.uncertainty._lazy_ok`), so only the detected targets can clip. With
+    ``dense`` every target steps at every step (a loop that vectorizes: the cheaper way for a
+    few dozen targets); otherwise Q steps only where the target is detected at ``k - 1`` or
+    ``k``, and over a run of ``n`` undetected steps from ``Q_j`` it is ``Q_j + i a`` with part
+    ``n Q_j + a n (n + 1) / 2`` of J, in closed form, so J and its records cost O(K N + pairs),
+    not O(K M).
 
     The pairs and the clips are the plain loop's (a clip could differ only where Q lands
     within rounding of 0); J, Q and the records agree with it to rounding, not bit for bit
