@@ -21,14 +21,16 @@ import tempfile
 from pathlib import Path
 
 #: the kernels an evaluation of J and its gradient compiles (the callers; their callees
-#: compile with them) and the CPU seconds each took on a first run (numba 0.68, 2 cores)
+#: compile with them) and the CPU seconds each took on a first run (numba 0.68, 2 cores at
+#: load 4, fresh NUMBA_CACHE_DIR, thesis-multi-agent: 20.9 s of CPU to the first J+grad)
 KERNELS = {
-    "persistmon.trajectories.fourier_kernels": {"eval_curve": 6.0, "eval_pair": 0.5,
-                                                "tangent_panels": 1.0, "vjp_sums": 3.0},
+    "persistmon.trajectories.fourier_kernels": {"eval_curve": 6.5, "eval_pair": 0.5,
+                                                "tangent_panels": 0.9, "vjp_sums": 2.6},
     "persistmon.panels": {"_table": 0.8},
-    "persistmon.inversion": {"invert": 3.0},
-    "persistmon.pullback": {"pullback_steps": 1.3},
-    "persistmon.uncertainty": {"_grid_pass": 6.0, "_reverse": 0.5},
+    "persistmon.inversion": {"invert": 2.5},
+    "persistmon.pullback": {"pullback_steps": 1.9},
+    "persistmon.kernels.grid": {"_pass": 5.2},
+    "persistmon.kernels.reverse": {"_reverse": 0.5},
 }
 #: about what a first run spends compiling (the quick start's kernels)
 FIRST_RUN_SECONDS = round(sum(s for table in KERNELS.values() for s in table.values()))
@@ -43,7 +45,7 @@ def notice(seconds: float = FIRST_RUN_SECONDS) -> str:
 _ENV = "PERSISTMON_COMPILE_NOTICE"
 _PACKAGE = Path(__file__).resolve().parent
 #: the folders whose modules hold cached kernels
-_KERNEL_DIRS = (_PACKAGE, _PACKAGE / "trajectories")
+_KERNEL_DIRS = (_PACKAGE, _PACKAGE / "trajectories", _PACKAGE / "kernels")
 
 
 def set_notice(enabled: bool) -> None:
