@@ -125,14 +125,14 @@ def test_baseline(small, tmp_path, kind):
     out = tmp_path / kind
     data = _check_run(out, main(["baseline", str(small), "--kind", kind, "--out", str(out)]))
     # its J is that of its positions under the agents' own models, not under linear ones
-    from persistmon.baselines import _cost
     from persistmon.problem import Problem
 
     res = load_result(out / "result.json")
     linear = dataclasses.replace(res.scenario, agents=tuple(
         dataclasses.replace(a, sensing=LINEAR) for a in res.scenario.agents))
-    assert data["cost"] == pytest.approx(_cost(Problem(res.scenario), res.positions), rel=1e-9)
-    assert data["cost"] != pytest.approx(_cost(Problem(linear), res.positions), rel=1e-6)
+    true_cost = Problem(res.scenario).sensing().cost(res.positions)
+    assert data["cost"] == pytest.approx(true_cost, rel=1e-9)
+    assert data["cost"] != pytest.approx(Problem(linear).sensing().cost(res.positions), rel=1e-6)
 
 
 @pytest.mark.slow

@@ -275,7 +275,7 @@ def test_cost_against_numpy(sight):
     obs = prob.obstacles if sight else ()
     J_ref, Q_ref = reference_cost(pos, prob.target_track, prob.growth, prob.reduction,
                                   prob.initial_q, prob.radius, prob.time_step, obs)
-    args, kw = prob.sensing()
+    args, kw = prob.sensing().arguments()
     assert unc.cost_from_positions(pos, *args, **kw) == pytest.approx(J_ref, rel=1e-12)
     np.testing.assert_allclose(unc.uncertainty_history(pos, *args, **kw), Q_ref, rtol=1e-11,
                                atol=1e-12)
@@ -328,8 +328,8 @@ def test_static_targets_give_the_same_cost(stem):
     Q0, Q1 = static.uncertainty(z), moving.uncertainty(z)
     assert np.allclose(Q0, Q1, rtol=1e-13, atol=1e-13 * Q1.max())
     pos = static.positions(z)
-    a0, k0 = static.sensing()
-    a1, k1 = moving.sensing()
+    a0, k0 = static.sensing().arguments()
+    a1, k1 = moving.sensing().arguments()
     for G0, G1 in zip(unc.per_target_position_gradients(pos, *a0, **k0),
                       unc.per_target_position_gradients(pos, *a1, **k1), strict=True):
         assert np.allclose(G0, G1, rtol=1e-12, atol=1e-13 * max(np.abs(G1).max(), 1e-300))
@@ -353,7 +353,7 @@ class Signature:
         if prob.sight is not None:
             for k in range(pos.shape[1]):
                 seen[:, k] &= visible(pos[:, k], track[k], prob.sight)
-        args, kw = prob.sensing()
+        args, kw = prob.sensing().arguments()
         Q = unc.uncertainty_history(pos, *args, **kw)
         return np.concatenate([seen.ravel(), (Q == 0.0).ravel()])
 
@@ -366,7 +366,7 @@ def moving_target_gradient_share(scn, x):
     """|dJ_m/ds| summed over the two moving targets (0 and 1) over that of all targets."""
     prob = Problem(scn)
     pos = prob.positions(prob.to_internal(x))
-    args, kw = prob.sensing()
+    args, kw = prob.sensing().arguments()
     norms = [np.abs(G).sum() for G in unc.per_target_position_gradients(pos, *args, **kw)]
     return (norms[0] + norms[1]) / sum(norms), norms
 

@@ -212,7 +212,7 @@ def test_simulation_learns_and_replans(sim, small):
     assert sim.positions.shape == (1, small.mission.steps + 1, 2)
     # realized J is J of the flown positions in the true world
     world = Problem(full_knowledge(small))
-    args, kw = world.sensing()
+    args, kw = world.sensing().arguments()
     from persistmon.uncertainty import cost_from_positions
 
     assert sim.cost == pytest.approx(cost_from_positions(sim.positions, *args, **kw), rel=1e-12)
@@ -383,7 +383,7 @@ def test_simulation_with_a_hidden_moving_target(small):
     assert np.linalg.norm(sim.positions[0, k] - where) < scn.agents[0].sensing_radius
     # the re-plan after it knows where the target is now
     world = Problem(full_knowledge(scn))
-    args, kw = world.sensing()
+    args, kw = world.sensing().arguments()
     from persistmon.uncertainty import cost_from_positions
 
     assert sim.cost == pytest.approx(cost_from_positions(sim.positions, *args, **kw), rel=1e-12)
@@ -438,7 +438,7 @@ def test_exploration_finds_what_the_plan_would_miss():
     assert blind.explore == 0.0 and seeing.explore == pytest.approx(0.0875)
     # the unexplored cells are the planner's alone: J is of the true world
     world = Problem(full_knowledge(scn))
-    args, kw2 = world.sensing()
+    args, kw2 = world.sensing().arguments()
     from persistmon.uncertainty import cost_from_positions
 
     assert seeing.cost == pytest.approx(cost_from_positions(seeing.positions, *args, **kw2),

@@ -23,7 +23,7 @@ def check_plan(P, positions, info):
     assert ok, worst
     if len(P.obstacles):
         assert min_obstacle_clearance(P, positions) >= 0.0
-    args, kw = P.sensing()
+    args, kw = P.sensing().arguments()
     J = cost_from_positions(positions, *args, **kw)
     assert np.isfinite(J) and J == pytest.approx(info["cost"], rel=1e-12)
     assert info["feasibility"]["feasible"]

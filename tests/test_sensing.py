@@ -303,7 +303,7 @@ def test_problem_gradient_with_other_models(team):
     P.sensors = team
     J, g = P.cost_and_gradient(z)
     assert J != pytest.approx(J_lin, rel=1e-3)  # the model matters
-    args = P.sensing()[0]
+    args = P.sensing().arguments()[0]
     _assert_directions(P.cost, z, lambda d: float(g @ d),
                        lambda y: _signature(P.positions(y), args, team),
                        np.random.default_rng(3))

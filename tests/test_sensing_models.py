@@ -357,7 +357,7 @@ class _Events:
         motions = P.fly(z)
         pos = np.stack([m.position for m in motions])
         head = np.stack([m.heading for m in motions])
-        args = P.sensing()[0]
+        args = P.sensing().arguments()[0]
         return _in_sector(pos, head, args, P.sensors)
 
 
@@ -384,7 +384,7 @@ def _without_heading(P, z):
     heading's dependence on z would give)."""
     motions = P.fly(z)
     pos = np.stack([m.position for m in motions])
-    args, kw = P.sensing()
+    args, kw = P.sensing().arguments()
     _, G, _ = unc.cost_and_gradients(pos, *args, **kw, headings=P.headings(motions))
     return P.pullback(motions, G)
 
@@ -516,7 +516,7 @@ def test_grid_planner_and_baselines_with_cameras():
     cam = tsp_patrol_cost(P)
     assert cam > lin  # a narrow camera sees less of the same tour
     positions, info = grid_plan(P, horizon_steps=2)
-    args, kw = P.sensing()
+    args, kw = P.sensing().arguments()
     assert info["cost"] == pytest.approx(unc.cost_from_positions(positions, *args, **kw),
                                          rel=1e-12)
     assert np.isfinite(info["cost"]) and info["feasibility"]["feasible"]
@@ -612,7 +612,7 @@ def test_simulate_with_a_camera_team():
     sim = simulate(scn, seed=0, iterations=10, starts=1, replan_iterations=5, reference=False)
     world = Problem(scn)
     assert world.sensors == (cam,) * len(agents)
-    args, kw = world.sensing()
+    args, kw = world.sensing().arguments()
     assert sim.cost == pytest.approx(unc.cost_from_positions(sim.positions, *args, **kw),
                                      rel=1e-12)
     assert sim.replans  # something was learned, and the re-plans ran with the cameras

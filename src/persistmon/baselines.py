@@ -33,7 +33,6 @@ from .tours import (
     problem_paths,
 )
 from .trajectories.base import Array
-from .uncertainty import cost_from_positions
 
 if TYPE_CHECKING:
     from .problem import Problem
@@ -89,12 +88,8 @@ def _fly_loops(problem: Problem, loops: list[tuple[Array, float]]) -> Array:
 
 
 def _cost(problem: Problem, positions: Array) -> float:
-    sensing = getattr(problem, "sensing", None)
-    if sensing is not None:  # the problem's sensing model (e.g. line of sight)
-        args, kw = sensing()
-        return cost_from_positions(positions, *args, **kw)
-    return cost_from_positions(positions, problem.targets, problem.growth, problem.reduction,
-                               problem.initial_q, problem.radius, problem.time_step)
+    """J of the patrol's positions, by the problem's own sensing (models, line of sight)."""
+    return problem.sensing().cost(positions)
 
 
 def tsp_patrol_positions(problem: Problem, partitioned: bool = False, seed: int = 0,

@@ -22,7 +22,6 @@ from .costs import feasibility
 from .problem import Problem
 from .results import Result, write_atomic
 from .scenario import Scenario
-from .uncertainty import cost_from_positions
 
 
 def _tsp(problem: Problem, seed: int) -> tuple[np.ndarray, dict]:
@@ -68,8 +67,7 @@ def baseline(scenario: Scenario, kind: str, seed: int = 0) -> Result:
     t0 = time.perf_counter()
     problem = Problem(scenario)
     positions, info = BASELINES[kind](problem, seed)
-    args, kw = problem.sensing()
-    J = cost_from_positions(positions, *args, **kw)
+    J = problem.sensing().cost(positions)
     seconds = time.perf_counter() - t0
     return Result(scenario=scenario, method=kind, seed=seed, cost=J, initial_cost=J,
                   parameters=np.zeros(0), parameter_names=[], initial_parameters=np.zeros(0),

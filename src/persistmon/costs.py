@@ -21,7 +21,6 @@ from .motion import Motion
 from .plugins import GROUPS, Registry, target_of
 from .polygons import Shapes, closest_clearance, depth_penalty, from_discs, shape_distance
 from .trajectories.base import Array
-from .uncertainty import cost_and_gradients, cost_from_positions
 from .workspace import Workspace, take, work_kw
 
 
@@ -53,10 +52,10 @@ class Coverage(CostTerm):
         tangents) if given, and then, with ``gradient``, the third value is ``dJ/dh`` (the
         caller pulls it back); else it sees the paths' direction of travel, and ``dJ/ds``
         includes its share."""
-        args, kw = problem.sensing(self.radius_scale)
+        sensing = problem.sensing(self.radius_scale)
         if not gradient:
-            return cost_from_positions(positions, *args, **kw, headings=headings), None
-        J, G, GH = cost_and_gradients(positions, *args, **kw, work=work, headings=headings)
+            return sensing.cost(positions, headings), None
+        J, G, GH = sensing.cost_and_gradients(positions, headings, work)
         return (J, G) if GH is None else (J, G, GH)
 
 

@@ -533,7 +533,6 @@ def _update_belief(truth, belief, world, flown, k, stop, targets, obstacles, rad
                    sight, sensors=None) -> list[dict[str, Any]]:
     """Learn from the steps ``k+1 .. stop`` flown: detections reveal targets, their
     uncertainty and growth rate; sensed edges reveal obstacles. Returns what was new."""
-    from .uncertainty import uncertainty_history
 
     dt = truth.mission.time_step
     news: list[dict[str, Any]] = []
@@ -544,10 +543,10 @@ def _update_belief(truth, belief, world, flown, k, stop, targets, obstacles, rad
     hit = detections(seg, targets[k + 1:stop + 1], radius, sight, sensors, heads)  # (S, M)
     seen = hit.any(axis=0)
     if seen.any():
-        args, kw = world.sensing()
+        sensing = world.sensing()
         if world.target_track is not None:  # moving: the track of the steps flown
-            args = (world.target_track[:flown.shape[1]], *args[1:])
-        Q = uncertainty_history(flown, *args, **kw)  # (stop+1, M) true uncertainty
+            sensing = sensing.replace(targets=world.target_track[:flown.shape[1]])
+        Q = sensing.history(flown)  # (stop+1, M) true uncertainty
         for i in np.flatnonzero(seen):
             steps = np.flatnonzero(hit[:, i])
             first_step, last_step = k + 1 + int(steps[0]), k + 1 + int(steps[-1])

@@ -40,7 +40,6 @@ from . import routing
 from .costs import feasibility
 from .polygons import EMPTY, cache_with_models_and_shapes, segment_blocked
 from .sensing import cache_with_models, general, miss_gradient, miss_slope, pack, sensor
-from .uncertainty import cost_from_positions
 
 if TYPE_CHECKING:
     from .problem import Problem
@@ -392,8 +391,7 @@ def grid_plan(problem: Problem, spacing: float | None = None, horizon_steps: int
     paths_xy = nodes[np.stack(visited, axis=1)]  # (N, n_plan+1, 2)
     times = np.asarray(p.times, dtype=float)
     positions = _interpolate(paths_xy, plan_dt, times)
-    args, kw = p.sensing()
-    J = cost_from_positions(positions, *args, **kw)
+    J = p.sensing().cost(positions)
     info = {
         "cost": float(J), "mean_uncertainty": float(J / T) if T > 0 else float("nan"),
         "spacing": spacing, "neighbours": neighbours, "grid_shape": shape,

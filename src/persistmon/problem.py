@@ -8,7 +8,9 @@ families' *internal* coordinates ``z`` (what optimizers see); :meth:`to_public` 
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -43,6 +45,60 @@ def agent_model(agent) -> SensingModel:
 def _part(work: Workspace | None, n: int) -> Workspace | None:
     """Agent ``n``'s part of ``work`` (its own names, for a thread of its own)."""
     return None if work is None else work.part(f"agent{n}")
+
+
+@dataclass(frozen=True)
+class Sensing:
+    """What J of a set of positions depends on besides them (:meth:`Problem.sensing`): the
+    targets (``(M, 2)``, or ``(K+1, M, 2)`` when they move), their growth rates, the
+    reduction rate B, Q(0), every agent's sensing radius and model, the time step, and the
+    obstacles that block the line of sight (or None). Its methods are J, Q, and their
+    gradients of positions ``(N, K+1, 2)`` (:mod:`persistmon.uncertainty`); ``headings`` the
+    agents' unit headings where a model needs them (None: the direction of travel)."""
+
+    targets: Array
+    growth: Array
+    reduction: float
+    initial: Array
+    radius: Array
+    time_step: float
+    obstacles: Any
+    models: tuple[SensingModel, ...]
+
+    def replace(self, **changes: Any) -> Sensing:
+        """A copy with some fields changed (a run's own time step, the targets' flown track)."""
+        return dataclasses.replace(self, **changes)
+
+    def _args(self) -> tuple:
+        return (self.targets, self.growth, self.reduction, self.initial, self.radius,
+                self.time_step)
+
+    def arguments(self) -> tuple[tuple, dict[str, Any]]:
+        """``(args, keywords)`` of :mod:`persistmon.uncertainty`'s functions after the
+        positions, for calling them directly: ``cost_from_positions(pos, *args, **kw)``."""
+        return self._args(), {"obstacles": self.obstacles, "sensing": self.models}
+
+    def cost(self, positions: Array, headings: Array | None = None) -> float:
+        """J of the positions."""
+        return cost_from_positions(positions, *self._args(), obstacles=self.obstacles,
+                                   sensing=self.models, headings=headings)
+
+    def cost_and_gradients(self, positions: Array, headings: Array | None = None,
+                           work: Workspace | None = None):
+        """``(J, dJ/ds, dJ/dh)`` (:func:`persistmon.uncertainty.cost_and_gradients`)."""
+        return cost_and_gradients(positions, *self._args(), obstacles=self.obstacles, work=work,
+                                  sensing=self.models, headings=headings)
+
+    def per_target_gradients(self, positions: Array, headings: Array | None = None):
+        """Every target's ``(dJ_m/ds, dJ_m/dh)``
+        (:func:`persistmon.uncertainty.per_target_gradients`)."""
+        return per_target_gradients(positions, *self._args(), obstacles=self.obstacles,
+                                    sensing=self.models, headings=headings)
+
+    def history(self, positions: Array, headings: Array | None = None) -> Array:
+        """Q of every target at every step ``(K+1, M)``."""
+        return uncertainty_history(positions, *self._args(), obstacles=self.obstacles,
+                                   sensing=self.models, headings=headings)
 
 
 @dataclass(frozen=True)
@@ -115,14 +171,12 @@ class Problem:
         self.sight_shapes = self.obstacle_shapes if self.sight is not None else None
         self.min_separation = float(m.min_separation)
 
-    def sensing(self, radius_scale: float = 1.0) -> tuple:
-        """The arguments of :mod:`persistmon.uncertainty`'s functions after the positions:
-        ``(targets, A, B, Q0, radii, dt)`` and the keywords ``obstacles`` (line of sight) and
-        ``sensing`` (:attr:`sensors`); ``targets`` is :attr:`target_track` ``(K+1, M, 2)`` when
-        targets move."""
-        return (self.sensed_targets, self.growth, self.reduction, self.initial_q,
-                self.radius * radius_scale, self.time_step), {"obstacles": self.sight_shapes,
-                                                              "sensing": self.sensors}
+    def sensing(self, radius_scale: float = 1.0) -> Sensing:
+        """What J of positions depends on besides them (:class:`Sensing`), with the sensing
+        radii scaled by ``radius_scale`` (the continuation's widened radius)."""
+        return Sensing(self.sensed_targets, self.growth, self.reduction, self.initial_q,
+                       self.radius * radius_scale, self.time_step, self.sight_shapes,
+                       self.sensors)
 
     @property
     def uses_heading(self) -> bool:
@@ -251,12 +305,11 @@ class Problem:
         motions = self.fly(z, work)
         pos = take(work, "positions", (len(motions), self.steps + 1, 2))
         np.stack([m.position for m in motions], out=pos)
-        args, kw = self.sensing()
+        sensing = self.sensing()
         heads = self.headings(motions)
         if not gradient:
-            return Evaluation(cost_from_positions(pos, *args, **kw, headings=heads), None,
-                              motions)
-        J, G, GH = cost_and_gradients(pos, *args, **kw, work=work, headings=heads)
+            return Evaluation(sensing.cost(pos, heads), None, motions)
+        J, G, GH = sensing.cost_and_gradients(pos, heads, work)
         return Evaluation(J, self.pullback(motions, G, work, GH), motions)
 
     def pullback(self, motions: tuple[Motion, ...], G: Array,
@@ -271,9 +324,8 @@ class Problem:
     def per_target_gradients(self, motions: tuple[Motion, ...]) -> Array:
         """``grad J_m`` for every target m (internal coordinates), shape ``(M, P)``, of the
         flown ``motions`` (thesis eq. 3.57, sec. 5.2), headings included."""
-        args, kw = self.sensing()
         pos = np.stack([m.position for m in motions])
-        parts = per_target_gradients(pos, *args, **kw, headings=self.headings(motions))
+        parts = self.sensing().per_target_gradients(pos, self.headings(motions))
         return np.stack([self.pullback(motions, G, None, GH) for G, GH in parts])
 
     def cost(self, z: Array) -> float:
@@ -289,7 +341,6 @@ class Problem:
 
     def uncertainty(self, z: Array) -> Array:
         """Q of every target at every step, shape ``(K+1, M)``."""
-        args, kw = self.sensing()
         motions = self.fly(z)
-        return uncertainty_history(np.stack([m.position for m in motions]), *args, **kw,
-                                   headings=self.headings(motions))
+        return self.sensing().history(np.stack([m.position for m in motions]),
+                                      self.headings(motions))
