@@ -12,7 +12,6 @@ import numpy as np
 
 from ..problem import Problem
 from ..results import Result
-from ..uncertainty import uncertainty_history
 from . import figures, maps
 
 if TYPE_CHECKING:
@@ -151,8 +150,7 @@ def _mission_frames(result: Result, frames: int) -> tuple[Figure, np.ndarray, An
     pos = np.asarray(result.positions, dtype=float)
     dt = float(result.time_step)
     problem = Problem(scn)
-    args, kw = problem.sensing()
-    Q = uncertainty_history(pos, *args[:-1], dt, **kw)
+    Q = problem.sensing().replace(time_step=dt).history(pos)
     K = pos.shape[1] - 1
     steps = np.unique(np.linspace(0, K, frames).round().astype(int))
     trail = max(1, int(TRAIL * K))

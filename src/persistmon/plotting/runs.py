@@ -10,7 +10,6 @@ import numpy as np
 
 from ..problem import Problem
 from ..results import Result
-from ..uncertainty import uncertainty_history
 from . import figures, maps
 
 #: at most this many snapshot curves per agent are drawn (evenly thinned beyond it)
@@ -212,8 +211,7 @@ def plot_uncertainty(result: Result, path: str | Path) -> Path:
     """Each target's Q_m(t) over the horizon for the final trajectories (thin lines) and the
     mean over the targets (thick), computed from ``result.positions`` alone."""
     problem = Problem(result.scenario)
-    args, kw = problem.sensing()
-    Q = uncertainty_history(result.positions, *args[:-1], result.time_step, **kw)
+    Q = problem.sensing().replace(time_step=float(result.time_step)).history(result.positions)
     t = np.arange(Q.shape[0]) * float(result.time_step)
     stride = max(1, -(-Q.shape[0] // 3000))  # a 600-pixel plot needs no more points
     keep = np.r_[np.arange(0, Q.shape[0], stride), Q.shape[0] - 1] if Q.shape[0] else []
