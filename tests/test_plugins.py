@@ -65,15 +65,23 @@ def _plugin_modules() -> list[str]:
 
 def _forget(registry, name):
     """Drop ``name`` from a registry and the plug-in's modules from ``sys.modules``, so the
-    next lookup must go through the entry point again."""
-    if name in registry.known():
-        del registry[name]
+    next lookup must go through the entry point again; and the plug-in's family and sensing
+    model from theirs, since those classes belong to the modules dropped (kept, a scenario
+    loaded later would hold instances of a class its module no longer has, which do not
+    pickle to worker processes)."""
+    for reg, own in ((registry, name), (FAMILIES, "circle"), (MODELS, "short-linear")):
+        if own in reg.known():
+            del reg[own]
     for module in _plugin_modules():
         del sys.modules[module]
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def circles(plugin_path, tmp_path_factory):
+    """The circle scenario, loaded anew for each test: its agents hold instances of the
+    plug-in's sensing model, whose class must be the one ``sys.modules`` has now (a test
+    before may have made the registry import the plug-in again), or they do not pickle to
+    worker processes."""
     path = tmp_path_factory.mktemp("circles") / "circles.toml"
     path.write_text(CIRCLES)
     return pm.load_scenario(path)
