@@ -326,3 +326,30 @@ def test_an_exception_ends_the_pending_starts_and_their_workers(small, tmp_path,
     assert [w for w in workers if _running(w)] == []
     # no sleeping start lived to its end (the old pool waited for every one of them)
     assert list(markers.iterdir()) == []
+
+
+def test_the_manager_thread_race_is_quiet_and_nothing_else(monkeypatch):
+    """_stop_pool's hook drops the InvalidStateError that a ProcessPoolExecutor's manager
+    thread raises when it fails a cancelled future (CPython gh-107219), and passes every
+    other thread exception on to the hook it found."""
+    import threading
+    from concurrent.futures import InvalidStateError
+    from concurrent.futures.process import _ExecutorManagerThread
+
+    from persistmon.optimize import _quiet_manager_race
+
+    seen = []
+    monkeypatch.setattr(threading, "excepthook", seen.append)
+    _quiet_manager_race()
+    _quiet_manager_race()  # installed once
+    manager = _ExecutorManagerThread.__new__(_ExecutorManagerThread)
+    other = threading.Thread()
+
+    def args(exc, thread):
+        return threading.ExceptHookArgs([type(exc), exc, None, thread])
+
+    threading.excepthook(args(InvalidStateError("CANCELLED"), manager))
+    assert seen == []
+    for exc, thread in ((InvalidStateError("x"), other), (RuntimeError("boom"), manager)):
+        threading.excepthook(args(exc, thread))
+    assert [type(a.exc_value) for a in seen] == [InvalidStateError, RuntimeError]

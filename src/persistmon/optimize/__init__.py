@@ -276,12 +276,38 @@ def _signals_held() -> Iterator[None]:
 _TERMINATE_GRACE = 0.5
 
 
+def _quiet_manager_race() -> None:
+    """A pool's manager thread that finds its workers ended sets an exception on every
+    pending future, cancelled ones included, and dies printing a traceback of the
+    ``InvalidStateError`` that raises (CPython gh-107219, a race fixed upstream in
+    September 2023; Python 3.11.7 has it: seen once in a CI run of tests/test_signals.py).
+    Ending the workers of a pool whose pending starts were cancelled is what
+    :func:`_stop_pool` does on purpose, so that one exception of that one thread is dropped
+    (any other goes to the hook as before)."""
+    from concurrent.futures import InvalidStateError
+    from concurrent.futures.process import _ExecutorManagerThread
+
+    previous = threading.excepthook
+    if getattr(previous, "quiets_manager_race", False):
+        return
+
+    def hook(args: threading.ExceptHookArgs) -> None:
+        if issubclass(args.exc_type, InvalidStateError) and isinstance(
+                args.thread, _ExecutorManagerThread):
+            return
+        previous(args)
+
+    hook.quiets_manager_race = True  # type: ignore[attr-defined]
+    threading.excepthook = hook
+
+
 def _stop_pool(pool: ProcessPoolExecutor) -> None:
     """Cancel the pool's pending starts and end its worker processes now (on Ctrl-C, SIGTERM
     or an error in the parent), instead of waiting for the running starts to finish."""
     if hasattr(pool, "terminate_workers"):  # Python >= 3.14
         pool.terminate_workers()
         return
+    _quiet_manager_race()
     # before 3.14 the executor has no public way to end its workers; its process table is
     # read before shutdown() drops it
     processes = list((getattr(pool, "_processes", None) or {}).values())
