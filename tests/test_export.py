@@ -347,10 +347,12 @@ def test_geojson_read_back_with_json_and_shapely(run, tmp_path):
         assert poly.is_valid and poly.geom_type in ("Polygon", "MultiPolygon")
         for part in getattr(poly, "geoms", [poly]):  # the right-hand rule
             assert part.exterior.is_ccw and not any(r.is_ccw for r in part.interiors)
-        # the footprint holds the path with its sensing radius around it, and no more
-        r = p.sensing_radius
-        assert poly.buffer(0.5 + 1e-6).covers(line.buffer(r - 0.01))
-        assert line.buffer(r + 0.5 + 1e-6).covers(poly)
+        # the footprint holds the path with its sensing radius around it (to the buffer's
+        # polygonal arcs, not cut inwards by a simplification), and no more
+        r = p.footprint_radius  # the model's reach: the sensing radius for these discs
+        assert poly.covers(line.buffer(0.99 * r))
+        assert poly.area >= 0.995 * line.buffer(r).area
+        assert line.buffer(r + 0.01).covers(poly)  # the coordinates are rounded
     assert not list(tmp_path.glob(".*.tmp"))  # written atomically: no temporary file left
 
 

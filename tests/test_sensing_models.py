@@ -616,3 +616,22 @@ def test_simulate_with_a_camera_team():
     assert sim.cost == pytest.approx(unc.cost_from_positions(sim.positions, *args, **kw),
                                      rel=1e-12)
     assert sim.replans  # something was learned, and the re-plans ran with the cameras
+
+
+@pytest.mark.parametrize("sigma, message", [
+    (1e-300, r"sigma must be in \[1e-100, 1e\+100\] \(got 1e-300\)"),
+    (1e300, r"sigma must be in \[1e-100, 1e\+100\] \(got 1e\+300\)")])
+def test_an_extreme_sigma_is_refused_by_name(sigma, message):
+    """sigma whose square is no normal float (it divided by zero, or made the cut-off
+    infinite and J silently the quadratic's) is refused, naming it."""
+    with pytest.raises(ValueError, match=message):
+        mk("gaussian", sigma=sigma)
+
+
+def test_a_sigma_flat_over_the_disc_is_refused():
+    """sigma over 1e100 radii: the cut-off's 1 - e_r loses every digit (an infinite
+    constant); the constants say so instead of dividing by zero."""
+    model = mk("gaussian", sigma=1e90)
+    with pytest.raises(ValueError, match="at most 1e100 times the sensing radius"):
+        model.constants(np.array([1e-20]))
+    assert np.isfinite(model.constants(np.array([1e-5]))[3])

@@ -85,14 +85,16 @@ def _rounded(values: np.ndarray, lonlat: bool) -> list:
 
 
 def _footprint(path: AgentPath, tolerance: float):
-    """The sensing footprint: the waypoints' polyline buffered by the footprint radius, its
-    outline simplified to ``tolerance``, exterior rings counter-clockwise and holes clockwise
-    (RFC 7946's right-hand rule; x east and y north keep the sense in lon and lat)."""
+    """The sensing footprint: the waypoints' polyline buffered by the footprint radius (16
+    segments a quarter circle: within 0.5% of the radius inside the true buffer; not
+    simplified, which would cut its outline inwards and under-report the area covered by
+    up to a quarter), exterior rings counter-clockwise and holes clockwise (RFC 7946's
+    right-hand rule; x east and y north keep the sense in lon and lat)."""
     from shapely.geometry import LineString, MultiPolygon, Point
     from shapely.geometry.polygon import orient
 
     geom = (LineString(path.xy) if len(path.xy) > 1 else Point(path.xy[0]))
-    shape = geom.buffer(path.footprint_radius, quad_segs=16).simplify(tolerance)
+    shape = geom.buffer(path.footprint_radius, quad_segs=16)
     if shape.geom_type == "MultiPolygon":
         return MultiPolygon([orient(p, 1.0) for p in shape.geoms])
     return orient(shape, 1.0)

@@ -427,6 +427,9 @@ class Gaussian(SensingModel):
         sigma, peak = dict(out)["sigma"], dict(out)["peak"]
         if not sigma > 0.0:
             raise ValueError(f"sigma must be > 0 (got {sigma:g})")
+        if not SIGMA_RANGE[0] <= sigma <= SIGMA_RANGE[1]:  # sigma^2 must stay a normal float
+            raise ValueError(f"sigma must be in [{SIGMA_RANGE[0]:g}, {SIGMA_RANGE[1]:g}] "
+                             f"(got {sigma:g})")
         if not 0.0 < peak <= 1.0:
             raise ValueError(f"peak must be in (0, 1] (got {peak:g})")
         return out
@@ -443,8 +446,18 @@ class Gaussian(SensingModel):
         xp = _xp(radius)
         a = 0.5 / (self.sigma * self.sigma)
         r2 = radius * radius
+        if xp is np and not np.all(np.asarray(a * r2) >= SPREAD_MIN):
+            raise ValueError(f"sigma must be at most 1e100 times the sensing radius (got "
+                             f"sigma {self.sigma:g} for a radius of "
+                             f"{float(np.min(radius)):g}): the bell is flat over the disc")
         return (radius, r2, a, self.peak / -xp.expm1(-a * r2))
 
+
+#: the gaussian's sigma lies in this range (its square a normal float)
+SIGMA_RANGE = (1e-100, 1e100)
+#: the smallest ``r^2 / (2 sigma^2)`` (sigma at most 1e100 r): below, the cut-off's
+#: ``1 - e_r`` loses every digit and the bell is flat over the disc
+SPREAD_MIN = 0.5e-200
 
 #: the models a camera's range part may be (by name)
 RANGE_MODELS = ("linear", "quadratic", "gaussian")
