@@ -98,6 +98,30 @@ def simulate(pos, targets, stride, growth, reduction, q0, sensors, dt, history, 
 
 
 @njit(cache=True, nogil=True, inline="always")
+def _others_miss(pos, k, n, tx, ty, sensors, obs, heading):
+    """``prod_{i != n} (1 - p_i)`` at step ``k`` for the target at ``(tx, ty)``: the other
+    agents' miss product of :func:`record` (with their headings where a model needs them;
+    ``heading is None`` is pruned at compile time)."""
+    kind, const, reach2 = sensors
+    others = 1.0
+    for i in range(pos.shape[0]):
+        if i != n:
+            ex = pos[i, k, 0] - tx
+            ey = pos[i, k, 1] - ty
+            e2 = ex * ex + ey * ey
+            seen = e2 < reach2[i]
+            if obs is not None:
+                seen = seen and visible(pos[i, k, 0], pos[i, k, 1], tx, ty, obs)
+            if seen:
+                if heading is None:
+                    others *= miss_slope(sensor(kind, const, i), np.sqrt(e2))[0]
+                else:
+                    others *= miss_gradient(sensor(kind, const, i), ex, ey, np.sqrt(e2),
+                                            heading[i, k, 0], heading[i, k, 1])[1]
+    return others
+
+
+@njit(cache=True, nogil=True, inline="always")
 def record(pos, k, m, tx, ty, sensors, pm, pn, pg, count, obs, heading, ph):
     """Record ``dP_m/ds_n`` at step ``k`` for every agent ``n`` in range of target ``m``.
 
@@ -127,18 +151,7 @@ def record(pos, k, m, tx, ty, sensors, pm, pn, pg, count, obs, heading, ph):
             if not on:
                 continue
             if count < cap:
-                others = 1.0
-                for i in range(n_agents):
-                    if i != n:
-                        ex = pos[i, k, 0] - tx
-                        ey = pos[i, k, 1] - ty
-                        e2 = ex * ex + ey * ey
-                        seen = e2 < reach2[i]
-                        if obs is not None:
-                            seen = seen and visible(pos[i, k, 0], pos[i, k, 1], tx, ty, obs)
-                        if seen:
-                            others *= miss_gradient(sensor(kind, const, i), ex, ey, np.sqrt(e2),
-                                                    heading[i, k, 0], heading[i, k, 1])[1]
+                others = _others_miss(pos, k, n, tx, ty, sensors, obs, heading)
                 pm[count] = m
                 pn[count] = n
                 pg[count, 0] = others * gx
@@ -158,17 +171,7 @@ def record(pos, k, m, tx, ty, sensors, pm, pn, pg, count, obs, heading, ph):
             if not visible(pos[n, k, 0], pos[n, k, 1], tx, ty, obs):
                 continue
         if count < cap:
-            others = 1.0
-            for i in range(n_agents):
-                if i != n:
-                    ex = pos[i, k, 0] - tx
-                    ey = pos[i, k, 1] - ty
-                    e2 = ex * ex + ey * ey
-                    seen = e2 < reach2[i]
-                    if obs is not None:
-                        seen = seen and visible(pos[i, k, 0], pos[i, k, 1], tx, ty, obs)
-                    if seen:
-                        others *= miss_slope(sensor(kind, const, i), np.sqrt(e2))[0]
+            others = _others_miss(pos, k, n, tx, ty, sensors, obs, heading)
             d = np.sqrt(d2)
             c = others * miss_slope(sensor(kind, const, n), d)[1] / d if d > 0.0 else 0.0
             pm[count] = m
